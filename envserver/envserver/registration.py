@@ -1,0 +1,13 @@
+"""Gymnasium ids of this package."""
+
+import gymnasium as gym
+
+VALVE_SCREW_ID = "vacm/ValveScrew-v0"
+
+
+def register_envs() -> None:
+    """Registers the package's envs; idempotent. Also the ``gymnasium.envs`` entry point."""
+    if VALVE_SCREW_ID not in gym.registry:
+        # Truncation at 80 steps is the env's own (``episode_steps``), so that options can
+        # change it; no TimeLimit wrapper is added.
+        gym.register(id=VALVE_SCREW_ID, entry_point="envserver.valve_env:ValveScrewEnv")

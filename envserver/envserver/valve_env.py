@@ -1,0 +1,364 @@
+"""The paper's valve-rotation task (section IV-A): ROBEL's DClawScrewFixed-v0 from pixels."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from envserver import assets, lod
+from envserver.render import QUALITIES as RENDER_QUALITIES
+from envserver.render import FrameRenderer
+from envserver.visual_changes import (
+    SCENARIOS,
+    EnvDynamicsConfig,
+    ObjectChangeConfig,
+    VisualChanges,
+    augment_spec,
+    make_config,
+)
+
+# Physics (ROBEL's DClawScrewFixed-v0).
+TIMESTEP = 0.0025  # s, MuJoCo step of ROBEL's model
+FRAME_SKIP = 40  # physics steps per control step
+CONTROL_DT = TIMESTEP * FRAME_SKIP  # s, 0.1
+EPISODE_STEPS = 80  # control steps per episode (T)
+TARGET_VELOCITY = 0.5  # rad/s the target advances, unbounded
+RESET_POSE = np.array([0.0, -np.pi / 3, np.pi / 3] * 3)  # rad, per finger: top, middle, bottom
+# ROBEL's RobotComponent bounds on the claw's joint targets (robel/dclaw/base_env.py).
+JOINT_RANGES = np.array([(-0.48, 0.48), (-np.pi / 3, np.pi / 3), (-np.pi / 2, np.pi / 2)] * 3)
+MAX_JOINT_SPEED = 2 * np.pi / 3  # rad/s, ROBEL's qvel_range
+NUM_CLAW_JOINTS = 9
+JOINTS_PER_FINGER = 3
+VALVE_JOINT = "valve_OBJRx"
+TARGET_BODY = "target"
+CAMERA = "object_target"
+# Reward, eq. (5): r = -5|d| + 10 I(|d| < 0.25) + 50 I(|d| < 0.1).
+DISTANCE_COST = 5.0
+NEAR_BONUS, NEAR_THRESHOLD = 10.0, 0.25  # reward, rad
+CLOSE_BONUS, CLOSE_THRESHOLD = 50.0, 0.10  # reward, rad
+# ROBEL's extra costs (robel/dclaw/turn.py), off by default.
+POSE_COST = 1.0
+VELOCITY_COST = 1.0
+VELOCITY_COST_THRESHOLD = 0.5  # rad/s
+
+ACTION_MODES = ("paper", "robel")
+
+
+def wrap_angle(angle):
+    """Maps an angle (rad) to [-pi, pi)."""
+    return np.mod(np.asarray(angle) + np.pi, 2 * np.pi) - np.pi
+
+
+def task_reward(target_error: float) -> float:
+    """Eq. (5) of the paper for the wrapped error ``target - valve`` (rad)."""
+    distance = abs(float(target_error))
+    return (
+        -DISTANCE_COST * distance
+        + NEAR_BONUS * (distance < NEAR_THRESHOLD)
+        + CLOSE_BONUS * (distance < CLOSE_THRESHOLD)
+    )
+
+
+def success_rate(target_error: float) -> float:
+    """Eq. (6): the step's success rate, 1 - |d| / pi for the wrapped error d."""
+    return 1.0 - abs(float(target_error)) / np.pi
+
+
+class ValveScrewEnv(gym.Env):
+    """Turn ROBEL's 3-spoke valve with the D'Claw so that it follows a target moving at 0.5 rad/s.
+
+    The paper's task (section IV-A, ROBEL's ``DClawScrewFixed-v0``) with a 32x32 top-down
+    image instead of the valve's angle. ROBEL's own assets are loaded with the current
+    ``mujoco`` bindings; physics, joint-target bounds and reward follow ROBEL.
+
+    ## Action space
+
+    ``action_mode="paper"`` (default): ``Box(0, 1, (6,), float32)``, the target positions of
+    two joints of each finger (``paper_joints``, default ``(0, 1)``: the top/abduction and
+    the middle joint), mapped linearly onto the joint's range; the third joint's target is
+    held at its reset angle. Order: finger 1 (joints a, b), finger 2, finger 3.
+
+    ``action_mode="robel"``: ``Box(-1, 1, (9,), float32)``, ROBEL's action: all nine joint
+    targets, mapped from [-1, 1] onto each position actuator's control range.
+
+    Either way the nine targets are then bounded as ROBEL's ``RobotComponent`` does: clipped to
+    the joint ranges ``[(-0.48, 0.48), (-pi/3, pi/3), (-pi/2, pi/2)]`` per finger, then limited
+    to move at most ``2 pi/3 rad/s x 0.1 s`` from the current joint positions.
+
+    Actions outside the space are clipped to it (not an error). An action of the wrong
+    shape, or containing NaN or infinity, raises ``ValueError``.
+
+    ## Observation space
+
+    ``Dict(image=Box(0, 255, (H, W, 3), uint8), joints=Box(-pi, pi, (9,), float32))``:
+    the RGB frame of camera ``camera`` (default the top-down ``object_target``, H = W = 32)
+    and the claw's nine joint positions (rad), finger by finger, top joint first. The valve's
+    angle is *not* observed: it must be read from the image.
+
+    ## Rewards
+
+    Eq. (5) of the paper, with ``d = wrap(target - valve)`` in [-pi, pi):
+    ``r = -5|d| + 10 I(|d| < 0.25) + 50 I(|d| < 0.1)``, from -5 pi to +60 per step.
+    ``robel_costs=True`` adds ROBEL's ``-||q - q_reset||`` and
+    ``-||qdot[|qdot| >= 0.5]||`` costs on the claw.
+
+    ``info["success"]`` is eq. (6), ``1 - |d| / pi``; an episode's success rate is its
+    mean over the 80 steps (eqs. 6-8).
+
+    ## Starting state
+
+    Claw at ``[0, -pi/3, pi/3]`` per finger, at rest; valve at 0; target at 0. Deterministic:
+    the seed only drives the visual changes.
+
+    ## Episode end
+
+    The task never terminates (``terminated`` is always False). The episode is truncated
+    after ``episode_steps`` (default 80) steps, 8 s of simulated time. Stepping a finished
+    episode, or stepping before the first reset, raises ``RuntimeError``.
+
+    ## Info
+
+    Every ``reset`` and ``step``: ``success`` (the step's success rate), ``valve_angle``,
+    ``target_angle`` (unbounded, rad), ``target_error`` (wrapped, rad), ``step``,
+    ``scenario`` and ``visual``, the visual-change parameters drawn for this frame.
+
+    ## Arguments
+
+    - ``scenario``: ``"base"`` | ``"object_change"`` | ``"env_dynamics"`` (see
+      :mod:`envserver.visual_changes`); ``reset(options={"scenario": ...})`` switches it.
+    - ``object_change``, ``env_dynamics``: dicts of the families' fields
+      (:class:`~envserver.visual_changes.ObjectChangeConfig`,
+      :class:`~envserver.visual_changes.EnvDynamicsConfig`) for harder or unseen variants.
+    - ``action_mode``: ``"paper"`` | ``"robel"``; ``paper_joints``: the two driven joints of
+      each finger in paper mode, indices in 0-2.
+    - ``image_size``: an int, or ``(height, width)``; ``camera``: any camera of the model.
+    - ``render_quality``: ``"fast"`` (default) | ``"design"`` | ``"full"`` (see
+      :mod:`envserver.render`).
+    - ``robel_costs``: add ROBEL's pose and velocity costs to the reward (default False).
+    - ``episode_steps``: steps before truncation (default 80).
+    - ``render_mode``: ``None`` or ``"rgb_array"`` (``render()`` returns the last frame).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / CONTROL_DT))}
+
+    def __init__(
+        self,
+        scenario: str = "base",
+        action_mode: str = "paper",
+        paper_joints: tuple[int, int] = (0, 1),
+        image_size: int | tuple[int, int] = 32,
+        camera: str = CAMERA,
+        render_quality: str = "fast",
+        robel_costs: bool = False,
+        episode_steps: int = EPISODE_STEPS,
+        object_change: dict[str, Any] | ObjectChangeConfig | None = None,
+        env_dynamics: dict[str, Any] | EnvDynamicsConfig | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        import mujoco
+
+        self._mujoco = mujoco
+        self.scenario = self._check_scenario(scenario)
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"unknown action_mode {action_mode!r}; expected one of {ACTION_MODES}")
+        self.action_mode = action_mode
+        joints = tuple(int(j) for j in paper_joints)
+        if len(joints) != 2 or len(set(joints)) != 2 or not all(0 <= j < 3 for j in joints):
+            raise ValueError(
+                f"paper_joints must be two different joint indices in 0-2, got {paper_joints!r}"
+            )
+        self.paper_joints = joints
+        if isinstance(image_size, int | np.integer):
+            height = width = int(image_size)
+        else:
+            height, width = (int(v) for v in image_size)
+        if not (1 <= height <= 2048 and 1 <= width <= 2048):
+            raise ValueError(f"image_size must be within 1-2048 pixels, got {image_size!r}")
+        if render_quality not in RENDER_QUALITIES:
+            raise ValueError(
+                f"unknown render_quality {render_quality!r}; expected one of {RENDER_QUALITIES}"
+            )
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"unknown render_mode {render_mode!r}; expected None or 'rgb_array'")
+        if int(episode_steps) < 1:
+            raise ValueError(f"episode_steps must be >= 1, got {episode_steps!r}")
+        self.render_mode = render_mode
+        self.robel_costs = bool(robel_costs)
+        self.episode_steps = int(episode_steps)
+        object_cfg = make_config(ObjectChangeConfig, object_change)
+        dynamics_cfg = make_config(EnvDynamicsConfig, env_dynamics)
+
+        scene = assets.valve_scene_path()
+        spec = mujoco.MjSpec.from_file(str(scene))
+        if render_quality == "fast":
+            lod.use_simplified_visual_meshes(
+                spec, scene, lod.DEFAULT_CELL, assets.cache_root() / "lod"
+            )
+        augment_spec(spec, dynamics_cfg.texture_bank_size, object_cfg.texture_bank_size)
+        self.model = spec.compile()
+        if abs(self.model.opt.timestep - TIMESTEP) > 1e-12:
+            raise RuntimeError(
+                f"ROBEL's model has timestep {self.model.opt.timestep}, expected {TIMESTEP}"
+            )
+        self.data = mujoco.MjData(self.model)
+        self._valve_qpos = self.model.jnt_qposadr[
+            mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, VALVE_JOINT)
+        ]
+        self._target_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, TARGET_BODY)
+        self._ctrl_centre = self.model.actuator_ctrlrange[:NUM_CLAW_JOINTS].mean(axis=1)
+        self._ctrl_half = np.ptp(self.model.actuator_ctrlrange[:NUM_CLAW_JOINTS], axis=1) / 2
+
+        self.renderer = FrameRenderer(self.model, width, height, camera, render_quality)
+        self.visuals = VisualChanges(self.model, self.renderer, object_cfg, dynamics_cfg)
+
+        self.observation_space = spaces.Dict(
+            image=spaces.Box(0, 255, (height, width, 3), np.uint8),
+            joints=spaces.Box(-np.pi, np.pi, (NUM_CLAW_JOINTS,), np.float32),
+        )
+        if action_mode == "paper":
+            self.action_space = spaces.Box(0.0, 1.0, (2 * JOINTS_PER_FINGER,), np.float32)
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, (NUM_CLAW_JOINTS,), np.float32)
+        self._steps: int | None = None  # None: not reset yet
+        self._target_angle = 0.0
+        self._frame: np.ndarray | None = None
+        self._visual_params: dict[str, Any] = {}
+
+    @staticmethod
+    def _check_scenario(scenario: str) -> str:
+        if scenario not in SCENARIOS:
+            raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
+        return scenario
+
+    # -- task ------------------------------------------------------------------------------
+
+    def joint_targets(self, action: np.ndarray) -> np.ndarray:
+        """Maps a (valid) action to the nine joint targets before ROBEL's bounds (rad)."""
+        if self.action_mode == "robel":
+            return self._ctrl_centre + action * self._ctrl_half
+        targets = RESET_POSE.copy()
+        per_finger = action.reshape(3, 2)
+        for finger in range(3):
+            for slot, joint in enumerate(self.paper_joints):
+                index = finger * JOINTS_PER_FINGER + joint
+                low, high = JOINT_RANGES[index]
+                targets[index] = low + per_finger[finger, slot] * (high - low)
+        return targets
+
+    def bounded_targets(self, targets: np.ndarray) -> np.ndarray:
+        """ROBEL's ``_apply_action_bounds``: joint ranges, then the speed limit."""
+        targets = np.clip(targets, JOINT_RANGES[:, 0], JOINT_RANGES[:, 1])
+        current = self.data.qpos[:NUM_CLAW_JOINTS]
+        speed = np.clip((targets - current) / CONTROL_DT, -MAX_JOINT_SPEED, MAX_JOINT_SPEED)
+        return current + speed * CONTROL_DT
+
+    def _set_target(self, angle: float) -> None:
+        self._target_angle = float(angle)
+        half = self._target_angle / 2
+        self.model.body_quat[self._target_body] = (np.cos(half), 0.0, 0.0, np.sin(half))
+
+    def _check_action(self, action: Any) -> np.ndarray:
+        try:
+            array = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"action must be numeric, got {action!r}: {error}") from None
+        if array.shape != self.action_space.shape:
+            raise ValueError(
+                f"action has shape {array.shape}, expected {self.action_space.shape} "
+                f"(action_mode={self.action_mode!r})"
+            )
+        bad = ~np.isfinite(array)
+        if bad.any():
+            raise ValueError(
+                f"action contains NaN or infinite values at indices {np.flatnonzero(bad).tolist()}"
+            )
+        return np.clip(array, self.action_space.low, self.action_space.high)
+
+    def physics_step(self, action: np.ndarray) -> None:
+        """Advances the target and the simulation by one control step (no rendering)."""
+        self.data.ctrl[:NUM_CLAW_JOINTS] = self.bounded_targets(self.joint_targets(action))
+        self._set_target(self._target_angle + TARGET_VELOCITY * CONTROL_DT)
+        self._mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
+
+    # -- gymnasium API ---------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        scenario = options.pop("scenario", None)
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['scenario']")
+        if scenario is not None:
+            self.scenario = self._check_scenario(scenario)
+        mujoco, data = self._mujoco, self.data
+        mujoco.mj_resetData(self.model, data)
+        data.qpos[:NUM_CLAW_JOINTS] = RESET_POSE
+        data.qpos[self._valve_qpos] = 0.0
+        self._set_target(0.0)
+        mujoco.mj_forward(self.model, data)
+        self._steps = 0
+        self._visual_params = self.visuals.begin_episode(self.scenario, self.np_random)
+        return self._observe(), self._info()
+
+    def step(self, action):
+        if self._steps is None:
+            raise RuntimeError("step() called before reset(): call reset() first")
+        if self._steps >= self.episode_steps:
+            raise RuntimeError(
+                f"the episode ended after {self.episode_steps} steps: call reset() first"
+            )
+        self.physics_step(self._check_action(action))
+        self._steps += 1
+        self._visual_params = self.visuals.on_step(self.scenario, self._steps, self.np_random)
+        observation = self._observe()
+        error = self.target_error
+        reward = task_reward(error)
+        if self.robel_costs:
+            claw_qvel = self.data.qvel[:NUM_CLAW_JOINTS]
+            reward -= POSE_COST * np.linalg.norm(self.data.qpos[:NUM_CLAW_JOINTS] - RESET_POSE)
+            fast = claw_qvel[np.abs(claw_qvel) >= VELOCITY_COST_THRESHOLD]
+            reward -= VELOCITY_COST * np.linalg.norm(fast)
+        truncated = self._steps >= self.episode_steps
+        return observation, float(reward), False, truncated, self._info()
+
+    def render(self):
+        return None if self._frame is None else self._frame.copy()
+
+    def close(self) -> None:
+        renderer = getattr(self, "renderer", None)
+        if renderer is not None:
+            renderer.close()
+
+    # -- observation -----------------------------------------------------------------------
+
+    @property
+    def valve_angle(self) -> float:
+        return float(self.data.qpos[self._valve_qpos])
+
+    @property
+    def target_error(self) -> float:
+        return float(wrap_angle(self._target_angle - self.valve_angle))
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        # Positions (not dynamics) of the state mj_step left, with the new target pose and
+        # lights: what the camera sees now. The next mj_step recomputes all of it.
+        self._mujoco.mj_kinematics(self.model, self.data)
+        self._mujoco.mj_camlight(self.model, self.data)
+        self._frame = self.renderer.render(self.data)
+        joints = self.data.qpos[:NUM_CLAW_JOINTS].astype(np.float32)
+        return {"image": self._frame.copy(), "joints": joints}
+
+    def _info(self) -> dict[str, Any]:
+        error = self.target_error
+        return {
+            "success": success_rate(error),
+            "valve_angle": self.valve_angle,
+            "target_angle": self._target_angle,
+            "target_error": error,
+            "step": self._steps,
+            "scenario": self.scenario,
+            "visual": self._visual_params,
+        }

@@ -1,0 +1,71 @@
+#!/usr/bin/env bash
+# Idempotent set-up of everything the project needs, on a fresh machine or an old one:
+#   - system libraries for headless rendering (Mesa EGL, OSMesa as fallback), when missing;
+#   - .venv/ with the pinned Python packages (envserver/requirements.lock);
+#   - ROBEL's assets (robel==0.1.2, without its obsolete dependencies);
+#   - the envserver package itself (editable).
+# Quick when nothing changed: a stamp keyed by the hash of its inputs skips the installs.
+set -euo pipefail
+
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+venv="$root/.venv"
+stamp="$venv/.vacm-setup-stamp"
+python=${PYTHON:-python3}
+
+inputs_hash() {
+  cat "$root/scripts/setup.sh" "$root/envserver/requirements.lock" "$root/envserver/pyproject.toml" |
+    sha256sum | cut -d' ' -f1
+}
+
+have_lib() { /sbin/ldconfig -p 2>/dev/null | grep -q "$1"; }
+
+install_system_packages() {
+  local missing=()
+  have_lib 'libEGL.so.1' || missing+=(libegl1)
+  have_lib 'libEGL_mesa.so.0' || missing+=(libegl-mesa0)
+  [ -e /usr/lib/x86_64-linux-gnu/dri/swrast_dri.so ] || ls /usr/lib/*/dri/swrast_dri.so >/dev/null 2>&1 ||
+    missing+=(libgl1-mesa-dri)
+  have_lib 'libOSMesa.so' || missing+=(libosmesa6)
+  [ ${#missing[@]} -eq 0 ] && return 0
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "setup: installing system packages: ${missing[*]}"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  else
+    echo "setup: warning: missing system packages ${missing[*]}; install them with apt-get (as root)" >&2
+  fi
+}
+
+want=$(inputs_hash)
+if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
+  exit 0
+fi
+
+install_system_packages
+
+if [ ! -x "$venv/bin/python" ]; then
+  "$python" -c 'import sys; assert sys.version_info[:2] == (3, 11), sys.version' ||
+    { echo "setup: Python 3.11 is required (set PYTHON=...)" >&2; exit 1; }
+  echo "setup: creating $venv"
+  "$python" -m venv "$venv"
+fi
+# pip warns on every install that robel's metadata is malformed; show everything else.
+pip() {
+  local log
+  log=$(mktemp)
+  if ! "$venv/bin/python" -m pip --disable-pip-version-check -q "$@" >"$log" 2>&1; then
+    cat "$log" >&2; rm -f "$log"; echo "setup: pip $* failed" >&2; exit 1
+  fi
+  grep -v -e '^DEPRECATION: robel' "$log" || true
+  rm -f "$log"
+}
+# pip 24.1+ refuses robel 0.1.2's malformed metadata ("transforms3d>=0.3.0<0.4"); 24.0 takes it.
+pip install 'pip==24.0'
+pip install -r "$root/envserver/requirements.lock"
+pip install --no-deps robel==0.1.2
+"$venv/bin/python" -c 'import importlib.metadata as m; assert m.version("robel") == "0.1.2"'
+# compat mode puts envserver/ on sys.path, so the package wins over the folder of the same
+# name when commands run from the repository root.
+pip install --no-deps -e "$root/envserver" --config-settings editable_mode=compat
+echo "$want" >"$stamp"
+echo "setup: done"
