@@ -7,4 +7,5 @@ scripts/setup.sh
 py=.venv/bin/python
 echo "== ruff check"; $py -m ruff check envserver
 echo "== ruff format --check"; $py -m ruff format --check envserver
+echo "== proto stubs"; $py -m envserver.protogen --check
 echo "== pytest"; $py -m pytest envserver/tests -q "$@"

@@ -1,6 +1,7 @@
-"""Benchmarks of the valve env. Prints figures; asserts nothing.
+"""Benchmarks of the valve env and of the env service. Print figures; assert nothing.
 
     python -m envserver.bench [--steps N]
+    python -m envserver.bench --service [--steps N]
 
 In one run, on the states of a scripted-gait episode:
 (a) ms per control step of the 40 physics substeps alone, (b) ms per 32x32 render with
@@ -8,6 +9,11 @@ DESIGN.md's settings only, (c) ms per render with the project's settings (frustu
 (d) ms per whole ``env.step``; then steps/s of K = 1, 2, 4 envs, stepped in one process
 (``SyncVectorEnv``) and one process per env (``AsyncVectorEnv``). Targets: (c) at least 3x
 faster than (b); (d) within 1.2x of (a) + (c).
+
+``--service``: steps/s of K envs in-process (``SyncVectorEnv``) and through a worker process
+on loopback (``RemoteVectorEnv``), K = 1 and 8, the valve env and the mock, with p50/p99
+step latency. Target: with K = 8 the service reaches 0.9x in-process throughput on the
+valve env.
 """
 
 from __future__ import annotations
@@ -88,10 +94,100 @@ def bench_vector(num_envs: int, asynchronous: bool, steps: int) -> float:
         envs.close()
 
 
+def _vector_rate(envs, steps: int) -> tuple[float, list[float]]:
+    """Env steps/s (summed over envs) and per-step latencies (s) under random actions."""
+    envs.reset(seed=0)
+    envs.action_space.seed(0)
+    for _ in range(3):
+        envs.step(envs.action_space.sample())
+    latencies = []
+    start = time.perf_counter()
+    for _ in range(steps):
+        actions = envs.action_space.sample()
+        begin = time.perf_counter()
+        envs.step(actions)
+        latencies.append(time.perf_counter() - begin)
+    return steps * envs.num_envs / (time.perf_counter() - start), latencies
+
+
+def bench_service(env_id: str, num_envs: int, steps: int) -> dict[str, float]:
+    import subprocess
+    import sys
+
+    from envserver.remote import RemoteVectorEnv
+
+    local = gym.vector.SyncVectorEnv(
+        [lambda: gym.make(env_id)] * num_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP
+    )
+    try:
+        local_rate, local_latency = _vector_rate(local, steps)
+    finally:
+        local.close()
+    worker = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "envserver",
+            "serve",
+            "--env",
+            env_id,
+            "--num-envs",
+            str(num_envs),
+            "--port",
+            "0",
+            "--log-level",
+            "WARNING",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        address = worker.stdout.readline().split()[-1]
+        remote = RemoteVectorEnv(address)
+        try:
+            remote_rate, remote_latency = _vector_rate(remote, steps)
+        finally:
+            remote.close()
+    finally:
+        worker.terminate()
+        worker.wait(timeout=10)
+    return {
+        "local": local_rate,
+        "remote": remote_rate,
+        "local_p50": 1000 * float(np.percentile(local_latency, 50)),
+        "p50": 1000 * float(np.percentile(remote_latency, 50)),
+        "p99": 1000 * float(np.percentile(remote_latency, 99)),
+    }
+
+
+def main_service(steps: int) -> None:
+    print(f"env service benchmark: loopback gRPC, worker in its own process, {steps} steps each")
+    print(
+        f"{'env':<20} {'K':>2} {'in-process':>12} {'service':>12} {'ratio':>6} "
+        f"{'p50 ms':>8} {'p99 ms':>8}"
+    )
+    for env_id, scale in ((VALVE_SCREW_ID, 1), ("vacm/Mock-v0", 10)):
+        for num_envs in (1, 8):
+            figures = bench_service(env_id, num_envs, max(steps * scale // num_envs, 20))
+            ratio = figures["remote"] / figures["local"]
+            note = ""
+            if env_id == VALVE_SCREW_ID and num_envs == 8:
+                note = f"  (target >= 0.9x: {'met' if ratio >= 0.9 else 'MISSED'})"
+            print(
+                f"{env_id:<20} {num_envs:>2} {figures['local']:>8.1f} st/s "
+                f"{figures['remote']:>8.1f} st/s {ratio:>5.2f}x {figures['p50']:>8.2f} "
+                f"{figures['p99']:>8.2f}{note}"
+            )
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=400, help="control steps per measurement")
+    parser.add_argument("--service", action="store_true", help="benchmark the env service")
     args = parser.parse_args(argv)
+    if args.service:
+        main_service(args.steps)
+        return
     print(
         f"valve env benchmark: MUJOCO_GL={envserver.GL_BACKEND}, "
         f"LP_NUM_THREADS={os.environ.get('LP_NUM_THREADS')}, mujoco {mujoco.__version__}"

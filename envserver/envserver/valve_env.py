@@ -142,7 +142,11 @@ class ValveScrewEnv(gym.Env):
     - ``render_mode``: ``None`` or ``"rgb_array"`` (``render()`` returns the last frame).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / CONTROL_DT))}
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": int(round(1 / CONTROL_DT)),
+        "scenarios": SCENARIOS,
+    }
 
     def __init__(
         self,

@@ -1,0 +1,19 @@
+# docker compose -f docker/compose.yaml up --scale envserver=N
+# Env workers scale independently: every replica of `envserver` is one worker with K envs.
+name: vacm
+services:
+  envserver:
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile.envserver
+    image: vacm/envserver:latest
+    command: ["--env", "vacm/ValveScrew-v0", "--num-envs", "8", "--port", "50051", "--bind", "0.0.0.0"]
+    expose: ["50051"]
+    healthcheck:
+      test: ["CMD", "python", "-m", "envserver", "health", "127.0.0.1:50051"]
+      interval: 10s
+      timeout: 5s
+      start_period: 60s
+    stop_signal: SIGTERM
+    stop_grace_period: 10s
+    restart: unless-stopped

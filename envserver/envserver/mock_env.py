@@ -1,0 +1,149 @@
+"""``vacm/Mock-v0``: the valve env's spaces, no MuJoCo; for fast integration tests."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from envserver.valve_env import EPISODE_STEPS, RESET_POSE
+from envserver.visual_changes import SCENARIOS
+
+IMAGE_SIZE = 32  # pixels per side
+SQUARE = 6  # side of the drawn square, pixels
+MARGIN = SQUARE // 2  # the square stays wholly inside the frame
+BACKGROUND = 60  # grey level of the base background
+JOINT_WAVE_PERIOD = 16  # steps; the joints are a clock, independent of the square
+
+
+class MockEnv(gym.Env):
+    """A contextual bandit with the valve env's spaces, that can only be solved from pixels.
+
+    ## Action space
+    ``Box(0, 1, (6,), float32)``, as the valve env's paper mode. Only the first two entries
+    count; out-of-bounds actions are clipped; NaN, infinity or a wrong shape raise
+    ``ValueError``.
+
+    ## Observation space
+    ``Dict(image=Box(0, 255, (32, 32, 3), uint8), joints=Box(-pi, pi, (9,), float32))``.
+    The image shows a white 6x6 square on a grey background, at a position ``p`` in
+    [0, 1]^2 drawn afresh every step. The joints are a clock (a sine of the step), which
+    says nothing about ``p``.
+
+    ## Rewards
+    ``r = 1 - |a0 - px| - |a1 - py|``: 1 for an action that points at the square.
+    A policy that ignores the image can do no better than a = 0.5 (expected reward 0.5);
+    a uniformly random one gets 1/3 in expectation; reading the square gives up to 1.
+    ``info["success"] = 1 - (|a0 - px| + |a1 - py|) / 2``.
+
+    ## Starting state / Episode end
+    ``p`` drawn from the env's generator (seeded by ``reset(seed=...)``: deterministic).
+    Never terminates; truncated after ``episode_steps`` (default 80).
+
+    ## Arguments
+    - ``scenario``: ``"base"`` | ``"object_change"`` (the square's colour, per episode) |
+      ``"env_dynamics"`` (the background's colour, per step). They never change ``p``.
+    - ``episode_steps``: steps before truncation.
+    - ``step_delay``: seconds each step sleeps (to test slow workers); default 0.
+    - ``fail_at_step``: step number at which ``step`` raises ``RuntimeError`` (to test env
+      failures); default never.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "scenarios": SCENARIOS}
+
+    def __init__(
+        self,
+        scenario: str = "base",
+        episode_steps: int = EPISODE_STEPS,
+        step_delay: float = 0.0,
+        fail_at_step: int | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if scenario not in SCENARIOS:
+            raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
+        if int(episode_steps) < 1:
+            raise ValueError(f"episode_steps must be >= 1, got {episode_steps!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"unknown render_mode {render_mode!r}; expected None or 'rgb_array'")
+        self.scenario = scenario
+        self.episode_steps = int(episode_steps)
+        self.step_delay = float(step_delay)
+        self.fail_at_step = fail_at_step
+        self.render_mode = render_mode
+        self.observation_space = spaces.Dict(
+            image=spaces.Box(0, 255, (IMAGE_SIZE, IMAGE_SIZE, 3), np.uint8),
+            joints=spaces.Box(-np.pi, np.pi, (9,), np.float32),
+        )
+        self.action_space = spaces.Box(0.0, 1.0, (6,), np.float32)
+        self._steps: int | None = None
+        self._square_rgb = np.full(3, 255, np.uint8)
+        self._position = np.zeros(2)
+        self._frame = None
+
+    def _draw(self) -> dict[str, np.ndarray]:
+        if self.scenario == "env_dynamics":
+            background = self.np_random.integers(0, 256, 3).astype(np.uint8)
+        else:
+            background = np.full(3, BACKGROUND, np.uint8)
+        image = np.empty((IMAGE_SIZE, IMAGE_SIZE, 3), np.uint8)
+        image[:] = background
+        span = IMAGE_SIZE - 2 * MARGIN - SQUARE
+        col, row = (MARGIN + np.round(self._position * span)).astype(int)
+        image[row : row + SQUARE, col : col + SQUARE] = self._square_rgb
+        self._frame = image
+        phase = 2 * np.pi * self._steps / JOINT_WAVE_PERIOD
+        joints = (RESET_POSE + 0.3 * np.sin(phase + np.arange(9))).astype(np.float32)
+        return {"image": image.copy(), "joints": joints}
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        scenario = options.pop("scenario", None)
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['scenario']")
+        if scenario is not None:
+            if scenario not in SCENARIOS:
+                raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
+            self.scenario = scenario
+        self._steps = 0
+        self._square_rgb = np.full(3, 255, np.uint8)
+        if self.scenario == "object_change":
+            self._square_rgb = self.np_random.integers(128, 256, 3).astype(np.uint8)
+        self._position = self.np_random.uniform(0, 1, 2)
+        return self._draw(), {"success": 1.0, "step": 0, "scenario": self.scenario}
+
+    def step(self, action):
+        if self._steps is None:
+            raise RuntimeError("step() called before reset(): call reset() first")
+        if self._steps >= self.episode_steps:
+            raise RuntimeError(
+                f"the episode ended after {self.episode_steps} steps: call reset() first"
+            )
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"action has shape {action.shape}, expected {self.action_space.shape}")
+        bad = ~np.isfinite(action)
+        if bad.any():
+            raise ValueError(
+                f"action contains NaN or infinite values at indices {np.flatnonzero(bad).tolist()}"
+            )
+        if self.step_delay > 0:
+            import time
+
+            time.sleep(self.step_delay)
+        self._steps += 1
+        if self.fail_at_step is not None and self._steps == int(self.fail_at_step):
+            raise RuntimeError(f"mock failure injected at step {self._steps}")
+        action = np.clip(action, 0.0, 1.0)
+        error = float(np.abs(action[:2] - self._position).sum())
+        reward = 1.0 - error
+        self._position = self.np_random.uniform(0, 1, 2)
+        observation = self._draw()
+        truncated = self._steps >= self.episode_steps
+        info = {"success": 1.0 - error / 2, "step": self._steps, "scenario": self.scenario}
+        return observation, reward, False, truncated, info
+
+    def render(self):
+        return None if self._frame is None else self._frame.copy()

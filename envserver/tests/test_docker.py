@@ -1,0 +1,88 @@
+"""The Docker files, tested without a Docker engine: the compose file's shape, and its
+commands run as plain processes."""
+
+import shlex
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+COMPOSE = ROOT / "docker" / "compose.yaml"
+DOCKERFILE = ROOT / "docker" / "Dockerfile.envserver"
+
+
+def compose():
+    return yaml.safe_load(COMPOSE.read_text())
+
+
+def entrypoint_and_cmd(dockerfile: Path):
+    found = {}
+    for line in dockerfile.read_text().splitlines():
+        for key in ("ENTRYPOINT", "CMD"):
+            if line.startswith(key + " "):
+                found[key] = yaml.safe_load(line[len(key) + 1 :])
+    return found["ENTRYPOINT"], found["CMD"]
+
+
+def test_compose_file_is_well_formed():
+    config = compose()
+    worker = config["services"]["envserver"]
+    assert (ROOT / "docker" / worker["build"]["context"] / worker["build"]["dockerfile"]).is_file()
+    assert worker["stop_signal"] == "SIGTERM"
+    assert "replicas" not in worker.get("deploy", {})  # scaled with --scale, not pinned
+    assert worker["healthcheck"]["test"][:4] == ["CMD", "python", "-m", "envserver"]
+
+
+def test_dockerfile_copies_what_exists():
+    for line in DOCKERFILE.read_text().splitlines():
+        if line.startswith("COPY "):
+            source = line.split()[1]
+            assert (ROOT / source).exists(), line
+
+
+def test_compose_worker_command_runs_as_a_process():
+    """The container's entrypoint + the compose command, as a process on a free port."""
+    entrypoint, _ = entrypoint_and_cmd(DOCKERFILE)
+    command = list(compose()["services"]["envserver"]["command"])
+    command[command.index("--port") + 1] = "0"
+    command[command.index("--bind") + 1] = "127.0.0.1"
+    assert entrypoint[:3] == ["python", "-m", "envserver"]
+    process = subprocess.Popen(
+        [sys.executable, *entrypoint[1:], *command], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        line = process.stdout.readline()
+        assert line.startswith("listening on "), shlex.join(command)
+        address = line.split()[-1]
+        health = compose()["services"]["envserver"]["healthcheck"]["test"][1:]
+        health = [address if arg == "127.0.0.1:50051" else arg for arg in health]
+        result = subprocess.run(
+            [sys.executable, *health[1:]], capture_output=True, text=True, timeout=30
+        )
+        assert result.returncode == 0 and "SERVING" in result.stdout, result.stderr
+        process.send_signal(signal.SIGTERM)
+        assert process.wait(timeout=10) == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
+
+
+def test_health_command_fails_when_nothing_listens():
+    result = subprocess.run(
+        [sys.executable, "-m", "envserver", "health", "127.0.0.1:1", "--timeout", "1"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert result.returncode == 1
+    assert "UNAVAILABLE" in result.stderr or "DEADLINE" in result.stderr
+
+
+def test_image_and_compose_serve_the_same_env():
+    _, default_cmd = entrypoint_and_cmd(DOCKERFILE)
+    command = compose()["services"]["envserver"]["command"]
+    assert default_cmd[default_cmd.index("--env") + 1] == command[command.index("--env") + 1]
+    assert command[command.index("--bind") + 1] == "0.0.0.0"  # reachable from the learner

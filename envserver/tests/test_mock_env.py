@@ -1,0 +1,96 @@
+"""vacm/Mock-v0: the valve env's spaces, cheap, deterministic, solvable only from pixels."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from envserver import mock_env
+from envserver.registration import MOCK_ID, VALVE_SCREW_ID
+from envserver.visual_changes import SCENARIOS
+
+
+def square_position(image: np.ndarray) -> np.ndarray:
+    """Reads p back from the image: an oracle for a policy that uses its pixels."""
+    background = image[0, 0].astype(int)
+    differs = np.abs(image.astype(int) - background).sum(axis=2) > 0
+    rows, cols = np.nonzero(differs)
+    span = mock_env.IMAGE_SIZE - 2 * mock_env.MARGIN - mock_env.SQUARE
+    return (np.array([cols.min(), rows.min()]) - mock_env.MARGIN) / span
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_check_env(scenario):
+    env = gym.make(MOCK_ID, scenario=scenario)
+    check_env(env.unwrapped)
+    env.close()
+
+
+def test_same_spaces_as_the_valve_env():
+    mock, valve = gym.make(MOCK_ID), gym.make(VALVE_SCREW_ID)
+    assert mock.observation_space == valve.observation_space
+    assert mock.action_space == valve.action_space
+    valve.close()
+
+
+def test_deterministic_per_seed():
+    a, b = gym.make(MOCK_ID, scenario="env_dynamics"), gym.make(MOCK_ID, scenario="env_dynamics")
+    for env in (a, b):
+        env.action_space.seed(0)
+    oa, ob = a.reset(seed=5)[0], b.reset(seed=5)[0]
+    np.testing.assert_array_equal(oa["image"], ob["image"])
+    for _ in range(20):
+        action = a.action_space.sample()
+        b.action_space.sample()
+        sa, sb = a.step(action), b.step(action)
+        np.testing.assert_array_equal(sa[0]["image"], sb[0]["image"])
+        assert sa[1] == sb[1]
+
+
+def test_only_a_policy_that_reads_the_image_does_well():
+    env = gym.make(MOCK_ID)
+    observation, _ = env.reset(seed=0)
+    env.action_space.seed(0)
+    seeing, blind, random = [], [], []
+    for _ in range(400):
+        p = square_position(observation["image"])
+        # Same state, three policies: score each (the env steps with the seeing one).
+        blind.append(1 - np.abs(0.5 - p).sum())
+        sample = env.action_space.sample()
+        random.append(1 - np.abs(sample[:2] - p).sum())
+        action = np.concatenate([p, np.full(4, 0.5)])
+        observation, reward, _, truncated, _ = env.step(action)
+        seeing.append(reward)
+        if truncated:
+            observation, _ = env.reset()
+    assert np.mean(seeing) > 0.97
+    assert np.mean(blind) == pytest.approx(0.5, abs=0.05)
+    assert np.mean(random) == pytest.approx(1 / 3, abs=0.05)
+
+
+def test_joints_say_nothing_about_the_square():
+    env = gym.make(MOCK_ID)
+    joints, positions = [], []
+    observation, _ = env.reset(seed=1)
+    for _ in range(320):
+        joints.append(observation["joints"])
+        positions.append(square_position(observation["image"]))
+        observation, *_, truncated, _ = env.step(np.full(6, 0.5))
+        if truncated:
+            observation, _ = env.reset()
+    correlation = np.corrcoef(np.array(joints).T, np.array(positions).T)[:9, 9:]
+    assert np.abs(correlation).max() < 0.25
+
+
+def test_bad_input_and_fault_injection():
+    env = gym.make(MOCK_ID, fail_at_step=2)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        env.step(np.zeros(3))
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(np.full(6, np.nan))
+    env.step(np.full(6, 0.5))
+    with pytest.raises(RuntimeError, match="injected at step 2"):
+        env.step(np.full(6, 0.5))
+    with pytest.raises(ValueError, match="unknown scenario"):
+        gym.make(MOCK_ID, scenario="fog")

@@ -1,0 +1,467 @@
+"""The env service over real sockets: equality with in-process envs, errors, lifecycle."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import grpc
+import gymnasium as gym
+import numpy as np
+import pytest
+from grpc_health.v1 import health_pb2, health_pb2_grpc
+
+from envserver import protogen
+from envserver.registration import MOCK_ID, VALVE_SCREW_ID
+from envserver.remote import RemoteEnvError, RemoteVectorEnv
+from envserver.service import MAX_MESSAGE_BYTES, EnvService, SpaceError, make_server
+from envserver.tensors import from_tensor, to_tensor
+from vacm.env.v1 import env_service_pb2 as pb
+from vacm.env.v1 import env_service_pb2_grpc as pb_grpc
+
+RPC_TIMEOUT = 30
+
+
+@pytest.fixture
+def worker():
+    """Starts in-process workers on free loopback ports; stops them after the test."""
+    started = []
+
+    def start(env_id=MOCK_ID, num_envs=2, **kwargs):
+        service = EnvService(env_id, num_envs, kwargs)
+        server, port, _ = make_server(service, "127.0.0.1", 0)
+        started.append((server, service))
+        return f"127.0.0.1:{port}", service
+
+    yield start
+    for server, service in started:
+        service.begin_shutdown()
+        server.stop(grace=0).wait()
+        service.close()
+
+
+def stub_for(address):
+    channel = grpc.insecure_channel(address)
+    return channel, pb_grpc.EnvServiceStub(channel)
+
+
+def run_session(address, requests):
+    """Sends ``requests`` on one Session; returns the responses (raises grpc.RpcError)."""
+    channel, stub = stub_for(address)
+    with channel:
+        ids = [pb.SessionRequest(id=i, **r) for i, r in enumerate(requests)]
+        return list(stub.Session(iter(ids), timeout=RPC_TIMEOUT))
+
+
+def reset_request(seeds):
+    return {"reset": pb.ResetRequest(envs=[pb.EnvReset(seed=s) for s in seeds])}
+
+
+def step_request(actions):
+    return {"step": pb.StepRequest(actions=to_tensor(np.asarray(actions)))}
+
+
+def assert_session_works(address, num_envs, action_shape=(6,)):
+    responses = run_session(
+        address,
+        [
+            reset_request(range(num_envs)),
+            step_request(np.full((num_envs, *action_shape), 0.5, np.float32)),
+        ],
+    )
+    assert [r.id for r in responses] == [0, 1]
+
+
+def reference_envs(env_id, num_envs, **kwargs):
+    return gym.vector.SyncVectorEnv(
+        [lambda: gym.make(env_id, **kwargs)] * num_envs,
+        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
+    )
+
+
+def compare_with_in_process(address, env_id, num_envs, steps, seed, **kwargs):
+    remote = RemoteVectorEnv(address)
+    local = reference_envs(env_id, num_envs, **kwargs)
+    try:
+        a_obs, a_info = remote.reset(seed=seed)
+        b_obs, b_info = local.reset(seed=seed)
+        for key in b_obs:
+            np.testing.assert_array_equal(a_obs[key], b_obs[key])
+        np.testing.assert_array_equal(a_info["success"], b_info["success"])
+        local.action_space.seed(seed)
+        ended = 0
+        for _ in range(steps):
+            actions = local.action_space.sample()
+            a = remote.step(actions)
+            b = local.step(actions)
+            for key in b[0]:
+                np.testing.assert_array_equal(a[0][key], b[0][key])
+            # Rewards travel as float32 (the proto's contract).
+            np.testing.assert_array_equal(a[1], b[1].astype(np.float32))
+            np.testing.assert_array_equal(a[2], b[2])
+            np.testing.assert_array_equal(a[3], b[3])
+            if "final_obs" in b[4]:
+                ended += b[4]["_final_obs"].sum()
+                np.testing.assert_array_equal(a[4]["_final_obs"], b[4]["_final_obs"])
+                for i in np.flatnonzero(b[4]["_final_obs"]):
+                    for key in b[0]:
+                        np.testing.assert_array_equal(
+                            a[4]["final_obs"][i][key], b[4]["final_obs"][i][key]
+                        )
+                    assert a[4]["final_info"]["success"][i] == b[4]["final_info"]["success"][i]
+            live = ~b[3] & ~b[2]
+            np.testing.assert_array_equal(a[4]["success"][live], b[4]["success"][live])
+        return ended
+    finally:
+        remote.close()
+        local.close()
+
+
+@pytest.mark.parametrize("num_envs", [1, 8])
+def test_valve_service_equals_in_process(worker, num_envs):
+    address, _ = worker(VALVE_SCREW_ID, num_envs, episode_steps=5, scenario="env_dynamics")
+    ended = compare_with_in_process(
+        address,
+        VALVE_SCREW_ID,
+        num_envs,
+        steps=12,
+        seed=7,
+        episode_steps=5,
+        scenario="env_dynamics",
+    )
+    assert ended == 2 * num_envs  # crossed two autoresets
+
+
+def test_mock_service_equals_in_process(worker):
+    address, _ = worker(MOCK_ID, 4, episode_steps=30)
+    assert compare_with_in_process(address, MOCK_ID, 4, steps=100, seed=1, episode_steps=30) == 12
+
+
+def test_spec_describes_the_worker(worker):
+    address, _ = worker(VALVE_SCREW_ID, 2, action_mode="robel")
+    channel, stub = stub_for(address)
+    with channel:
+        spec = stub.GetSpec(pb.GetSpecRequest(), timeout=RPC_TIMEOUT)
+    assert spec.env_id == VALVE_SCREW_ID and spec.num_envs == 2
+    assert [o.name for o in spec.observation] == ["image", "joints"]
+    assert list(spec.observation[0].space.shape) == [32, 32, 3]
+    assert spec.observation[0].space.dtype == pb.DTYPE_UINT8
+    assert list(spec.action.shape) == [9] and spec.action.dtype == pb.DTYPE_FLOAT32
+    np.testing.assert_array_equal(from_tensor(spec.action.low), -np.ones(9, np.float32))
+    assert spec.max_episode_steps == 80
+    assert list(spec.scenarios) == ["base", "object_change", "env_dynamics"]
+    assert spec.default_scenario == "base"
+    assert json.loads(spec.env_kwargs_json) == {"action_mode": "robel"}
+    assert {"success", "valve_angle", "target_angle"} <= set(spec.info_keys)
+    assert spec.server_version
+
+
+def test_serves_other_gymnasium_ids(worker):
+    address, _ = worker("Pendulum-v1", 2)
+    remote = RemoteVectorEnv(address)
+    local = reference_envs("Pendulum-v1", 2)
+    try:
+        np.testing.assert_array_equal(remote.reset(seed=3)[0], local.reset(seed=3)[0])
+        actions = np.array([[0.5], [-1.0]], np.float32)
+        np.testing.assert_array_equal(remote.step(actions)[0], local.step(actions)[0])
+    finally:
+        remote.close()
+        local.close()
+    with pytest.raises(SpaceError, match="not a Box"):
+        EnvService("CartPole-v1", 1)
+
+
+BAD_REQUESTS = [
+    (
+        "wrong action count",
+        [step_request(np.zeros((1, 6), np.float32))],
+        "INVALID_ARGUMENT",
+        r"shape \(1, 6\); expected \(2, 6\)",
+    ),
+    (
+        "wrong action shape",
+        [step_request(np.zeros((2, 5), np.float32))],
+        "INVALID_ARGUMENT",
+        r"shape \(2, 5\)",
+    ),
+    (
+        "wrong dtype",
+        [step_request(np.zeros((2, 6), np.float64))],
+        "INVALID_ARGUMENT",
+        "dtype float64",
+    ),
+    (
+        "NaN action",
+        [step_request(np.array([[0.5] * 6, [np.nan] + [0.5] * 5], np.float32))],
+        "INVALID_ARGUMENT",
+        r"NaN or infinite values for envs \[1\]",
+    ),
+    (
+        "infinite action",
+        [step_request(np.array([[np.inf] + [0.5] * 5] * 2, np.float32))],
+        "INVALID_ARGUMENT",
+        r"envs \[0, 1\]",
+    ),
+    (
+        "truncated tensor",
+        [
+            {
+                "step": pb.StepRequest(
+                    actions=pb.Tensor(dtype=pb.DTYPE_FLOAT32, shape=[2, 6], data=b"\0" * 7)
+                )
+            }
+        ],
+        "INVALID_ARGUMENT",
+        "needs 48 bytes, got 7",
+    ),
+    (
+        "unknown scenario",
+        [{"reset": pb.ResetRequest(envs=[pb.EnvReset(scenario="fog")] * 2)}],
+        "INVALID_ARGUMENT",
+        "unknown scenario 'fog'",
+    ),
+    (
+        "bad options",
+        [{"reset": pb.ResetRequest(envs=[pb.EnvReset(options_json="{")] * 2)}],
+        "INVALID_ARGUMENT",
+        "not JSON",
+    ),
+    (
+        "refused option",
+        [{"reset": pb.ResetRequest(envs=[pb.EnvReset(options_json='{"speed": 1}')] * 2)}],
+        "INVALID_ARGUMENT",
+        r"unknown reset option\(s\) \['speed'\]",
+    ),
+    (
+        "wrong env count",
+        [{"reset": pb.ResetRequest(envs=[pb.EnvReset()] * 3)}],
+        "INVALID_ARGUMENT",
+        "reset lists 3 envs; this worker has 2",
+    ),
+    ("empty request", [{}], "INVALID_ARGUMENT", "neither a reset nor a step"),
+]
+
+
+@pytest.mark.parametrize(
+    ("name", "requests", "code", "message"), BAD_REQUESTS, ids=[b[0] for b in BAD_REQUESTS]
+)
+def test_bad_input_statuses_then_a_good_session(worker, name, requests, code, message):
+    address, _ = worker(MOCK_ID, 2)
+    first = [reset_request([0, 1])] if "step" in requests[0] else []
+    with pytest.raises(grpc.RpcError) as error:
+        run_session(address, first + requests)
+    assert error.value.code().name == code
+    assert pytest.importorskip("re").search(message, error.value.details()), error.value.details()
+    assert_session_works(address, 2)
+
+
+def test_step_before_reset_is_a_failed_precondition(worker):
+    address, _ = worker(MOCK_ID, 2)
+    with pytest.raises(grpc.RpcError) as error:
+        run_session(address, [step_request(np.zeros((2, 6), np.float32))])
+    assert error.value.code() == grpc.StatusCode.FAILED_PRECONDITION
+    assert "step before reset" in error.value.details()
+    assert_session_works(address, 2)
+
+
+def test_oversized_message_is_refused(worker):
+    address, _ = worker(MOCK_ID, 2)
+    huge = pb.EnvReset(options_json=json.dumps({"pad": "x" * (MAX_MESSAGE_BYTES + 10)}))
+    with pytest.raises(grpc.RpcError) as error:
+        run_session(address, [{"reset": pb.ResetRequest(envs=[huge, huge])}])
+    assert error.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
+    assert "larger than max" in error.value.details()
+    assert_session_works(address, 2)
+
+
+def test_env_failure_is_reported_and_the_env_reset(worker):
+    address, _ = worker(MOCK_ID, 2, fail_at_step=3)
+    remote = RemoteVectorEnv(address)
+    try:
+        remote.reset(seed=0)
+        for step in range(1, 6):
+            _, rewards, _, truncated, infos = remote.step(np.full((2, 6), 0.5, np.float32))
+            if step == 3:
+                assert set(infos["failures"]) == {0, 1}
+                assert "mock failure injected at step 3" in infos["failures"][0]
+                assert truncated.all() and (rewards == 0).all()
+                np.testing.assert_array_equal(infos["step"], [0, 0])  # reset
+            else:
+                assert "failures" not in infos
+    finally:
+        remote.close()
+
+
+def test_second_learner_is_refused_clearly(worker):
+    address, _ = worker(MOCK_ID, 2)
+    first = RemoteVectorEnv(address)
+    first.reset(seed=0)
+    second = RemoteVectorEnv(address)
+    with pytest.raises(RemoteEnvError) as error:
+        second.reset(seed=0)
+    assert error.value.code == grpc.StatusCode.RESOURCE_EXHAUSTED
+    assert "already serves a Session" in str(error.value)
+    second.close()
+    first.step(np.full((2, 6), 0.5, np.float32))  # the first is unaffected
+    first.close()
+    time.sleep(0.2)
+    third = RemoteVectorEnv(address)
+    third.reset(seed=0)  # and the worker is free again
+    third.close()
+
+
+VANISHING_CLIENT = """
+import os, sys, numpy as np
+from envserver.remote import RemoteVectorEnv
+envs = RemoteVectorEnv(sys.argv[1])
+envs.reset(seed=0)
+for _ in range(3):
+    envs.step(np.full((2, 6), 0.5, np.float32))
+print("mid-episode", flush=True)
+os.kill(os.getpid(), 9)
+"""
+
+
+def health_status(address, service=""):
+    channel = grpc.insecure_channel(address)
+    with channel:
+        stub = health_pb2_grpc.HealthStub(channel)
+        request = health_pb2.HealthCheckRequest(service=service)
+        return stub.Check(request, timeout=RPC_TIMEOUT).status
+
+
+def test_client_that_vanishes_leaves_the_worker_healthy(worker):
+    address, _ = worker(MOCK_ID, 2)
+    result = subprocess.run(
+        [sys.executable, "-c", VANISHING_CLIENT, address],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == -9 and "mid-episode" in result.stdout, result.stderr
+    assert health_status(address) == health_pb2.HealthCheckResponse.SERVING
+    deadline = time.monotonic() + 10
+    while True:  # the worker notices the dead stream and frees the Session
+        try:
+            assert_session_works(address, 2)
+            break
+        except grpc.RpcError as error:
+            assert error.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
+            assert time.monotonic() < deadline, "the vanished client's Session was never freed"
+            time.sleep(0.2)
+
+
+def start_worker_process(*args):
+    process = subprocess.Popen(
+        [sys.executable, "-m", "envserver", "serve", "--port", "0", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    line = process.stdout.readline()
+    assert line.startswith("listening on 127.0.0.1:"), process.stderr.read()
+    return process, line.split()[-1]
+
+
+def test_worker_process_health_and_sigterm_exit(tmp_path):
+    process, address = start_worker_process("--env", MOCK_ID, "--num-envs", "2")
+    try:
+        assert health_status(address) == health_pb2.HealthCheckResponse.SERVING
+        assert (
+            health_status(address, "vacm.env.v1.EnvService")
+            == health_pb2.HealthCheckResponse.SERVING
+        )
+        remote = RemoteVectorEnv(address)
+        remote.reset(seed=0)
+        remote.step(np.full((2, 6), 0.5, np.float32))  # a Session open mid-episode
+        started = time.monotonic()
+        process.send_signal(signal.SIGTERM)
+        assert process.wait(timeout=5) == 0
+        assert time.monotonic() - started < 5
+        stderr = process.stderr.read()
+        assert "session started" in stderr and "session ended" in stderr and "stopped" in stderr
+        with pytest.raises(RemoteEnvError):
+            remote.step(np.full((2, 6), 0.5, np.float32))
+        remote.close()
+    finally:
+        if process.poll() is None:
+            process.kill()
+
+
+def test_worker_process_sigint_and_cli_options():
+    process, address = start_worker_process(
+        "--env",
+        VALVE_SCREW_ID,
+        "--num-envs",
+        "1",
+        "--scenario",
+        "object_change",
+        "-o",
+        "action_mode=robel",
+    )
+    try:
+        remote = RemoteVectorEnv(address)
+        assert remote.single_action_space.shape == (9,)
+        assert remote.spec_message.default_scenario == "object_change"
+        remote.close()
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=5) == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
+
+
+def test_cli_rejects_unknown_env():
+    result = subprocess.run(
+        [sys.executable, "-m", "envserver", "serve", "--env", "vacm/Nope-v0", "--port", "0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ},
+    )
+    assert result.returncode != 0
+    assert "Nope" in result.stderr
+
+
+def test_generated_stubs_match_the_proto():
+    assert protogen.stale_files() == []
+
+
+def test_remote_vector_env_checks(worker):
+    """Gymnasium's checks that apply to a vector env: spaces hold what is returned,
+    seeding is deterministic, returned data is not reused, autoreset as declared."""
+    from gymnasium.utils.env_checker import data_equivalence
+
+    address, _ = worker(MOCK_ID, 3, episode_steps=4)
+    envs = RemoteVectorEnv(address)
+    try:
+        assert envs.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
+        assert envs.observation_space == gym.vector.utils.batch_space(
+            envs.single_observation_space, 3
+        )
+        first, _ = envs.reset(seed=11)
+        assert envs.observation_space.contains(first)
+        again, _ = envs.reset(seed=11)
+        assert data_equivalence(first, again)
+        envs.action_space.seed(0)
+        previous = None
+        for step in range(1, 9):
+            observations, rewards, terminated, truncated, infos = envs.step(
+                envs.action_space.sample()
+            )
+            assert envs.observation_space.contains(observations)
+            assert rewards.shape == (3,) and rewards.dtype == np.float32
+            assert terminated.dtype == np.bool_ and truncated.dtype == np.bool_
+            assert truncated.all() == (step % 4 == 0)
+            if step % 4 == 0:
+                assert infos["_final_obs"].all()
+                assert all(envs.single_observation_space.contains(o) for o in infos["final_obs"])
+                assert not infos["_step"].any()  # no info of the reset that followed
+                np.testing.assert_array_equal(infos["final_info"]["step"], [4, 4, 4])
+            if previous is not None:
+                assert observations["image"] is not previous["image"]
+            previous = observations
+    finally:
+        envs.close()
