@@ -1,0 +1,26 @@
+//! Compiles `proto/` with a vendored protoc (no system protoc needed) and gives the binary
+//! an rpath to libtorch, so that it runs without LD_LIBRARY_PATH.
+
+use std::path::PathBuf;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let proto_root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../proto");
+    let proto = proto_root.join("vacm/env/v1/env_service.proto");
+    println!("cargo:rerun-if-changed={}", proto.display());
+    std::env::set_var("PROTOC", protoc_bin_vendored::protoc_bin_path()?);
+    tonic_prost_build::configure()
+        .build_server(true) // the in-process fake env service of the tests
+        .compile_protos(&[proto], &[proto_root])?;
+
+    // torch-sys exports where it found libtorch (links = "tch").
+    if let Ok(lib) = std::env::var("DEP_TCH_LIBTORCH_LIB") {
+        let lib = PathBuf::from(lib);
+        // PyPI's torch needs libcudart and libcupti even on CPU; they sit beside it, in
+        // site-packages/nvidia/cu13/lib.
+        let nvidia = lib.join("../../nvidia/cu13/lib");
+        for dir in [lib.clone(), nvidia] {
+            println!("cargo:rustc-link-arg=-Wl,-rpath,{}", dir.display());
+        }
+    }
+    Ok(())
+}

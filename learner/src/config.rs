@@ -1,0 +1,316 @@
+//! Every size and rate of a run, documented once, here.
+//!
+//! Defaults are the paper's where it gives them (da = 8, dy = 17, hidden 256, window 20,
+//! batch 256, replay 1e6, one update per env step). What the paper does not give, and what
+//! learning from pixels on this task needs beyond it, is an option with its default stated
+//! and marked "not in the paper". A run writes its config to `config.toml`; `--config` reads
+//! one back, and command-line flags override it.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::LearnerError;
+
+/// The four models of the paper's Table I.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    /// Plain SAC: CNN features + joints, no attention, no memory.
+    Sac,
+    /// Vision model: spatial attention over the CNN feature map, eq. (4).
+    Vision,
+    /// Cognition model: LSTM with contextual attention over a window, eqs. (1)-(3).
+    Cognition,
+    /// VACM: both.
+    Vacm,
+}
+
+impl ModelKind {
+    pub fn spatial_attention(self) -> bool {
+        matches!(self, ModelKind::Vision | ModelKind::Vacm)
+    }
+    pub fn memory(self) -> bool {
+        matches!(self, ModelKind::Cognition | ModelKind::Vacm)
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::Sac => "sac",
+            ModelKind::Vision => "vision",
+            ModelKind::Cognition => "cognition",
+            ModelKind::Vacm => "vacm",
+        }
+    }
+}
+
+/// Sizes of the networks.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Which of the four models.
+    pub kind: ModelKind,
+    /// da: image feature size after the CNN (paper: 8).
+    pub image_feature: i64,
+    /// Channels of the two convolutions (not in the paper).
+    pub conv_channels: [i64; 2],
+    /// Units of each hidden layer of the actor and critics (paper: 256).
+    pub hidden: i64,
+    /// Hidden layers of the actor and critics (the paper's wording allows one or more; 2 is
+    /// SAC's usual).
+    pub hidden_layers: usize,
+    /// LSTM state size (not in the paper).
+    pub lstm_hidden: i64,
+    /// n: contextual-attention window, steps (paper: 20).
+    pub window: i64,
+    /// Size of the attention's scoring layer W in e = w^T tanh(W s + b) (not in the paper).
+    pub attention_hidden: i64,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        Self {
+            kind: ModelKind::Vacm,
+            image_feature: 8,
+            conv_channels: [16, 32],
+            hidden: 256,
+            hidden_layers: 2,
+            lstm_hidden: 64,
+            window: 20,
+            attention_hidden: 32,
+        }
+    }
+}
+
+/// SAC and its update.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SacConfig {
+    /// Samples per update: trained time steps, over all sampled sequences (paper: 256).
+    pub batch: i64,
+    /// Trained steps per sampled sequence for the recurrent models (batch / this =
+    /// sequences per update); non-recurrent models sample single steps.
+    pub sequence: i64,
+    /// Replay capacity in transitions (paper: 1e6).
+    pub replay_capacity: usize,
+    /// Updates per env step (paper: 1).
+    pub updates_per_step: f64,
+    /// Discount.
+    pub gamma: f64,
+    /// Polyak factor of the target critics.
+    pub tau: f64,
+    /// Learning rates.
+    pub actor_lr: f64,
+    pub critic_lr: f64,
+    pub alpha_lr: f64,
+    /// Initial entropy coefficient.
+    pub init_alpha: f64,
+    /// Entropy target per action dimension (target = this x du).
+    pub target_entropy_per_dim: f64,
+    /// Env steps of uniformly random actions before the policy acts and updates start
+    /// (not in the paper).
+    pub warmup_steps: u64,
+    /// Multiplies rewards before they are learnt from (not in the paper; eq. 5 reaches
+    /// +60 a step, and the entropy bonus must keep up with it).
+    pub reward_scale: f64,
+    /// The critics also read privileged simulator state (the valve's angle and the target
+    /// error, from the env's info) while the actor sees only pixels and joints (Pinto et
+    /// al. 2017; not in the paper). The policy and its saliency stay pixel-only.
+    pub asymmetric_critic: bool,
+    /// Exploration noise that is correlated in time: each env's Gaussian draw is an AR(1)
+    /// process with this coefficient (0: white noise, SAC's own; not in the paper).
+    pub noise_correlation: f64,
+    /// Gradient-norm clip for every network.
+    pub grad_clip: f64,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            batch: 256,
+            sequence: 32,
+            replay_capacity: 1_000_000,
+            updates_per_step: 1.0,
+            gamma: 0.99,
+            tau: 0.005,
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            alpha_lr: 3e-4,
+            init_alpha: 0.1,
+            target_entropy_per_dim: -1.0,
+            warmup_steps: 5_000,
+            reward_scale: 0.1,
+            asymmetric_critic: true,
+            noise_correlation: 0.8,
+            grad_clip: 10.0,
+        }
+    }
+}
+
+/// Env workers and the flow between them and the learner.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// gymnasium id the workers host.
+    pub env: String,
+    /// Local worker processes to start (ignored with env_addr).
+    pub workers: usize,
+    /// Envs per worker (K).
+    pub envs_per_worker: usize,
+    /// Running workers to use instead of local ones (HOST:PORT, or one DNS name that
+    /// resolves to many).
+    pub env_addr: Vec<String>,
+    /// Extra gymnasium.make options for local workers, as KEY=VALUE.
+    pub env_options: Vec<String>,
+    /// Total env steps.
+    pub steps: u64,
+    /// Seed of everything: networks, sampling, exploration, env resets.
+    pub seed: u64,
+    /// Updates between weight copies to the actors.
+    pub weight_sync_every: u64,
+    /// Env steps the actors may run ahead of the learner's update budget before they
+    /// wait (bounds the update-to-data ratio's drift).
+    pub max_lead_steps: u64,
+    /// Env steps between checkpoints.
+    pub checkpoint_every: u64,
+    /// Env steps between deterministic evaluations (0: none).
+    pub eval_every: u64,
+    /// Episodes per evaluation.
+    pub eval_episodes: usize,
+    /// Seconds a worker may take to answer before it is dropped and reconnected.
+    pub worker_deadline_s: f64,
+    /// Torch intra-op threads of the learner (0: torch's default).
+    pub torch_threads: i32,
+    /// "cpu" or "cuda".
+    pub device: String,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            env: "vacm/ValveScrew-v0".into(),
+            workers: 2,
+            envs_per_worker: 4,
+            env_addr: vec![],
+            env_options: vec![],
+            steps: 200_000,
+            seed: 0,
+            weight_sync_every: 10,
+            max_lead_steps: 2_000,
+            checkpoint_every: 10_000,
+            eval_every: 10_000,
+            eval_episodes: 8,
+            worker_deadline_s: 30.0,
+            torch_threads: 0,
+            device: "cpu".into(),
+        }
+    }
+}
+
+/// A whole run's configuration.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    pub model: ModelConfig,
+    pub sac: SacConfig,
+    pub run: RunConfig,
+}
+
+impl Config {
+    pub fn from_toml(text: &str) -> Result<Self, LearnerError> {
+        let config: Config =
+            toml::from_str(text).map_err(|e| LearnerError::Config(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a config always serialises")
+    }
+
+    /// Sequences per update and trained steps per sequence.
+    pub fn sequence_shape(&self) -> (i64, i64) {
+        let steps = if self.model.kind.memory() { self.sac.sequence } else { 1 };
+        (self.sac.batch / steps, steps)
+    }
+
+    /// Steps of context before the first trained step of a sequence.
+    pub fn prefix(&self) -> i64 {
+        if self.model.kind.memory() {
+            self.model.window - 1
+        } else {
+            0
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), LearnerError> {
+        let bad = |m: String| Err(LearnerError::Config(m));
+        if self.model.image_feature < 1 || self.model.hidden < 1 || self.model.lstm_hidden < 1 {
+            return bad("model sizes must be positive".into());
+        }
+        if self.model.window < 1 {
+            return bad(format!("model.window must be >= 1, got {}", self.model.window));
+        }
+        let (sequences, steps) = self.sequence_shape();
+        if steps < 1 || sequences < 1 || sequences * steps != self.sac.batch {
+            return bad(format!(
+                "sac.batch ({}) must be a positive multiple of sac.sequence ({})",
+                self.sac.batch, self.sac.sequence
+            ));
+        }
+        if !(0.0..1.0).contains(&self.sac.noise_correlation) {
+            return bad("sac.noise_correlation must lie in [0, 1)".into());
+        }
+        if self.sac.updates_per_step <= 0.0 {
+            return bad("sac.updates_per_step must be > 0".into());
+        }
+        if self.run.workers == 0 && self.run.env_addr.is_empty() {
+            return bad("run.workers must be >= 1 without run.env_addr".into());
+        }
+        if self.run.envs_per_worker == 0 {
+            return bad("run.envs_per_worker must be >= 1".into());
+        }
+        if self.sac.replay_capacity < 1000 {
+            return bad("sac.replay_capacity must be >= 1000".into());
+        }
+        if !matches!(self.run.device.as_str(), "cpu" | "cuda") {
+            return bad(format!("run.device must be cpu or cuda, got {}", self.run.device));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers() {
+        let c = Config::default();
+        assert_eq!(c.model.image_feature + 9, 17); // dy
+        assert_eq!(c.model.window, 20);
+        assert_eq!(c.model.hidden, 256);
+        assert_eq!(c.sac.batch, 256);
+        assert_eq!(c.sac.replay_capacity, 1_000_000);
+        assert_eq!(c.sac.updates_per_step, 1.0);
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn toml_round_trip_and_unknown_keys() {
+        let c = Config::default();
+        assert_eq!(Config::from_toml(&c.to_toml()).unwrap(), c);
+        let err = Config::from_toml("[sac]\nbatchsize = 3\n").unwrap_err();
+        assert!(err.to_string().contains("batchsize"), "{err}");
+        let err = Config::from_toml("[sac]\nbatch = 100\nsequence = 32\n").unwrap_err();
+        assert!(err.to_string().contains("multiple"), "{err}");
+    }
+
+    #[test]
+    fn non_recurrent_models_sample_single_steps() {
+        let mut c = Config::default();
+        c.model.kind = ModelKind::Sac;
+        assert_eq!(c.sequence_shape(), (256, 1));
+        assert_eq!(c.prefix(), 0);
+        c.model.kind = ModelKind::Vacm;
+        assert_eq!(c.sequence_shape(), (8, 32));
+        assert_eq!(c.prefix(), 19);
+    }
+}

@@ -1,0 +1,277 @@
+//! One tonic Session stream to one env worker: reset and step all of its K envs.
+
+use std::time::Duration;
+
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::transport::{Channel, Endpoint};
+use tonic::Streaming;
+use tracing::debug;
+
+use crate::error::{LearnerError, Result};
+use crate::proto::{self, env_service_client::EnvServiceClient};
+
+/// Element types of the proto's Tensor.
+fn dtype_size(dtype: i32) -> Option<usize> {
+    match proto::DType::try_from(dtype).ok()? {
+        proto::DType::DtypeUint8 | proto::DType::DtypeBool => Some(1),
+        proto::DType::DtypeFloat32 | proto::DType::DtypeInt32 => Some(4),
+        proto::DType::DtypeFloat64 | proto::DType::DtypeInt64 => Some(8),
+        proto::DType::DtypeUnspecified => None,
+    }
+}
+
+fn check_tensor(t: &proto::Tensor, dtype: proto::DType, what: &str) -> Result<()> {
+    if t.dtype != dtype as i32 {
+        return Err(LearnerError::Protocol(format!(
+            "{what}: dtype {} where {dtype:?} was expected",
+            t.dtype
+        )));
+    }
+    let count: i64 = t.shape.iter().product();
+    let size = dtype_size(t.dtype).unwrap_or(0);
+    if t.data.len() != count as usize * size {
+        return Err(LearnerError::Protocol(format!(
+            "{what}: {} bytes for shape {:?}",
+            t.data.len(),
+            t.shape
+        )));
+    }
+    Ok(())
+}
+
+pub fn f32s(t: &proto::Tensor, what: &str) -> Result<Vec<f32>> {
+    check_tensor(t, proto::DType::DtypeFloat32, what)?;
+    Ok(t.data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
+}
+
+pub fn f64s(t: &proto::Tensor, what: &str) -> Result<Vec<f64>> {
+    check_tensor(t, proto::DType::DtypeFloat64, what)?;
+    Ok(t
+        .data
+        .chunks_exact(8)
+        .map(|b| f64::from_le_bytes(b.try_into().expect("chunk of 8")))
+        .collect())
+}
+
+pub fn bools(t: &proto::Tensor, what: &str) -> Result<Vec<bool>> {
+    check_tensor(t, proto::DType::DtypeBool, what)?;
+    Ok(t.data.iter().map(|&b| b != 0).collect())
+}
+
+pub fn f32_tensor(values: &[f32], shape: &[i64]) -> proto::Tensor {
+    proto::Tensor {
+        dtype: proto::DType::DtypeFloat32 as i32,
+        shape: shape.to_vec(),
+        data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+    }
+}
+
+/// What a worker hosts, decoded from its Spec.
+#[derive(Clone, Debug)]
+pub struct WorkerSpec {
+    pub env_id: String,
+    pub num_envs: usize,
+    /// (height, width, channels) of the "image" observation.
+    pub image_shape: [usize; 3],
+    pub joints: usize,
+    pub action_dim: usize,
+    pub action_low: Vec<f32>,
+    pub action_high: Vec<f32>,
+    pub max_episode_steps: u32,
+    pub scenarios: Vec<String>,
+    pub info_keys: Vec<String>,
+}
+
+impl WorkerSpec {
+    fn from_proto(spec: proto::Spec, address: &str) -> Result<Self> {
+        let bad = |message: String| LearnerError::Worker { address: address.into(), message };
+        let entry = |name: &str| {
+            spec.observation
+                .iter()
+                .find(|o| o.name == name)
+                .and_then(|o| o.space.clone())
+                .ok_or_else(|| bad(format!("observation has no {name:?} entry")))
+        };
+        let image = entry("image")?;
+        let joints = entry("joints")?;
+        if image.shape.len() != 3 || image.dtype != proto::DType::DtypeUint8 as i32 {
+            return Err(bad(format!("image must be (H, W, C) uint8, got {:?}", image.shape)));
+        }
+        let action = spec.action.ok_or_else(|| bad("spec has no action space".into()))?;
+        if action.shape.len() != 1 || action.dtype != proto::DType::DtypeFloat32 as i32 {
+            return Err(bad(format!("action must be a float32 vector, got {:?}", action.shape)));
+        }
+        let low = f32s(action.low.as_ref().ok_or_else(|| bad("no action low".into()))?, "low")?;
+        let high = f32s(action.high.as_ref().ok_or_else(|| bad("no action high".into()))?, "high")?;
+        Ok(Self {
+            env_id: spec.env_id,
+            num_envs: spec.num_envs as usize,
+            image_shape: [image.shape[0] as usize, image.shape[1] as usize, image.shape[2] as usize],
+            joints: joints.shape.iter().product::<i64>() as usize,
+            action_dim: action.shape[0] as usize,
+            action_low: low,
+            action_high: high,
+            max_episode_steps: spec.max_episode_steps,
+            scenarios: spec.scenarios,
+            info_keys: spec.info_keys,
+        })
+    }
+}
+
+/// The K envs after a reset or a step, decoded.
+#[derive(Clone, Debug, Default)]
+pub struct Batch {
+    /// K x H x W x C bytes.
+    pub images: Vec<u8>,
+    /// K x joints.
+    pub joints: Vec<f32>,
+    pub rewards: Vec<f32>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+    /// Per Spec.info_keys, K values (NaN where absent).
+    pub info: Vec<(String, Vec<f64>)>,
+    /// (env index, image bytes, joints) of envs whose episode ended.
+    pub finals: Vec<(usize, Vec<u8>, Vec<f32>)>,
+    /// (env index, message) of envs that raised.
+    pub failures: Vec<(usize, String)>,
+}
+
+impl Batch {
+    pub fn info(&self, key: &str) -> Option<&[f64]> {
+        self.info.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_slice())
+    }
+
+    fn from_proto(result: proto::StepResult, spec: &WorkerSpec) -> Result<Self> {
+        let mut batch = Batch::default();
+        let k = spec.num_envs;
+        for entry in &result.observation {
+            let t = entry.tensor.as_ref().ok_or_else(|| missing(&entry.name))?;
+            match entry.name.as_str() {
+                "image" => {
+                    check_tensor(t, proto::DType::DtypeUint8, "image")?;
+                    batch.images = t.data.clone();
+                }
+                "joints" => batch.joints = f32s(t, "joints")?,
+                _ => {}
+            }
+        }
+        let frame = spec.image_shape.iter().product::<usize>();
+        if batch.images.len() != k * frame || batch.joints.len() != k * spec.joints {
+            return Err(LearnerError::Protocol(format!(
+                "observation sizes {} and {} do not fit {k} envs",
+                batch.images.len(),
+                batch.joints.len()
+            )));
+        }
+        batch.rewards = f32s(result.reward.as_ref().ok_or_else(|| missing("reward"))?, "reward")?;
+        batch.terminated =
+            bools(result.terminated.as_ref().ok_or_else(|| missing("terminated"))?, "terminated")?;
+        batch.truncated =
+            bools(result.truncated.as_ref().ok_or_else(|| missing("truncated"))?, "truncated")?;
+        for entry in &result.info {
+            let t = entry.tensor.as_ref().ok_or_else(|| missing(&entry.name))?;
+            batch.info.push((entry.name.clone(), f64s(t, &entry.name)?));
+        }
+        for final_obs in result.final_observations {
+            let mut image = vec![];
+            let mut joints = vec![];
+            for entry in final_obs.observation {
+                let t = entry.tensor.ok_or_else(|| missing("final observation"))?;
+                match entry.name.as_str() {
+                    "image" => image = t.data,
+                    "joints" => joints = f32s(&t, "final joints")?,
+                    _ => {}
+                }
+            }
+            batch.finals.push((final_obs.env_index as usize, image, joints));
+        }
+        batch.failures =
+            result.failures.into_iter().map(|f| (f.env_index as usize, f.message)).collect();
+        Ok(batch)
+    }
+}
+
+fn missing(what: &str) -> LearnerError {
+    LearnerError::Protocol(format!("response lacks {what}"))
+}
+
+/// A connected worker with an open Session.
+pub struct EnvClient {
+    pub address: String,
+    pub spec: WorkerSpec,
+    requests: mpsc::Sender<proto::SessionRequest>,
+    responses: Streaming<proto::SessionResponse>,
+    next_id: u64,
+    deadline: Duration,
+}
+
+impl EnvClient {
+    /// Connects, reads the Spec and opens a Session; every call waits at most `deadline`.
+    pub async fn connect(address: &str, deadline: Duration) -> Result<Self> {
+        let uri = if address.contains("://") { address.to_string() } else { format!("http://{address}") };
+        let worker_err = |message: String| LearnerError::Worker { address: address.into(), message };
+        let endpoint = Endpoint::from_shared(uri)
+            .map_err(|e| worker_err(e.to_string()))?
+            .connect_timeout(deadline)
+            .tcp_nodelay(true)
+            .http2_keep_alive_interval(Duration::from_secs(10))
+            .keep_alive_timeout(Duration::from_secs(5));
+        let channel: Channel = tokio::time::timeout(deadline, endpoint.connect())
+            .await
+            .map_err(|_| LearnerError::Deadline(address.into()))?
+            .map_err(|e| worker_err(format!("cannot connect: {e}")))?;
+        let mut client = EnvServiceClient::new(channel)
+            .max_decoding_message_size(256 << 20)
+            .max_encoding_message_size(64 << 20);
+        let rpc = |status: tonic::Status| LearnerError::Rpc { address: address.into(), status: Box::new(status) };
+        let spec = tokio::time::timeout(deadline, client.get_spec(proto::GetSpecRequest {}))
+            .await
+            .map_err(|_| LearnerError::Deadline(address.into()))?
+            .map_err(rpc)?
+            .into_inner();
+        let spec = WorkerSpec::from_proto(spec, address)?;
+        let (requests, receiver) = mpsc::channel(4);
+        let responses = tokio::time::timeout(deadline, client.session(ReceiverStream::new(receiver)))
+            .await
+            .map_err(|_| LearnerError::Deadline(address.into()))?
+            .map_err(rpc)?
+            .into_inner();
+        debug!(address, env = %spec.env_id, k = spec.num_envs, "session open");
+        Ok(Self { address: address.into(), spec, requests, responses, next_id: 0, deadline })
+    }
+
+    async fn call(&mut self, request: proto::session_request::Request) -> Result<Batch> {
+        let id = self.next_id;
+        self.next_id += 1;
+        let message = proto::SessionRequest { id, request: Some(request) };
+        let address = self.address.clone();
+        let closed = || LearnerError::Worker { address: address.clone(), message: "session closed".into() };
+        self.requests.send(message).await.map_err(|_| closed())?;
+        let response = tokio::time::timeout(self.deadline, self.responses.message())
+            .await
+            .map_err(|_| LearnerError::Deadline(self.address.clone()))?
+            .map_err(|status| LearnerError::Rpc { address: self.address.clone(), status: Box::new(status) })?
+            .ok_or_else(closed)?;
+        if response.id != id {
+            return Err(LearnerError::Protocol(format!("response {} to request {id}", response.id)));
+        }
+        Batch::from_proto(response.result.ok_or_else(|| missing("result"))?, &self.spec)
+    }
+
+    /// Resets every env; `seeds` has K entries or is empty, `scenario` may be empty.
+    pub async fn reset(&mut self, seeds: &[i64], scenario: &str) -> Result<Batch> {
+        let envs = seeds
+            .iter()
+            .map(|&seed| proto::EnvReset { seed: Some(seed), scenario: scenario.into(), options_json: String::new() })
+            .collect();
+        self.call(proto::session_request::Request::Reset(proto::ResetRequest { envs })).await
+    }
+
+    /// Steps every env with `actions` (K x action_dim, row-major).
+    pub async fn step(&mut self, actions: &[f32]) -> Result<Batch> {
+        let shape = [self.spec.num_envs as i64, self.spec.action_dim as i64];
+        let actions = f32_tensor(actions, &shape);
+        self.call(proto::session_request::Request::Step(proto::StepRequest { actions: Some(actions) })).await
+    }
+}

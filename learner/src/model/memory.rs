@@ -1,0 +1,198 @@
+//! The cognition model: an LSTM over y_t and contextual attention over its last n states,
+//! eqs. (1)-(3): e_t = w^T tanh(W s_t + b), alpha = softmax(e) over the window,
+//! g = sum_t alpha_t s_t. Actor and critics read [g, s_t].
+
+use tch::nn::{self, Module, RNN};
+use tch::{Kind, Tensor};
+
+#[derive(Debug)]
+pub struct Memory {
+    lstm: nn::LSTM,
+    score_hidden: nn::Linear,
+    score_out: nn::Linear,
+    pub hidden: i64,
+    pub window: i64,
+}
+
+/// LSTM state (h, c), each (B, hidden).
+pub struct State {
+    pub h: Tensor,
+    pub c: Tensor,
+}
+
+impl State {
+    pub fn zeros(batch: i64, hidden: i64, device: tch::Device) -> Self {
+        Self {
+            h: Tensor::zeros([batch, hidden], (Kind::Float, device)),
+            c: Tensor::zeros([batch, hidden], (Kind::Float, device)),
+        }
+    }
+}
+
+impl Memory {
+    pub fn new(path: &nn::Path, input: i64, hidden: i64, window: i64, attention_hidden: i64) -> Self {
+        Self {
+            lstm: nn::lstm(path / "lstm", input, hidden, Default::default()),
+            score_hidden: nn::linear(path / "attention" / "w", hidden, attention_hidden, Default::default()),
+            score_out: nn::linear(
+                path / "attention" / "v",
+                attention_hidden,
+                1,
+                nn::LinearConfig { bias: false, ..Default::default() },
+            ),
+            hidden,
+            window,
+        }
+    }
+
+    /// One LSTM step: y (B, dy), state -> the new state; s_t is its `h`.
+    pub fn step(&self, y: &Tensor, state: &State) -> State {
+        let nn::LSTMState((h, c)) = self
+            .lstm
+            .step(y, &nn::LSTMState((state.h.unsqueeze(0), state.c.unsqueeze(0))));
+        State { h: h.squeeze_dim(0), c: c.squeeze_dim(0) }
+    }
+
+    /// e for every state: (..., hidden) -> (...).
+    pub fn scores(&self, states: &Tensor) -> Tensor {
+        self.score_out.forward(&self.score_hidden.forward(states).tanh()).squeeze_dim(-1)
+    }
+
+    /// Contextual attention over windows: `states` (..., W, hidden), `scores` (..., W),
+    /// `valid` (..., W) bool (false: padding before the episode began). Returns
+    /// (g (..., hidden), alpha (..., W)); padded steps get weight 0.
+    pub fn context(&self, states: &Tensor, scores: &Tensor, valid: &Tensor) -> (Tensor, Tensor) {
+        let masked = scores.masked_fill(&valid.logical_not(), f64::NEG_INFINITY);
+        let alpha = masked.softmax(-1, Kind::Float);
+        let g = (alpha.unsqueeze(-1) * states).sum_dim_intlist(-2, false, Kind::Float);
+        (g, alpha)
+    }
+
+    /// Runs a batch of left-padded sequences and attends over each window ending at the last
+    /// `outputs` positions. `y` (B, L, dy); `first` (B, L) marks the first valid position of
+    /// each sequence, where `initial` (the stored acting state) is loaded; `valid` (B, L).
+    /// Returns z = [g, s] (B, outputs, 2 hidden) and alpha (B, outputs, W).
+    pub fn unroll(&self, y: &Tensor, first: &Tensor, valid: &Tensor, initial: &State, outputs: i64) -> (Tensor, Tensor) {
+        let (_, length, _) = y.size3().expect("y is (B, L, dy)");
+        let mut state = State { h: initial.h.zeros_like(), c: initial.c.zeros_like() };
+        let mut hs = Vec::with_capacity(length as usize);
+        for t in 0..length {
+            let load = first.select(1, t).unsqueeze(1);
+            state = State { h: initial.h.where_self(&load, &state.h), c: initial.c.where_self(&load, &state.c) };
+            state = self.step(&y.select(1, t), &state);
+            hs.push(state.h.shallow_clone());
+        }
+        let states = Tensor::stack(&hs, 1); // (B, L, H)
+        let scores = self.scores(&states); // (B, L)
+        let w = self.window;
+        let start = length - outputs - w + 1;
+        assert!(start >= 0, "sequences need window - 1 steps of context before the outputs");
+        let span = states.narrow(1, start, outputs + w - 1);
+        // (B, outputs, H, W) -> (B, outputs, W, H)
+        let windows = span.unfold(1, w, 1).transpose(-1, -2);
+        let score_windows = scores.narrow(1, start, outputs + w - 1).unfold(1, w, 1);
+        let valid_windows = valid.narrow(1, start, outputs + w - 1).unfold(1, w, 1);
+        let (g, alpha) = self.context(&windows, &score_windows, &valid_windows);
+        let current = states.narrow(1, length - outputs, outputs);
+        (Tensor::cat(&[g, current], -1), alpha)
+    }
+}
+
+/// The acting side's memory of one batch of envs: LSTM state and the last W states.
+pub struct Window {
+    pub state: State,
+    /// (K, W, H), oldest first.
+    pub states: Tensor,
+    /// (K, W) bool.
+    pub valid: Tensor,
+}
+
+impl Window {
+    pub fn new(envs: i64, memory: &Memory, device: tch::Device) -> Self {
+        Self {
+            state: State::zeros(envs, memory.hidden, device),
+            states: Tensor::zeros([envs, memory.window, memory.hidden], (Kind::Float, device)),
+            valid: Tensor::zeros([envs, memory.window], (Kind::Bool, device)),
+        }
+    }
+
+    /// Forgets env `i`'s past (a new episode).
+    pub fn clear(&mut self, i: i64) {
+        let _ = self.state.h.get(i).zero_();
+        let _ = self.state.c.get(i).zero_();
+        let _ = self.states.get(i).zero_();
+        let _ = self.valid.get(i).zero_();
+    }
+
+    /// Advances every env by one observation feature y (K, dy); returns z = [g, s] (K, 2H).
+    pub fn advance(&mut self, memory: &Memory, y: &Tensor) -> Tensor {
+        self.state = memory.step(y, &self.state);
+        let s = &self.state.h;
+        self.states = Tensor::cat(&[self.states.narrow(1, 1, memory.window - 1), s.unsqueeze(1)], 1);
+        let ones = Tensor::ones([s.size()[0], 1], (Kind::Bool, s.device()));
+        self.valid = Tensor::cat(&[self.valid.narrow(1, 1, memory.window - 1), ones], 1);
+        let scores = memory.scores(&self.states);
+        let (g, _) = memory.context(&self.states, &scores, &self.valid);
+        Tensor::cat(&[g, s.shallow_clone()], -1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::Device;
+
+    fn memory(vs: &nn::VarStore) -> Memory {
+        Memory::new(&(vs.root() / "memory"), 17, 16, 5, 8)
+    }
+
+    #[test]
+    fn attention_sums_to_one_and_ignores_padding() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let m = memory(&vs);
+        let states = Tensor::randn([3, 5, 16], (Kind::Float, Device::Cpu));
+        let scores = m.scores(&states);
+        let valid = Tensor::from_slice(&[1u8, 1, 1, 1, 1, 0, 0, 1, 1, 1, 0, 0, 0, 0, 1])
+            .to_kind(Kind::Bool)
+            .view([3, 5]);
+        let (g, alpha) = m.context(&states, &scores, &valid);
+        assert_eq!(g.size(), [3, 16]);
+        let sums = alpha.sum_dim_intlist(-1, false, Kind::Float);
+        assert!((sums - 1.0).abs().max().double_value(&[]) < 1e-5);
+        let padded = alpha.masked_select(&valid.logical_not());
+        assert_eq!(padded.abs().sum(Kind::Float).double_value(&[]), 0.0);
+        // Changing a padded state changes nothing.
+        let changed = states.copy();
+        let _ = changed.get(1).get(0).fill_(100.0);
+        let (g2, _) = m.context(&changed, &m.scores(&changed), &valid);
+        assert!((g2.get(1) - g.get(1)).abs().max().double_value(&[]) < 1e-6);
+        // The last row attends to its only valid step: g is that state.
+        assert!((g.get(2) - states.get(2).get(4)).abs().max().double_value(&[]) < 1e-6);
+    }
+
+    #[test]
+    fn unroll_matches_step_by_step_acting() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let m = memory(&vs);
+        let length = 9;
+        let y = Tensor::randn([1, length, 17], (Kind::Float, Device::Cpu));
+        // Acting: from a zero state, step by step.
+        let mut window = Window::new(1, &m, Device::Cpu);
+        let acted: Vec<Tensor> = (0..length).map(|t| window.advance(&m, &y.select(1, t))).collect();
+        // Training: the same sequence, padded on the left by 2 steps.
+        let padded = Tensor::cat(&[Tensor::zeros([1, 2, 17], (Kind::Float, Device::Cpu)), y.shallow_clone()], 1);
+        let mut first = vec![0u8; (length + 2) as usize];
+        first[2] = 1;
+        let first = Tensor::from_slice(&first).to_kind(Kind::Bool).view([1, -1]);
+        let valid = Tensor::from_slice(&[0u8, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1]).to_kind(Kind::Bool).view([1, -1]);
+        let initial = State::zeros(1, 16, Device::Cpu);
+        let outputs = length + 2 - 4; // window 5 needs 4 steps before the first output
+        let (z, alpha) = m.unroll(&padded, &first, &valid, &initial, outputs);
+        assert_eq!(z.size(), [1, outputs, 32]);
+        assert_eq!(alpha.size(), [1, outputs, 5]);
+        for (j, t) in (length - outputs..length).enumerate() {
+            let diff = (z.get(0).get(j as i64) - acted[t as usize].get(0)).abs().max().double_value(&[]);
+            assert!(diff < 1e-5, "position {t}: {diff}");
+        }
+    }
+}

@@ -1,0 +1,328 @@
+//! The SAC update: twin critics with Polyak-averaged targets, automatic entropy tuning, a
+//! tanh-squashed Gaussian actor on detached features. A time-limit end is not terminal:
+//! only true terminations cut the bootstrap.
+
+use tch::nn::VarStore;
+use tch::{Device, Kind, Tensor};
+
+use crate::config::Config;
+use crate::model::critic::TwinCritic;
+use crate::nets::{Dims, Networks};
+use crate::replay::Sampled;
+
+/// Adam over a set of named parameters, with its state in plain tensors (checkpointable).
+pub struct Adam {
+    pub lr: f64,
+    beta1: f64,
+    beta2: f64,
+    eps: f64,
+    pub steps: i64,
+    params: Vec<(String, Tensor)>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+}
+
+impl Adam {
+    pub fn new(params: Vec<(String, Tensor)>, lr: f64) -> Self {
+        let m = params.iter().map(|(_, p)| p.zeros_like()).collect();
+        let v = params.iter().map(|(_, p)| p.zeros_like()).collect();
+        Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, steps: 0, params, m, v }
+    }
+
+    pub fn of_store(store: &VarStore, lr: f64) -> Self {
+        let mut params: Vec<(String, Tensor)> =
+            store.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+        params.sort_by(|a, b| a.0.cmp(&b.0));
+        Self::new(params, lr)
+    }
+
+    pub fn zero_grad(&mut self) {
+        for (_, p) in &mut self.params {
+            p.zero_grad();
+        }
+    }
+
+    /// Scales gradients to a total norm of at most `max_norm`; returns the norm before.
+    pub fn clip(&self, max_norm: f64) -> f64 {
+        tch::no_grad(|| {
+            let norms: Vec<Tensor> = self
+                .params
+                .iter()
+                .filter_map(|(_, p)| {
+                    let g = p.grad();
+                    g.defined().then(|| g.square().sum(Kind::Float))
+                })
+                .collect();
+            if norms.is_empty() {
+                return 0.0;
+            }
+            let total = Tensor::stack(&norms, 0).sum(Kind::Float).sqrt().double_value(&[]);
+            if total > max_norm {
+                let scale = max_norm / (total + 1e-6);
+                for (_, p) in &self.params {
+                    let mut g = p.grad();
+                    if g.defined() {
+                        let _ = g.g_mul_scalar_(scale);
+                    }
+                }
+            }
+            total
+        })
+    }
+
+    pub fn step(&mut self) {
+        self.steps += 1;
+        let (b1, b2) = (self.beta1, self.beta2);
+        let correction1 = 1.0 - b1.powi(self.steps as i32);
+        let correction2 = 1.0 - b2.powi(self.steps as i32);
+        tch::no_grad(|| {
+            for (((_, p), m), v) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v) {
+                let g = p.grad();
+                if !g.defined() {
+                    continue;
+                }
+                let _ = m.g_mul_scalar_(b1).g_add_(&(&g * (1.0 - b1)));
+                let _ = v.g_mul_scalar_(b2).g_add_(&(g.square() * (1.0 - b2)));
+                let update = (&*m / correction1) / ((&*v / correction2).sqrt() + self.eps) * self.lr;
+                let _ = p.g_sub_(&update);
+            }
+        });
+    }
+
+    /// State tensors by name, under `prefix`.
+    pub fn state(&self, prefix: &str) -> Vec<(String, Tensor)> {
+        let mut out = vec![(format!("{prefix}.steps"), Tensor::from_slice(&[self.steps]))];
+        for (((name, _), m), v) in self.params.iter().zip(&self.m).zip(&self.v) {
+            out.push((format!("{prefix}.m.{name}"), m.shallow_clone()));
+            out.push((format!("{prefix}.v.{name}"), v.shallow_clone()));
+        }
+        out
+    }
+
+    pub fn load_state(&mut self, prefix: &str, get: &dyn Fn(&str) -> Option<Tensor>) -> Result<(), String> {
+        let steps = get(&format!("{prefix}.steps")).ok_or(format!("{prefix}.steps missing"))?;
+        self.steps = steps.int64_value(&[0]);
+        tch::no_grad(|| {
+            for (((name, _), m), v) in self.params.iter().zip(&mut self.m).zip(&mut self.v) {
+                let saved_m = get(&format!("{prefix}.m.{name}")).ok_or(format!("{prefix}.m.{name} missing"))?;
+                let saved_v = get(&format!("{prefix}.v.{name}")).ok_or(format!("{prefix}.v.{name} missing"))?;
+                m.copy_(&saved_m);
+                v.copy_(&saved_v);
+            }
+            Ok(())
+        })
+    }
+}
+
+/// target <- tau * online + (1 - tau) * target, matched by variable name.
+pub fn polyak(target: &VarStore, online: &VarStore, tau: f64) {
+    let online = online.variables();
+    tch::no_grad(|| {
+        for (name, mut t) in target.variables() {
+            let o = &online[&name];
+            let _ = t.g_mul_scalar_(1.0 - tau).g_add_(&(o * tau));
+        }
+    });
+}
+
+/// One update's numbers (the metric names of metrics.jsonl).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct UpdateStats {
+    pub critic_loss: f64,
+    pub actor_loss: f64,
+    pub alpha: f64,
+    pub alpha_loss: f64,
+    pub q_mean: f64,
+    pub entropy: f64,
+    pub critic_grad_norm: f64,
+}
+
+pub struct Sac {
+    pub nets: Networks,
+    /// The target critics: only the critic heads, over the online features.
+    pub target_store: VarStore,
+    target_critic: TwinCritic,
+    pub alpha_store: VarStore,
+    log_alpha: Tensor,
+    pub critic_optimizer: Adam,
+    pub actor_optimizer: Adam,
+    pub alpha_optimizer: Adam,
+    config: Config,
+    pub log_scale: f64,
+    target_entropy: f64,
+    pub updates: u64,
+}
+
+impl Sac {
+    /// `action_low`/`high`: the env's bounds (for the log-probability's Jacobian).
+    pub fn new(config: &Config, dims: &Dims, action_low: &[f32], action_high: &[f32], device: Device) -> Self {
+        let nets = Networks::new(config, dims, device);
+        let target_store = VarStore::new(device);
+        let dz = if nets.memory.is_some() { 2 * config.model.lstm_hidden } else { config.model.image_feature + dims.joints };
+        let target_critic = TwinCritic::new(
+            &(target_store.root() / "critic"),
+            dz + dims.privileged,
+            dims.action,
+            config.model.hidden,
+            config.model.hidden_layers,
+        );
+        tch::no_grad(|| {
+            let online = nets.representation.variables();
+            for (name, mut t) in target_store.variables() {
+                t.copy_(&online[&name]);
+            }
+        });
+        let alpha_store = VarStore::new(device);
+        let log_alpha = alpha_store.root().var(
+            "log_alpha",
+            &[1],
+            tch::nn::Init::Const(config.sac.init_alpha.ln()),
+        );
+        let log_scale = action_low
+            .iter()
+            .zip(action_high)
+            .map(|(l, h)| ((h - l) as f64 / 2.0).ln())
+            .sum();
+        Self {
+            critic_optimizer: Adam::of_store(&nets.representation, config.sac.critic_lr),
+            actor_optimizer: Adam::of_store(&nets.actor_store, config.sac.actor_lr),
+            alpha_optimizer: Adam::of_store(&alpha_store, config.sac.alpha_lr),
+            nets,
+            target_store,
+            target_critic,
+            alpha_store,
+            log_alpha,
+            config: config.clone(),
+            log_scale,
+            target_entropy: config.sac.target_entropy_per_dim * dims.action as f64,
+            updates: 0,
+        }
+    }
+
+    pub fn alpha(&self) -> f64 {
+        self.log_alpha.exp().double_value(&[0])
+    }
+
+    pub fn update(&mut self, batch: &Sampled) -> UpdateStats {
+        let sac = &self.config.sac;
+        let device = self.nets.device();
+        let (b, t) = (batch.sequences as i64, batch.steps as i64);
+        let du = self.nets.dims.action;
+        let features = self.nets.sequence_features(batch);
+        let (z, zc) = (&features.z, &features.zc);
+        let z_now = z.narrow(1, 0, t);
+        let zc_now = zc.narrow(1, 0, t);
+        let actions = Tensor::from_slice(&batch.actions).view([b, t, du]).to_device(device);
+        let rewards = Tensor::from_slice(&batch.rewards).view([b, t]).to_device(device) * sac.reward_scale;
+        let terminal = Tensor::from_slice(&batch.terminal).view([b, t]).to_device(device);
+        let alpha = self.log_alpha.exp().detach();
+
+        let target = tch::no_grad(|| {
+            let z_next = z.narrow(1, 1, t).detach();
+            let zc_next = zc.narrow(1, 1, t).detach();
+            let next = self.nets.actor.sample(&z_next, self.log_scale);
+            let (q1, q2) = self.target_critic.forward(&zc_next, &next.squashed);
+            let value = q1.minimum(&q2) - &alpha * &next.log_prob;
+            &rewards + (1.0 - &terminal) * sac.gamma * value
+        });
+        let (q1, q2) = self.nets.critic.forward(&zc_now, &actions);
+        let critic_loss = (&q1 - &target).square().mean(Kind::Float) + (&q2 - &target).square().mean(Kind::Float);
+        self.critic_optimizer.zero_grad();
+        critic_loss.backward();
+        let critic_grad_norm = self.critic_optimizer.clip(sac.grad_clip);
+        self.critic_optimizer.step();
+
+        let sample = self.nets.actor.sample(&z_now.detach(), self.log_scale);
+        let (p1, p2) = self.nets.critic.forward(&zc_now.detach(), &sample.squashed);
+        let actor_loss = (&alpha * &sample.log_prob - p1.minimum(&p2)).mean(Kind::Float);
+        self.actor_optimizer.zero_grad();
+        actor_loss.backward();
+        self.actor_optimizer.clip(sac.grad_clip);
+        self.actor_optimizer.step();
+
+        let log_prob = sample.log_prob.detach();
+        let alpha_loss = -(&self.log_alpha * (&log_prob + self.target_entropy)).mean(Kind::Float);
+        self.alpha_optimizer.zero_grad();
+        alpha_loss.backward();
+        self.alpha_optimizer.step();
+
+        polyak(&self.target_store, &self.nets.representation, sac.tau);
+        self.updates += 1;
+        UpdateStats {
+            critic_loss: critic_loss.double_value(&[]),
+            actor_loss: actor_loss.double_value(&[]),
+            alpha: self.alpha(),
+            alpha_loss: alpha_loss.double_value(&[]),
+            q_mean: q1.mean(Kind::Float).double_value(&[]),
+            entropy: -log_prob.mean(Kind::Float).double_value(&[]),
+            critic_grad_norm,
+        }
+    }
+
+    /// Everything a checkpoint needs, by stable name.
+    pub fn state_tensors(&self) -> Vec<(String, Tensor)> {
+        let mut out: Vec<(String, Tensor)> =
+            self.nets.named_variables().into_iter().map(|(n, t)| (format!("online.{n}"), t)).collect();
+        out.extend(self.target_store.variables().into_iter().map(|(n, t)| (format!("target.{n}"), t)));
+        out.push(("alpha.log_alpha".into(), self.log_alpha.shallow_clone()));
+        out.extend(self.critic_optimizer.state("optim.critic"));
+        out.extend(self.actor_optimizer.state("optim.actor"));
+        out.extend(self.alpha_optimizer.state("optim.alpha"));
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
+    }
+
+    pub fn load_state_tensors(&mut self, saved: Vec<(String, Tensor)>) -> Result<(), String> {
+        let map: std::collections::HashMap<String, Tensor> = saved.into_iter().collect();
+        let get = |name: &str| map.get(name).map(|t| t.shallow_clone());
+        tch::no_grad(|| -> Result<(), String> {
+            for (name, mut t) in self.nets.named_variables() {
+                let s = get(&format!("online.{name}")).ok_or(format!("online.{name} missing"))?;
+                if s.size() != t.size() {
+                    return Err(format!("online.{name}: shape {:?}, the model has {:?}", s.size(), t.size()));
+                }
+                t.copy_(&s);
+            }
+            for (name, mut t) in self.target_store.variables() {
+                t.copy_(&get(&format!("target.{name}")).ok_or(format!("target.{name} missing"))?);
+            }
+            self.log_alpha.copy_(&get("alpha.log_alpha").ok_or("alpha.log_alpha missing")?);
+            Ok(())
+        })?;
+        self.critic_optimizer.load_state("optim.critic", &get)?;
+        self.actor_optimizer.load_state("optim.actor", &get)?;
+        self.alpha_optimizer.load_state("optim.alpha", &get)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn polyak_moves_targets_by_tau() {
+        let online = VarStore::new(Device::Cpu);
+        let target = VarStore::new(Device::Cpu);
+        let o = online.root().var("w", &[3], tch::nn::Init::Const(1.0));
+        let t = target.root().var("w", &[3], tch::nn::Init::Const(0.0));
+        polyak(&target, &online, 0.25);
+        assert!((t.mean(Kind::Float).double_value(&[]) - 0.25).abs() < 1e-6);
+        polyak(&target, &online, 0.25);
+        assert!((t.mean(Kind::Float).double_value(&[]) - 0.4375).abs() < 1e-6);
+        assert!((o.mean(Kind::Float).double_value(&[]) - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn adam_descends_a_quadratic() {
+        let store = VarStore::new(Device::Cpu);
+        let x = store.root().var("x", &[2], tch::nn::Init::Const(3.0));
+        let mut adam = Adam::of_store(&store, 0.1);
+        for _ in 0..300 {
+            adam.zero_grad();
+            let loss = x.square().sum(Kind::Float);
+            loss.backward();
+            adam.step();
+        }
+        assert!(x.abs().max().double_value(&[]) < 0.05);
+    }
+}

@@ -1,0 +1,169 @@
+//! Where the env workers are: local processes this learner starts and stops, or running
+//! workers named by address (one DNS name may resolve to many replicas).
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::sync::Arc;
+use std::time::Duration;
+
+use tokio::io::{AsyncBufReadExt, BufReader};
+use tokio::process::{Child, Command};
+use tokio::sync::Mutex;
+use tracing::{info, warn};
+
+use crate::error::{LearnerError, Result};
+
+/// The Python interpreter that runs `python -m envserver`: `$VACM_PYTHON`, else the
+/// repository's `.venv`, else `python3` on the PATH.
+pub fn python() -> PathBuf {
+    if let Some(path) = std::env::var_os("VACM_PYTHON") {
+        return path.into();
+    }
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python");
+    if venv.exists() {
+        return venv;
+    }
+    "python3".into()
+}
+
+/// What a local worker runs.
+#[derive(Clone, Debug)]
+pub struct WorkerCommand {
+    pub env: String,
+    pub num_envs: usize,
+    /// KEY=VALUE gymnasium.make options.
+    pub options: Vec<String>,
+    /// Folder for the workers' logs.
+    pub log_dir: PathBuf,
+}
+
+/// One local env-server process, restarted on the same port if it dies.
+pub struct LocalWorker {
+    pub index: usize,
+    pub address: String,
+    port: u16,
+    command: WorkerCommand,
+    child: Arc<Mutex<Option<Child>>>,
+}
+
+async fn spawn(command: &WorkerCommand, index: usize, port: u16) -> Result<(Child, u16)> {
+    std::fs::create_dir_all(&command.log_dir)?;
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(command.log_dir.join(format!("worker-{index}.log")))?;
+    let mut cmd = Command::new(python());
+    cmd.args(["-m", "envserver", "serve", "--env", &command.env])
+        .args(["--num-envs", &command.num_envs.to_string()])
+        .args(["--port", &port.to_string(), "--bind", "127.0.0.1"]);
+    for option in &command.options {
+        cmd.args(["-o", option]);
+    }
+    cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(log).kill_on_drop(true);
+    // The worker dies with the learner, however the learner ends.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    let mut child = cmd.spawn().map_err(|e| LearnerError::Worker {
+        address: format!("local worker {index}"),
+        message: format!("cannot start {}: {e}", python().display()),
+    })?;
+    let stdout = child.stdout.take().expect("piped stdout");
+    let mut line = String::new();
+    let read = tokio::time::timeout(Duration::from_secs(120), BufReader::new(stdout).read_line(&mut line)).await;
+    let failed = |message: String| LearnerError::Worker { address: format!("local worker {index}"), message };
+    match read {
+        Ok(Ok(n)) if n > 0 => {}
+        _ => {
+            let _ = child.kill().await;
+            return Err(failed(format!(
+                "did not start; see {}",
+                command.log_dir.join(format!("worker-{index}.log")).display()
+            )));
+        }
+    }
+    let bound = line
+        .trim()
+        .rsplit(':')
+        .next()
+        .and_then(|p| p.parse::<u16>().ok())
+        .filter(|_| line.starts_with("listening on "))
+        .ok_or_else(|| failed(format!("unexpected first line {line:?}")))?;
+    Ok((child, bound))
+}
+
+impl LocalWorker {
+    pub async fn start(command: WorkerCommand, index: usize) -> Result<Self> {
+        let (child, port) = spawn(&command, index, 0).await?;
+        let address = format!("127.0.0.1:{port}");
+        info!(index, %address, "local env worker started");
+        Ok(Self { index, address, port, command, child: Arc::new(Mutex::new(Some(child))) })
+    }
+
+    /// Restarts the process on its port if it has exited; true if it is running now.
+    pub async fn ensure_running(&self) -> bool {
+        let mut guard = self.child.lock().await;
+        if let Some(child) = guard.as_mut() {
+            match child.try_wait() {
+                Ok(None) => return true,
+                Ok(Some(status)) => warn!(index = self.index, %status, "local env worker exited; restarting"),
+                Err(e) => warn!(index = self.index, error = %e, "cannot poll local env worker"),
+            }
+        }
+        match spawn(&self.command, self.index, self.port).await {
+            Ok((child, _)) => {
+                *guard = Some(child);
+                info!(index = self.index, address = %self.address, "local env worker restarted");
+                true
+            }
+            Err(e) => {
+                warn!(index = self.index, error = %e, "restart failed");
+                *guard = None;
+                false
+            }
+        }
+    }
+
+    /// The worker's pid, while it runs.
+    pub async fn pid(&self) -> Option<u32> {
+        self.child.lock().await.as_ref().and_then(|c| c.id())
+    }
+
+    /// SIGTERM, then SIGKILL after 5 s.
+    pub async fn stop(&self) {
+        let mut guard = self.child.lock().await;
+        if let Some(mut child) = guard.take() {
+            if let Some(pid) = child.id() {
+                unsafe {
+                    libc::kill(pid as i32, libc::SIGTERM);
+                }
+            }
+            if tokio::time::timeout(Duration::from_secs(5), child.wait()).await.is_err() {
+                let _ = child.kill().await;
+            }
+        }
+    }
+}
+
+/// Expands the `--env-addr` list: one HOST:PORT whose name resolves to several addresses
+/// (a compose service with replicas) gives each of them.
+pub async fn resolve(addresses: &[String]) -> Result<Vec<String>> {
+    if addresses.len() != 1 {
+        return Ok(addresses.to_vec());
+    }
+    let only = &addresses[0];
+    let resolved: BTreeSet<String> = tokio::net::lookup_host(only.as_str())
+        .await
+        .map_err(|e| LearnerError::Worker { address: only.clone(), message: format!("cannot resolve: {e}") })?
+        .map(|a| a.to_string())
+        .collect();
+    if resolved.len() <= 1 {
+        return Ok(addresses.to_vec());
+    }
+    info!(name = %only, replicas = resolved.len(), "env workers resolved");
+    Ok(resolved.into_iter().collect())
+}
