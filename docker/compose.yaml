@@ -17,3 +17,17 @@ services:
     stop_signal: SIGTERM
     stop_grace_period: 10s
     restart: unless-stopped
+  learner:
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile.learner
+    image: vacm/learner:latest
+    # One DNS name, every envserver replica: the learner resolves it to all of them.
+    command: ["train", "--model", "vacm", "--env-addr", "envserver:50051", "--out", "/runs/compose", "--no-progress"]
+    depends_on:
+      envserver:
+        condition: service_healthy
+    volumes:
+      - ../runs:/runs
+    stop_signal: SIGINT
+    stop_grace_period: 60s

@@ -12,6 +12,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .build_server(true) // the in-process fake env service of the tests
         .compile_protos(&[proto], &[proto_root])?;
 
+    // The code version every run records.
+    let version = std::process::Command::new("git")
+        .args(["describe", "--always", "--dirty", "--tags"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into());
+    println!(
+        "cargo:rustc-env=VACM_CODE_VERSION={} ({version})",
+        env!("CARGO_PKG_VERSION")
+    );
+    println!("cargo:rerun-if-changed=../.git/HEAD");
+    println!("cargo:rerun-if-changed=../.git/index");
+
     // torch-sys exports where it found libtorch (links = "tch").
     if let Ok(lib) = std::env::var("DEP_TCH_LIBTORCH_LIB") {
         let lib = PathBuf::from(lib);

@@ -1,8 +1,13 @@
 #!/usr/bin/env bash
-# The main job. Until the learner lands (issue 4) it renders the environment preview
-# (the paper's fig. 5) to runs/preview.png.
+# The main job: set-up, then a default VACM training on local env workers (no Docker).
+#   scripts/main.sh                 # trains into runs/main, resuming it if it exists
+#   scripts/main.sh --steps 50000   # any `vacm train` flag
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 scripts/setup.sh
-.venv/bin/python -m envserver.preview --out runs/preview.png "$@"
+run=runs/main
+if [ -f "$run/checkpoint/state.json" ]; then
+  exec target/release/vacm train --resume "$run" "$@"
+fi
+exec target/release/vacm train --model vacm --out "$run" "$@"

@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
 # Idempotent set-up of everything the project needs, on a fresh machine or an old one:
 #   - system libraries for headless rendering (Mesa EGL, OSMesa as fallback), when missing;
-#   - .venv/ with the pinned Python packages (envserver/requirements.lock);
+#   - .venv/ with the pinned Python packages (envserver/requirements.lock) and libtorch
+#     (torch==2.13.0 from PyPI, learner/requirements-torch.lock);
 #   - ROBEL's assets (robel==0.1.2, without its obsolete dependencies);
-#   - the envserver package itself (editable).
-# Quick when nothing changed: a stamp keyed by the hash of its inputs skips the installs.
+#   - the envserver package itself (editable);
+#   - the Rust learner (cargo build --release), linked to the .venv's libtorch.
+# Quick when nothing changed: a stamp keyed by the hash of its inputs skips the installs,
+# and cargo rebuilds nothing.
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -13,7 +16,8 @@ stamp="$venv/.vacm-setup-stamp"
 python=${PYTHON:-python3}
 
 inputs_hash() {
-  cat "$root/scripts/setup.sh" "$root/envserver/requirements.lock" "$root/envserver/pyproject.toml" |
+  cat "$root/scripts/setup.sh" "$root/envserver/requirements.lock" "$root/envserver/pyproject.toml" \
+    "$root/learner/requirements-torch.lock" |
     sha256sum | cut -d' ' -f1
 }
 
@@ -37,7 +41,14 @@ install_system_packages() {
 }
 
 want=$(inputs_hash)
+build_learner() {
+  # shellcheck source=scripts/env.sh
+  source "$root/scripts/env.sh"
+  (cd "$root" && cargo build --release --locked --quiet)
+}
+
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
+  build_learner
   exit 0
 fi
 
@@ -62,10 +73,13 @@ pip() {
 # pip 24.1+ refuses robel 0.1.2's malformed metadata ("transforms3d>=0.3.0<0.4"); 24.0 takes it.
 pip install 'pip==24.0'
 pip install -r "$root/envserver/requirements.lock"
+pip install -r "$root/learner/requirements-torch.lock"
 pip install --no-deps robel==0.1.2
 "$venv/bin/python" -c 'import importlib.metadata as m; assert m.version("robel") == "0.1.2"'
 # compat mode puts envserver/ on sys.path, so the package wins over the folder of the same
 # name when commands run from the repository root.
 pip install --no-deps -e "$root/envserver" --config-settings editable_mode=compat
 echo "$want" >"$stamp"
+echo "setup: building the learner"
+build_learner
 echo "setup: done"

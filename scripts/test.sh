@@ -4,8 +4,14 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 scripts/setup.sh
+# shellcheck source=scripts/env.sh
+source scripts/env.sh
 py=.venv/bin/python
 echo "== ruff check"; $py -m ruff check envserver
 echo "== ruff format --check"; $py -m ruff format --check envserver
 echo "== proto stubs"; $py -m envserver.protogen --check
-echo "== pytest"; $py -m pytest envserver/tests -q "$@"
+echo "== cargo fmt --check"; cargo fmt --all --check
+echo "== cargo clippy"; cargo clippy --release --locked --all-targets --quiet -- -D warnings
+echo "== pytest"; $py -m pytest envserver/tests -q
+# Two at a time: each integration test trains against its own worker processes.
+echo "== cargo test"; cargo test --release --locked -- --test-threads=2

@@ -86,3 +86,54 @@ def test_image_and_compose_serve_the_same_env():
     command = compose()["services"]["envserver"]["command"]
     assert default_cmd[default_cmd.index("--env") + 1] == command[command.index("--env") + 1]
     assert command[command.index("--bind") + 1] == "0.0.0.0"  # reachable from the learner
+
+
+LEARNER = ROOT / "target" / "release" / "vacm"
+
+
+def test_compose_learner_command_runs_as_a_process(tmp_path):
+    """The learner's compose command against a worker made from the worker's compose
+    command, both as processes: the service name becomes the worker's loopback address."""
+    worker_command = list(compose()["services"]["envserver"]["command"])
+    worker_command[worker_command.index("--port") + 1] = "0"
+    worker_command[worker_command.index("--bind") + 1] = "127.0.0.1"
+    worker_command[worker_command.index("--num-envs") + 1] = "2"
+    worker = subprocess.Popen(
+        [sys.executable, "-m", "envserver", "serve", *worker_command],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        address = worker.stdout.readline().split()[-1]
+        command = list(compose()["services"]["learner"]["command"])
+        assert command[command.index("--env-addr") + 1] == "envserver:50051"
+        command[command.index("--env-addr") + 1] = address
+        command[command.index("--out") + 1] = str(tmp_path / "run")
+        short = [
+            "--steps",
+            "120",
+            "--set",
+            "sac.warmup_steps=40",
+            "--set",
+            "sac.batch=32",
+            "--set",
+            "sac.sequence=8",
+            "--set",
+            "run.eval_episodes=0",
+        ]
+        result = subprocess.run(
+            [str(LEARNER), *command, *short], capture_output=True, text=True, timeout=600
+        )
+        assert result.returncode == 0, result.stderr[-3000:]
+        assert (tmp_path / "run" / "checkpoint" / "model.safetensors").is_file()
+        assert '"env_steps": ' in result.stdout
+    finally:
+        worker.terminate()
+        worker.wait(timeout=10)
+
+
+def test_learner_image_copies_what_exists():
+    for line in (ROOT / "docker" / "Dockerfile.learner").read_text().splitlines():
+        if line.startswith("COPY ") and "--from" not in line:
+            for source in line.split()[1:-1]:
+                assert (ROOT / source).exists(), line

@@ -85,9 +85,12 @@ impl Default for ModelConfig {
 pub struct SacConfig {
     /// Samples per update: trained time steps, over all sampled sequences (paper: 256).
     pub batch: i64,
-    /// Trained steps per sampled sequence for the recurrent models (batch / this =
-    /// sequences per update); non-recurrent models sample single steps.
+    /// Trained steps per sampled sequence of the memory models (batch / this = sequences
+    /// per update). Consecutive steps share their frames, so each is encoded once.
     pub sequence: i64,
+    /// The same for the models without memory (shorter: their samples need no context,
+    /// only the next frame, so short runs keep the batch diverse).
+    pub sequence_without_memory: i64,
     /// Replay capacity in transitions (paper: 1e6).
     pub replay_capacity: usize,
     /// Updates per env step (paper: 1).
@@ -126,6 +129,7 @@ impl Default for SacConfig {
         Self {
             batch: 256,
             sequence: 32,
+            sequence_without_memory: 4,
             replay_capacity: 1_000_000,
             updates_per_step: 1.0,
             gamma: 0.99,
@@ -227,7 +231,11 @@ impl Config {
 
     /// Sequences per update and trained steps per sequence.
     pub fn sequence_shape(&self) -> (i64, i64) {
-        let steps = if self.model.kind.memory() { self.sac.sequence } else { 1 };
+        let steps = if self.model.kind.memory() {
+            self.sac.sequence
+        } else {
+            self.sac.sequence_without_memory
+        };
         (self.sac.batch / steps, steps)
     }
 
@@ -246,13 +254,16 @@ impl Config {
             return bad("model sizes must be positive".into());
         }
         if self.model.window < 1 {
-            return bad(format!("model.window must be >= 1, got {}", self.model.window));
+            return bad(format!(
+                "model.window must be >= 1, got {}",
+                self.model.window
+            ));
         }
         let (sequences, steps) = self.sequence_shape();
         if steps < 1 || sequences < 1 || sequences * steps != self.sac.batch {
             return bad(format!(
-                "sac.batch ({}) must be a positive multiple of sac.sequence ({})",
-                self.sac.batch, self.sac.sequence
+                "sac.batch ({}) must be a positive multiple of the sequence length ({steps})",
+                self.sac.batch
             ));
         }
         if !(0.0..1.0).contains(&self.sac.noise_correlation) {
@@ -271,7 +282,10 @@ impl Config {
             return bad("sac.replay_capacity must be >= 1000".into());
         }
         if !matches!(self.run.device.as_str(), "cpu" | "cuda") {
-            return bad(format!("run.device must be cpu or cuda, got {}", self.run.device));
+            return bad(format!(
+                "run.device must be cpu or cuda, got {}",
+                self.run.device
+            ));
         }
         Ok(())
     }
@@ -307,7 +321,7 @@ mod tests {
     fn non_recurrent_models_sample_single_steps() {
         let mut c = Config::default();
         c.model.kind = ModelKind::Sac;
-        assert_eq!(c.sequence_shape(), (256, 1));
+        assert_eq!(c.sequence_shape(), (64, 4));
         assert_eq!(c.prefix(), 0);
         c.model.kind = ModelKind::Vacm;
         assert_eq!(c.sequence_shape(), (8, 32));

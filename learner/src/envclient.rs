@@ -42,13 +42,15 @@ fn check_tensor(t: &proto::Tensor, dtype: proto::DType, what: &str) -> Result<()
 
 pub fn f32s(t: &proto::Tensor, what: &str) -> Result<Vec<f32>> {
     check_tensor(t, proto::DType::DtypeFloat32, what)?;
-    Ok(t.data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
+    Ok(t.data
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect())
 }
 
 pub fn f64s(t: &proto::Tensor, what: &str) -> Result<Vec<f64>> {
     check_tensor(t, proto::DType::DtypeFloat64, what)?;
-    Ok(t
-        .data
+    Ok(t.data
         .chunks_exact(8)
         .map(|b| f64::from_le_bytes(b.try_into().expect("chunk of 8")))
         .collect())
@@ -85,7 +87,10 @@ pub struct WorkerSpec {
 
 impl WorkerSpec {
     fn from_proto(spec: proto::Spec, address: &str) -> Result<Self> {
-        let bad = |message: String| LearnerError::Worker { address: address.into(), message };
+        let bad = |message: String| LearnerError::Worker {
+            address: address.into(),
+            message,
+        };
         let entry = |name: &str| {
             spec.observation
                 .iter()
@@ -96,18 +101,42 @@ impl WorkerSpec {
         let image = entry("image")?;
         let joints = entry("joints")?;
         if image.shape.len() != 3 || image.dtype != proto::DType::DtypeUint8 as i32 {
-            return Err(bad(format!("image must be (H, W, C) uint8, got {:?}", image.shape)));
+            return Err(bad(format!(
+                "image must be (H, W, C) uint8, got {:?}",
+                image.shape
+            )));
         }
-        let action = spec.action.ok_or_else(|| bad("spec has no action space".into()))?;
+        let action = spec
+            .action
+            .ok_or_else(|| bad("spec has no action space".into()))?;
         if action.shape.len() != 1 || action.dtype != proto::DType::DtypeFloat32 as i32 {
-            return Err(bad(format!("action must be a float32 vector, got {:?}", action.shape)));
+            return Err(bad(format!(
+                "action must be a float32 vector, got {:?}",
+                action.shape
+            )));
         }
-        let low = f32s(action.low.as_ref().ok_or_else(|| bad("no action low".into()))?, "low")?;
-        let high = f32s(action.high.as_ref().ok_or_else(|| bad("no action high".into()))?, "high")?;
+        let low = f32s(
+            action
+                .low
+                .as_ref()
+                .ok_or_else(|| bad("no action low".into()))?,
+            "low",
+        )?;
+        let high = f32s(
+            action
+                .high
+                .as_ref()
+                .ok_or_else(|| bad("no action high".into()))?,
+            "high",
+        )?;
         Ok(Self {
             env_id: spec.env_id,
             num_envs: spec.num_envs as usize,
-            image_shape: [image.shape[0] as usize, image.shape[1] as usize, image.shape[2] as usize],
+            image_shape: [
+                image.shape[0] as usize,
+                image.shape[1] as usize,
+                image.shape[2] as usize,
+            ],
             joints: joints.shape.iter().product::<i64>() as usize,
             action_dim: action.shape[0] as usize,
             action_low: low,
@@ -139,7 +168,10 @@ pub struct Batch {
 
 impl Batch {
     pub fn info(&self, key: &str) -> Option<&[f64]> {
-        self.info.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_slice())
+        self.info
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_slice())
     }
 
     fn from_proto(result: proto::StepResult, spec: &WorkerSpec) -> Result<Self> {
@@ -164,11 +196,24 @@ impl Batch {
                 batch.joints.len()
             )));
         }
-        batch.rewards = f32s(result.reward.as_ref().ok_or_else(|| missing("reward"))?, "reward")?;
-        batch.terminated =
-            bools(result.terminated.as_ref().ok_or_else(|| missing("terminated"))?, "terminated")?;
-        batch.truncated =
-            bools(result.truncated.as_ref().ok_or_else(|| missing("truncated"))?, "truncated")?;
+        batch.rewards = f32s(
+            result.reward.as_ref().ok_or_else(|| missing("reward"))?,
+            "reward",
+        )?;
+        batch.terminated = bools(
+            result
+                .terminated
+                .as_ref()
+                .ok_or_else(|| missing("terminated"))?,
+            "terminated",
+        )?;
+        batch.truncated = bools(
+            result
+                .truncated
+                .as_ref()
+                .ok_or_else(|| missing("truncated"))?,
+            "truncated",
+        )?;
         for entry in &result.info {
             let t = entry.tensor.as_ref().ok_or_else(|| missing(&entry.name))?;
             batch.info.push((entry.name.clone(), f64s(t, &entry.name)?));
@@ -184,10 +229,15 @@ impl Batch {
                     _ => {}
                 }
             }
-            batch.finals.push((final_obs.env_index as usize, image, joints));
+            batch
+                .finals
+                .push((final_obs.env_index as usize, image, joints));
         }
-        batch.failures =
-            result.failures.into_iter().map(|f| (f.env_index as usize, f.message)).collect();
+        batch.failures = result
+            .failures
+            .into_iter()
+            .map(|f| (f.env_index as usize, f.message))
+            .collect();
         Ok(batch)
     }
 }
@@ -196,82 +246,166 @@ fn missing(what: &str) -> LearnerError {
     LearnerError::Protocol(format!("response lacks {what}"))
 }
 
+type SessionCall = tokio::task::JoinHandle<
+    std::result::Result<tonic::Response<Streaming<proto::SessionResponse>>, tonic::Status>,
+>;
+
 /// A connected worker with an open Session.
 pub struct EnvClient {
     pub address: String,
     pub spec: WorkerSpec,
     requests: mpsc::Sender<proto::SessionRequest>,
-    responses: Streaming<proto::SessionResponse>,
+    /// The Session's response stream, once the worker has answered (grpcio sends no headers
+    /// before its first response, so the call is awaited only after the first request).
+    responses: Option<Streaming<proto::SessionResponse>>,
+    call: Option<SessionCall>,
     next_id: u64,
     deadline: Duration,
+}
+
+async fn channel_to(address: &str, deadline: Duration) -> Result<EnvServiceClient<Channel>> {
+    let uri = if address.contains("://") {
+        address.to_string()
+    } else {
+        format!("http://{address}")
+    };
+    let worker_err = |message: String| LearnerError::Worker {
+        address: address.into(),
+        message,
+    };
+    let endpoint = Endpoint::from_shared(uri)
+        .map_err(|e| worker_err(e.to_string()))?
+        .connect_timeout(deadline)
+        .tcp_nodelay(true)
+        .http2_keep_alive_interval(Duration::from_secs(10))
+        .keep_alive_timeout(Duration::from_secs(5));
+    let channel: Channel = tokio::time::timeout(deadline, endpoint.connect())
+        .await
+        .map_err(|_| LearnerError::Deadline(address.into()))?
+        .map_err(|e| worker_err(format!("cannot connect: {e}")))?;
+    Ok(EnvServiceClient::new(channel)
+        .max_decoding_message_size(256 << 20)
+        .max_encoding_message_size(64 << 20))
+}
+
+async fn spec_from(
+    client: &mut EnvServiceClient<Channel>,
+    address: &str,
+    deadline: Duration,
+) -> Result<WorkerSpec> {
+    let spec = tokio::time::timeout(deadline, client.get_spec(proto::GetSpecRequest {}))
+        .await
+        .map_err(|_| LearnerError::Deadline(address.into()))?
+        .map_err(|status| LearnerError::Rpc {
+            address: address.into(),
+            status: Box::new(status),
+        })?
+        .into_inner();
+    WorkerSpec::from_proto(spec, address)
+}
+
+/// A worker's Spec, without opening a Session.
+pub async fn spec_of(address: &str, deadline: Duration) -> Result<WorkerSpec> {
+    let mut client = channel_to(address, deadline).await?;
+    spec_from(&mut client, address, deadline).await
 }
 
 impl EnvClient {
     /// Connects, reads the Spec and opens a Session; every call waits at most `deadline`.
     pub async fn connect(address: &str, deadline: Duration) -> Result<Self> {
-        let uri = if address.contains("://") { address.to_string() } else { format!("http://{address}") };
-        let worker_err = |message: String| LearnerError::Worker { address: address.into(), message };
-        let endpoint = Endpoint::from_shared(uri)
-            .map_err(|e| worker_err(e.to_string()))?
-            .connect_timeout(deadline)
-            .tcp_nodelay(true)
-            .http2_keep_alive_interval(Duration::from_secs(10))
-            .keep_alive_timeout(Duration::from_secs(5));
-        let channel: Channel = tokio::time::timeout(deadline, endpoint.connect())
-            .await
-            .map_err(|_| LearnerError::Deadline(address.into()))?
-            .map_err(|e| worker_err(format!("cannot connect: {e}")))?;
-        let mut client = EnvServiceClient::new(channel)
-            .max_decoding_message_size(256 << 20)
-            .max_encoding_message_size(64 << 20);
-        let rpc = |status: tonic::Status| LearnerError::Rpc { address: address.into(), status: Box::new(status) };
-        let spec = tokio::time::timeout(deadline, client.get_spec(proto::GetSpecRequest {}))
-            .await
-            .map_err(|_| LearnerError::Deadline(address.into()))?
-            .map_err(rpc)?
-            .into_inner();
-        let spec = WorkerSpec::from_proto(spec, address)?;
+        let mut client = channel_to(address, deadline).await?;
+        let spec = spec_from(&mut client, address, deadline).await?;
         let (requests, receiver) = mpsc::channel(4);
-        let responses = tokio::time::timeout(deadline, client.session(ReceiverStream::new(receiver)))
-            .await
-            .map_err(|_| LearnerError::Deadline(address.into()))?
-            .map_err(rpc)?
-            .into_inner();
-        debug!(address, env = %spec.env_id, k = spec.num_envs, "session open");
-        Ok(Self { address: address.into(), spec, requests, responses, next_id: 0, deadline })
+        let call = tokio::spawn(async move { client.session(ReceiverStream::new(receiver)).await });
+        debug!(address, env = %spec.env_id, k = spec.num_envs, "session opening");
+        Ok(Self {
+            address: address.into(),
+            spec,
+            requests,
+            responses: None,
+            call: Some(call),
+            next_id: 0,
+            deadline,
+        })
+    }
+
+    async fn responses(&mut self) -> Result<&mut Streaming<proto::SessionResponse>> {
+        if self.responses.is_none() {
+            let call = self
+                .call
+                .take()
+                .ok_or_else(|| LearnerError::Protocol("session call lost".into()))?;
+            let response = tokio::time::timeout(self.deadline, call)
+                .await
+                .map_err(|_| LearnerError::Deadline(self.address.clone()))?
+                .map_err(|e| LearnerError::Protocol(format!("session task: {e}")))?
+                .map_err(|status| LearnerError::Rpc {
+                    address: self.address.clone(),
+                    status: Box::new(status),
+                })?;
+            self.responses = Some(response.into_inner());
+        }
+        Ok(self.responses.as_mut().expect("set above"))
     }
 
     async fn call(&mut self, request: proto::session_request::Request) -> Result<Batch> {
         let id = self.next_id;
         self.next_id += 1;
-        let message = proto::SessionRequest { id, request: Some(request) };
+        let message = proto::SessionRequest {
+            id,
+            request: Some(request),
+        };
         let address = self.address.clone();
-        let closed = || LearnerError::Worker { address: address.clone(), message: "session closed".into() };
+        let closed = || LearnerError::Worker {
+            address: address.clone(),
+            message: "session closed".into(),
+        };
         self.requests.send(message).await.map_err(|_| closed())?;
-        let response = tokio::time::timeout(self.deadline, self.responses.message())
+        let deadline = self.deadline;
+        let responses = self.responses().await?;
+        let response = tokio::time::timeout(deadline, responses.message())
             .await
             .map_err(|_| LearnerError::Deadline(self.address.clone()))?
-            .map_err(|status| LearnerError::Rpc { address: self.address.clone(), status: Box::new(status) })?
+            .map_err(|status| LearnerError::Rpc {
+                address: self.address.clone(),
+                status: Box::new(status),
+            })?
             .ok_or_else(closed)?;
         if response.id != id {
-            return Err(LearnerError::Protocol(format!("response {} to request {id}", response.id)));
+            return Err(LearnerError::Protocol(format!(
+                "response {} to request {id}",
+                response.id
+            )));
         }
-        Batch::from_proto(response.result.ok_or_else(|| missing("result"))?, &self.spec)
+        Batch::from_proto(
+            response.result.ok_or_else(|| missing("result"))?,
+            &self.spec,
+        )
     }
 
     /// Resets every env; `seeds` has K entries or is empty, `scenario` may be empty.
     pub async fn reset(&mut self, seeds: &[i64], scenario: &str) -> Result<Batch> {
         let envs = seeds
             .iter()
-            .map(|&seed| proto::EnvReset { seed: Some(seed), scenario: scenario.into(), options_json: String::new() })
+            .map(|&seed| proto::EnvReset {
+                seed: Some(seed),
+                scenario: scenario.into(),
+                options_json: String::new(),
+            })
             .collect();
-        self.call(proto::session_request::Request::Reset(proto::ResetRequest { envs })).await
+        self.call(proto::session_request::Request::Reset(
+            proto::ResetRequest { envs },
+        ))
+        .await
     }
 
     /// Steps every env with `actions` (K x action_dim, row-major).
     pub async fn step(&mut self, actions: &[f32]) -> Result<Batch> {
         let shape = [self.spec.num_envs as i64, self.spec.action_dim as i64];
         let actions = f32_tensor(actions, &shape);
-        self.call(proto::session_request::Request::Step(proto::StepRequest { actions: Some(actions) })).await
+        self.call(proto::session_request::Request::Step(proto::StepRequest {
+            actions: Some(actions),
+        }))
+        .await
     }
 }

@@ -9,7 +9,10 @@ pub enum LearnerError {
     #[error("env worker {address}: {message}")]
     Worker { address: String, message: String },
     #[error("env worker {address}: {status}")]
-    Rpc { address: String, status: Box<tonic::Status> },
+    Rpc {
+        address: String,
+        status: Box<tonic::Status>,
+    },
     #[error("env worker {0}: no answer within the deadline")]
     Deadline(String),
     #[error("protocol: {0}")]

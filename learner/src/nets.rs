@@ -67,12 +67,43 @@ impl Networks {
         );
         let dy = model.image_feature + dims.joints;
         let memory = model.kind.memory().then(|| {
-            Memory::new(&(&root / "memory"), dy, model.lstm_hidden, model.window, model.attention_hidden)
+            Memory::new(
+                &(&root / "memory"),
+                dy,
+                model.lstm_hidden,
+                model.window,
+                model.attention_hidden,
+            )
         });
-        let dz = if memory.is_some() { 2 * model.lstm_hidden } else { dy };
-        let critic = TwinCritic::new(&(&root / "critic"), dz + dims.privileged, dims.action, model.hidden, model.hidden_layers);
-        let actor = Actor::new(&(actor_store.root() / "actor"), dz, model.hidden, model.hidden_layers, dims.action);
-        Self { representation, actor_store, encoder, memory, critic, actor, dims: dims.clone(), model: model.clone() }
+        let dz = if memory.is_some() {
+            2 * model.lstm_hidden
+        } else {
+            dy
+        };
+        let critic = TwinCritic::new(
+            &(&root / "critic"),
+            dz + dims.privileged,
+            dims.action,
+            model.hidden,
+            model.hidden_layers,
+        );
+        let actor = Actor::new(
+            &(actor_store.root() / "actor"),
+            dz,
+            model.hidden,
+            model.hidden_layers,
+            dims.action,
+        );
+        Self {
+            representation,
+            actor_store,
+            encoder,
+            memory,
+            critic,
+            actor,
+            dims: dims.clone(),
+            model: model.clone(),
+        }
     }
 
     pub fn device(&self) -> Device {
@@ -85,27 +116,47 @@ impl Networks {
     }
 
     /// y = [image feature, joints] for (N, H, W, C) images and (N, J) joints.
-    pub fn observation_features(&self, images: &Tensor, joints: &Tensor) -> (Tensor, Option<Tensor>) {
+    pub fn observation_features(
+        &self,
+        images: &Tensor,
+        joints: &Tensor,
+    ) -> (Tensor, Option<Tensor>) {
         let encoded = self.encoder.forward(images);
-        (Tensor::cat(&[encoded.features, joints.shallow_clone()], -1), encoded.mask)
+        (
+            Tensor::cat(&[encoded.features, joints.shallow_clone()], -1),
+            encoded.mask,
+        )
     }
 
     /// Features of a sampled batch: each frame encoded once.
     pub fn sequence_features(&self, batch: &Sampled) -> SequenceFeatures {
         let device = self.device();
-        let (b, l, t) = (batch.sequences as i64, batch.length as i64, batch.steps as i64);
+        let (b, l, t) = (
+            batch.sequences as i64,
+            batch.length as i64,
+            batch.steps as i64,
+        );
         let [h, w, c] = self.dims.image;
-        let images = Tensor::from_slice(&batch.images).view([b * l, h, w, c]).to_device(device);
-        let joints = Tensor::from_slice(&batch.joints).view([b * l, self.dims.joints]).to_device(device);
+        let images = Tensor::from_slice(&batch.images)
+            .view([b * l, h, w, c])
+            .to_device(device);
+        let joints = Tensor::from_slice(&batch.joints)
+            .view([b * l, self.dims.joints])
+            .to_device(device);
         let (y, _) = self.observation_features(&images, &joints);
         let y = y.view([b, l, -1]);
         let (z, alpha) = match &self.memory {
             Some(memory) => {
                 let first = bool_tensor(&batch.first, [b, l], device);
                 let valid = bool_tensor(&batch.valid, [b, l], device);
-                let state = Tensor::from_slice(&batch.initial_state).view([b, 2 * memory.hidden]).to_device(device);
+                let state = Tensor::from_slice(&batch.initial_state)
+                    .view([b, 2 * memory.hidden])
+                    .to_device(device);
                 let parts = state.chunk(2, -1);
-                let initial = State { h: parts[0].shallow_clone(), c: parts[1].shallow_clone() };
+                let initial = State {
+                    h: parts[0].shallow_clone(),
+                    c: parts[1].shallow_clone(),
+                };
                 let (z, alpha) = memory.unroll(&y, &first, &valid, &initial, t + 1);
                 (z, Some(alpha))
             }
@@ -124,7 +175,12 @@ impl Networks {
     }
 
     /// Acting: z for K envs' current observations, advancing their memory window.
-    pub fn step_features(&self, images: &Tensor, joints: &Tensor, window: Option<&mut Window>) -> Tensor {
+    pub fn step_features(
+        &self,
+        images: &Tensor,
+        joints: &Tensor,
+        window: Option<&mut Window>,
+    ) -> Tensor {
         let (y, _) = self.observation_features(images, joints);
         match (&self.memory, window) {
             (Some(memory), Some(window)) => window.advance(memory, &y),
@@ -154,5 +210,8 @@ impl Networks {
 
 pub fn bool_tensor(values: &[bool], shape: [i64; 2], device: Device) -> Tensor {
     let bytes: Vec<u8> = values.iter().map(|&v| v as u8).collect();
-    Tensor::from_slice(&bytes).view(shape).to_kind(Kind::Bool).to_device(device)
+    Tensor::from_slice(&bytes)
+        .view(shape)
+        .to_kind(Kind::Bool)
+        .to_device(device)
 }

@@ -21,7 +21,12 @@ struct Chunked<T: Copy + Default> {
 
 impl<T: Copy + Default> Chunked<T> {
     fn new(width: usize, slots: usize) -> Self {
-        Self { width, chunks: (0..slots.div_ceil(CHUNK_SLOTS)).map(|_| Vec::new()).collect() }
+        Self {
+            width,
+            chunks: (0..slots.div_ceil(CHUNK_SLOTS))
+                .map(|_| Vec::new())
+                .collect(),
+        }
     }
     fn get(&self, slot: usize) -> &[T] {
         let chunk = &self.chunks[slot / CHUNK_SLOTS];
@@ -38,7 +43,10 @@ impl<T: Copy + Default> Chunked<T> {
         chunk[start..start + self.width].copy_from_slice(values);
     }
     fn allocated_bytes(&self) -> usize {
-        self.chunks.iter().map(|c| c.len() * std::mem::size_of::<T>()).sum()
+        self.chunks
+            .iter()
+            .map(|c| c.len() * std::mem::size_of::<T>())
+            .sum()
     }
 }
 
@@ -153,10 +161,17 @@ impl Replay {
         let n = episode.transitions();
         let frames = n + 1;
         let l = self.layout;
-        assert!(frames <= self.slots, "an episode of {frames} frames exceeds the replay");
+        assert!(
+            frames <= self.slots,
+            "an episode of {frames} frames exceeds the replay"
+        );
         assert_eq!(episode.images.len(), frames * l.image, "image bytes");
         assert_eq!(episode.joints.len(), frames * l.joints, "joints");
-        assert_eq!(episode.privileged.len(), frames * l.privileged, "privileged");
+        assert_eq!(
+            episode.privileged.len(),
+            frames * l.privileged,
+            "privileged"
+        );
         assert_eq!(episode.states.len(), frames * l.state, "states");
         assert_eq!(episode.actions.len(), n * l.action, "actions");
         let end = self.next_frame + frames as u64;
@@ -169,17 +184,27 @@ impl Replay {
         }
         for f in 0..frames {
             let slot = ((self.next_frame + f as u64) % self.slots as u64) as usize;
-            self.images.set(slot, &episode.images[f * l.image..(f + 1) * l.image]);
-            self.joints.set(slot, &episode.joints[f * l.joints..(f + 1) * l.joints]);
-            self.privileged.set(slot, &episode.privileged[f * l.privileged..(f + 1) * l.privileged]);
-            self.states.set(slot, &episode.states[f * l.state..(f + 1) * l.state]);
+            self.images
+                .set(slot, &episode.images[f * l.image..(f + 1) * l.image]);
+            self.joints
+                .set(slot, &episode.joints[f * l.joints..(f + 1) * l.joints]);
+            self.privileged.set(
+                slot,
+                &episode.privileged[f * l.privileged..(f + 1) * l.privileged],
+            );
+            self.states
+                .set(slot, &episode.states[f * l.state..(f + 1) * l.state]);
             if f < n {
-                self.actions.set(slot, &episode.actions[f * l.action..(f + 1) * l.action]);
+                self.actions
+                    .set(slot, &episode.actions[f * l.action..(f + 1) * l.action]);
                 self.rewards.set(slot, &[episode.rewards[f]]);
                 self.terminal.set(slot, &[episode.terminal[f] as u8]);
             }
         }
-        self.episodes.push_back(Stored { first_frame: self.next_frame, transitions: n });
+        self.episodes.push_back(Stored {
+            first_frame: self.next_frame,
+            transitions: n,
+        });
         self.next_frame = end;
         self.transitions += n;
     }
@@ -195,11 +220,20 @@ impl Replay {
 
     /// `sequences` spans of `steps` transitions, each with up to `prefix` frames before it,
     /// uniformly over all such spans in the replay.
-    pub fn sample(&self, rng: &mut impl Rng, sequences: usize, steps: usize, prefix: usize) -> Sampled {
+    pub fn sample(
+        &self,
+        rng: &mut impl Rng,
+        sequences: usize,
+        steps: usize,
+        prefix: usize,
+    ) -> Sampled {
         let l = self.layout;
         let length = prefix + steps + 1;
-        let starts: Vec<usize> =
-            self.episodes.iter().map(|e| (e.transitions + 1).saturating_sub(steps)).collect();
+        let starts: Vec<usize> = self
+            .episodes
+            .iter()
+            .map(|e| (e.transitions + 1).saturating_sub(steps))
+            .collect();
         let mut cumulative = Vec::with_capacity(starts.len());
         let mut total = 0usize;
         for s in &starts {
@@ -238,13 +272,16 @@ impl Replay {
                 let at = b * length + j;
                 out.valid[at] = true;
                 out.images[at * l.image..(at + 1) * l.image].copy_from_slice(self.images.get(slot));
-                out.joints[at * l.joints..(at + 1) * l.joints].copy_from_slice(self.joints.get(slot));
-                out.privileged[at * l.privileged..(at + 1) * l.privileged].copy_from_slice(self.privileged.get(slot));
+                out.joints[at * l.joints..(at + 1) * l.joints]
+                    .copy_from_slice(self.joints.get(slot));
+                out.privileged[at * l.privileged..(at + 1) * l.privileged]
+                    .copy_from_slice(self.privileged.get(slot));
             }
             for k in 0..steps {
                 let slot = self.slot(episode.first_frame + (t0 + k) as u64);
                 let at = b * steps + k;
-                out.actions[at * l.action..(at + 1) * l.action].copy_from_slice(self.actions.get(slot));
+                out.actions[at * l.action..(at + 1) * l.action]
+                    .copy_from_slice(self.actions.get(slot));
                 out.rewards[at] = self.rewards.get(slot)[0];
                 out.terminal[at] = self.terminal.get(slot)[0] as f32;
             }
@@ -258,7 +295,13 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
-    const LAYOUT: Layout = Layout { image: 2, joints: 2, privileged: 1, state: 2, action: 1 };
+    const LAYOUT: Layout = Layout {
+        image: 2,
+        joints: 2,
+        privileged: 1,
+        state: 2,
+        action: 1,
+    };
 
     /// An episode whose every entry encodes (episode id, frame index).
     fn episode(id: usize, n: usize) -> Episode {
@@ -270,7 +313,7 @@ mod tests {
             states: (0..=n).flat_map(|f| [code(f), -code(f)]).collect(),
             actions: (0..n).map(code).collect(),
             rewards: (0..n).map(code).collect(),
-            terminal: (0..n).map(|f| f == n - 1 && id % 2 == 0).collect(),
+            terminal: (0..n).map(|f| f == n - 1 && id.is_multiple_of(2)).collect(),
         }
     }
 
@@ -292,11 +335,20 @@ mod tests {
                 .collect();
             let id = codes[0] as usize / 1000;
             assert!(codes.windows(2).all(|w| w[1] == w[0] + 1.0), "{codes:?}");
-            assert!(codes.iter().all(|&c| c as usize / 1000 == id), "crossed episodes: {codes:?}");
+            assert!(
+                codes.iter().all(|&c| c as usize / 1000 == id),
+                "crossed episodes: {codes:?}"
+            );
             // Valid frames are the contiguous tail after the padding, marked first once.
             let pad = length - codes.len();
             assert!(batch.first[b * length + pad]);
-            assert_eq!(batch.first[b * length..(b + 1) * length].iter().filter(|&&f| f).count(), 1);
+            assert_eq!(
+                batch.first[b * length..(b + 1) * length]
+                    .iter()
+                    .filter(|&&f| f)
+                    .count(),
+                1
+            );
             assert_eq!(batch.initial_state[b * 2], codes[0]);
             // Transitions are the frames' own, the last `steps` before the final frame.
             let first_trained = codes[codes.len() - steps - 1];
@@ -324,8 +376,19 @@ mod tests {
 
     #[test]
     fn valve_replay_of_1e6_fits_in_4_gb() {
-        let valve = Layout { image: 32 * 32 * 3, joints: 9, privileged: 5, state: 128, action: 6 };
-        let per_slot = valve.image + 4 * (valve.joints + valve.privileged + valve.state + valve.action + 1) + 1;
-        assert!(per_slot * 1_000_000 <= 4_000_000_000, "{per_slot} bytes a slot");
+        let valve = Layout {
+            image: 32 * 32 * 3,
+            joints: 9,
+            privileged: 5,
+            state: 128,
+            action: 6,
+        };
+        let per_slot = valve.image
+            + 4 * (valve.joints + valve.privileged + valve.state + valve.action + 1)
+            + 1;
+        assert!(
+            per_slot * 1_000_000 <= 4_000_000_000,
+            "{per_slot} bytes a slot"
+        );
     }
 }

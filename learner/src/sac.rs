@@ -26,12 +26,24 @@ impl Adam {
     pub fn new(params: Vec<(String, Tensor)>, lr: f64) -> Self {
         let m = params.iter().map(|(_, p)| p.zeros_like()).collect();
         let v = params.iter().map(|(_, p)| p.zeros_like()).collect();
-        Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, steps: 0, params, m, v }
+        Self {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            steps: 0,
+            params,
+            m,
+            v,
+        }
     }
 
     pub fn of_store(store: &VarStore, lr: f64) -> Self {
-        let mut params: Vec<(String, Tensor)> =
-            store.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+        let mut params: Vec<(String, Tensor)> = store
+            .variables()
+            .into_iter()
+            .filter(|(_, t)| t.requires_grad())
+            .collect();
         params.sort_by(|a, b| a.0.cmp(&b.0));
         Self::new(params, lr)
     }
@@ -56,7 +68,10 @@ impl Adam {
             if norms.is_empty() {
                 return 0.0;
             }
-            let total = Tensor::stack(&norms, 0).sum(Kind::Float).sqrt().double_value(&[]);
+            let total = Tensor::stack(&norms, 0)
+                .sum(Kind::Float)
+                .sqrt()
+                .double_value(&[]);
             if total > max_norm {
                 let scale = max_norm / (total + 1e-6);
                 for (_, p) in &self.params {
@@ -83,7 +98,8 @@ impl Adam {
                 }
                 let _ = m.g_mul_scalar_(b1).g_add_(&(&g * (1.0 - b1)));
                 let _ = v.g_mul_scalar_(b2).g_add_(&(g.square() * (1.0 - b2)));
-                let update = (&*m / correction1) / ((&*v / correction2).sqrt() + self.eps) * self.lr;
+                let update =
+                    (&*m / correction1) / ((&*v / correction2).sqrt() + self.eps) * self.lr;
                 let _ = p.g_sub_(&update);
             }
         });
@@ -99,13 +115,19 @@ impl Adam {
         out
     }
 
-    pub fn load_state(&mut self, prefix: &str, get: &dyn Fn(&str) -> Option<Tensor>) -> Result<(), String> {
+    pub fn load_state(
+        &mut self,
+        prefix: &str,
+        get: &dyn Fn(&str) -> Option<Tensor>,
+    ) -> Result<(), String> {
         let steps = get(&format!("{prefix}.steps")).ok_or(format!("{prefix}.steps missing"))?;
         self.steps = steps.int64_value(&[0]);
         tch::no_grad(|| {
             for (((name, _), m), v) in self.params.iter().zip(&mut self.m).zip(&mut self.v) {
-                let saved_m = get(&format!("{prefix}.m.{name}")).ok_or(format!("{prefix}.m.{name} missing"))?;
-                let saved_v = get(&format!("{prefix}.v.{name}")).ok_or(format!("{prefix}.v.{name} missing"))?;
+                let saved_m = get(&format!("{prefix}.m.{name}"))
+                    .ok_or(format!("{prefix}.m.{name} missing"))?;
+                let saved_v = get(&format!("{prefix}.v.{name}"))
+                    .ok_or(format!("{prefix}.v.{name} missing"))?;
                 m.copy_(&saved_m);
                 v.copy_(&saved_v);
             }
@@ -155,10 +177,20 @@ pub struct Sac {
 
 impl Sac {
     /// `action_low`/`high`: the env's bounds (for the log-probability's Jacobian).
-    pub fn new(config: &Config, dims: &Dims, action_low: &[f32], action_high: &[f32], device: Device) -> Self {
+    pub fn new(
+        config: &Config,
+        dims: &Dims,
+        action_low: &[f32],
+        action_high: &[f32],
+        device: Device,
+    ) -> Self {
         let nets = Networks::new(config, dims, device);
         let target_store = VarStore::new(device);
-        let dz = if nets.memory.is_some() { 2 * config.model.lstm_hidden } else { config.model.image_feature + dims.joints };
+        let dz = if nets.memory.is_some() {
+            2 * config.model.lstm_hidden
+        } else {
+            config.model.image_feature + dims.joints
+        };
         let target_critic = TwinCritic::new(
             &(target_store.root() / "critic"),
             dz + dims.privileged,
@@ -212,9 +244,16 @@ impl Sac {
         let (z, zc) = (&features.z, &features.zc);
         let z_now = z.narrow(1, 0, t);
         let zc_now = zc.narrow(1, 0, t);
-        let actions = Tensor::from_slice(&batch.actions).view([b, t, du]).to_device(device);
-        let rewards = Tensor::from_slice(&batch.rewards).view([b, t]).to_device(device) * sac.reward_scale;
-        let terminal = Tensor::from_slice(&batch.terminal).view([b, t]).to_device(device);
+        let actions = Tensor::from_slice(&batch.actions)
+            .view([b, t, du])
+            .to_device(device);
+        let rewards = Tensor::from_slice(&batch.rewards)
+            .view([b, t])
+            .to_device(device)
+            * sac.reward_scale;
+        let terminal = Tensor::from_slice(&batch.terminal)
+            .view([b, t])
+            .to_device(device);
         let alpha = self.log_alpha.exp().detach();
 
         let target = tch::no_grad(|| {
@@ -226,7 +265,8 @@ impl Sac {
             &rewards + (1.0 - &terminal) * sac.gamma * value
         });
         let (q1, q2) = self.nets.critic.forward(&zc_now, &actions);
-        let critic_loss = (&q1 - &target).square().mean(Kind::Float) + (&q2 - &target).square().mean(Kind::Float);
+        let critic_loss =
+            (&q1 - &target).square().mean(Kind::Float) + (&q2 - &target).square().mean(Kind::Float);
         self.critic_optimizer.zero_grad();
         critic_loss.backward();
         let critic_grad_norm = self.critic_optimizer.clip(sac.grad_clip);
@@ -261,9 +301,18 @@ impl Sac {
 
     /// Everything a checkpoint needs, by stable name.
     pub fn state_tensors(&self) -> Vec<(String, Tensor)> {
-        let mut out: Vec<(String, Tensor)> =
-            self.nets.named_variables().into_iter().map(|(n, t)| (format!("online.{n}"), t)).collect();
-        out.extend(self.target_store.variables().into_iter().map(|(n, t)| (format!("target.{n}"), t)));
+        let mut out: Vec<(String, Tensor)> = self
+            .nets
+            .named_variables()
+            .into_iter()
+            .map(|(n, t)| (format!("online.{n}"), t))
+            .collect();
+        out.extend(
+            self.target_store
+                .variables()
+                .into_iter()
+                .map(|(n, t)| (format!("target.{n}"), t)),
+        );
         out.push(("alpha.log_alpha".into(), self.log_alpha.shallow_clone()));
         out.extend(self.critic_optimizer.state("optim.critic"));
         out.extend(self.actor_optimizer.state("optim.actor"));
@@ -279,14 +328,19 @@ impl Sac {
             for (name, mut t) in self.nets.named_variables() {
                 let s = get(&format!("online.{name}")).ok_or(format!("online.{name} missing"))?;
                 if s.size() != t.size() {
-                    return Err(format!("online.{name}: shape {:?}, the model has {:?}", s.size(), t.size()));
+                    return Err(format!(
+                        "online.{name}: shape {:?}, the model has {:?}",
+                        s.size(),
+                        t.size()
+                    ));
                 }
                 t.copy_(&s);
             }
             for (name, mut t) in self.target_store.variables() {
                 t.copy_(&get(&format!("target.{name}")).ok_or(format!("target.{name} missing"))?);
             }
-            self.log_alpha.copy_(&get("alpha.log_alpha").ok_or("alpha.log_alpha missing")?);
+            self.log_alpha
+                .copy_(&get("alpha.log_alpha").ok_or("alpha.log_alpha missing")?);
             Ok(())
         })?;
         self.critic_optimizer.load_state("optim.critic", &get)?;

@@ -60,7 +60,10 @@ async fn spawn(command: &WorkerCommand, index: usize, port: u16) -> Result<(Chil
     for option in &command.options {
         cmd.args(["-o", option]);
     }
-    cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(log).kill_on_drop(true);
+    cmd.stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(log)
+        .kill_on_drop(true);
     // The worker dies with the learner, however the learner ends.
     unsafe {
         cmd.pre_exec(|| {
@@ -74,15 +77,25 @@ async fn spawn(command: &WorkerCommand, index: usize, port: u16) -> Result<(Chil
     })?;
     let stdout = child.stdout.take().expect("piped stdout");
     let mut line = String::new();
-    let read = tokio::time::timeout(Duration::from_secs(120), BufReader::new(stdout).read_line(&mut line)).await;
-    let failed = |message: String| LearnerError::Worker { address: format!("local worker {index}"), message };
+    let read = tokio::time::timeout(
+        Duration::from_secs(120),
+        BufReader::new(stdout).read_line(&mut line),
+    )
+    .await;
+    let failed = |message: String| LearnerError::Worker {
+        address: format!("local worker {index}"),
+        message,
+    };
     match read {
         Ok(Ok(n)) if n > 0 => {}
         _ => {
             let _ = child.kill().await;
             return Err(failed(format!(
                 "did not start; see {}",
-                command.log_dir.join(format!("worker-{index}.log")).display()
+                command
+                    .log_dir
+                    .join(format!("worker-{index}.log"))
+                    .display()
             )));
         }
     }
@@ -101,7 +114,13 @@ impl LocalWorker {
         let (child, port) = spawn(&command, index, 0).await?;
         let address = format!("127.0.0.1:{port}");
         info!(index, %address, "local env worker started");
-        Ok(Self { index, address, port, command, child: Arc::new(Mutex::new(Some(child))) })
+        Ok(Self {
+            index,
+            address,
+            port,
+            command,
+            child: Arc::new(Mutex::new(Some(child))),
+        })
     }
 
     /// Restarts the process on its port if it has exited; true if it is running now.
@@ -110,7 +129,9 @@ impl LocalWorker {
         if let Some(child) = guard.as_mut() {
             match child.try_wait() {
                 Ok(None) => return true,
-                Ok(Some(status)) => warn!(index = self.index, %status, "local env worker exited; restarting"),
+                Ok(Some(status)) => {
+                    warn!(index = self.index, %status, "local env worker exited; restarting")
+                }
                 Err(e) => warn!(index = self.index, error = %e, "cannot poll local env worker"),
             }
         }
@@ -142,7 +163,10 @@ impl LocalWorker {
                     libc::kill(pid as i32, libc::SIGTERM);
                 }
             }
-            if tokio::time::timeout(Duration::from_secs(5), child.wait()).await.is_err() {
+            if tokio::time::timeout(Duration::from_secs(5), child.wait())
+                .await
+                .is_err()
+            {
                 let _ = child.kill().await;
             }
         }
@@ -158,7 +182,10 @@ pub async fn resolve(addresses: &[String]) -> Result<Vec<String>> {
     let only = &addresses[0];
     let resolved: BTreeSet<String> = tokio::net::lookup_host(only.as_str())
         .await
-        .map_err(|e| LearnerError::Worker { address: only.clone(), message: format!("cannot resolve: {e}") })?
+        .map_err(|e| LearnerError::Worker {
+            address: only.clone(),
+            message: format!("cannot resolve: {e}"),
+        })?
         .map(|a| a.to_string())
         .collect();
     if resolved.len() <= 1 {

@@ -22,7 +22,10 @@ impl TwinCritic {
     /// (Q1, Q2), each (...): `features` (..., input), `action` (..., du) in [-1, 1].
     pub fn forward(&self, features: &Tensor, action: &Tensor) -> (Tensor, Tensor) {
         let x = Tensor::cat(&[features.shallow_clone(), action.shallow_clone()], -1);
-        (self.q1.forward(&x).squeeze_dim(-1), self.q2.forward(&x).squeeze_dim(-1))
+        (
+            self.q1.forward(&x).squeeze_dim(-1),
+            self.q2.forward(&x).squeeze_dim(-1),
+        )
     }
 }
 

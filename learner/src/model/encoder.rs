@@ -34,14 +34,25 @@ pub struct Encoded {
 
 impl Encoder {
     pub fn new(path: &nn::Path, config: &EncoderConfig) -> Self {
-        let strided = nn::ConvConfig { stride: 2, padding: 1, ..Default::default() };
+        let strided = nn::ConvConfig {
+            stride: 2,
+            padding: 1,
+            ..Default::default()
+        };
         let [c1, c2] = config.channels;
         let map_hw = config.image_hw.map(|d| (d + 3) / 4);
         Self {
             conv1: nn::conv2d(path / "conv1", 3, c1, 3, strided),
             conv2: nn::conv2d(path / "conv2", c1, c2, 3, strided),
-            attention: config.spatial_attention.then(|| SpatialAttention::new(&(path / "attention"), c2)),
-            fc: nn::linear(path / "fc", c2 * map_hw[0] * map_hw[1], config.feature, Default::default()),
+            attention: config
+                .spatial_attention
+                .then(|| SpatialAttention::new(&(path / "attention"), c2)),
+            fc: nn::linear(
+                path / "fc",
+                c2 * map_hw[0] * map_hw[1],
+                config.feature,
+                Default::default(),
+            ),
             norm: nn::layer_norm(path / "norm", vec![config.feature], Default::default()),
             map_hw,
         }
@@ -58,7 +69,10 @@ impl Encoder {
             }
             None => (map, None),
         };
-        let features = self.norm.forward(&self.fc.forward(&map.flatten(1, -1))).tanh();
+        let features = self
+            .norm
+            .forward(&self.fc.forward(&map.flatten(1, -1)))
+            .tanh();
         Encoded { features, mask }
     }
 }
@@ -71,7 +85,12 @@ mod tests {
     #[test]
     fn shapes() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let config = EncoderConfig { image_hw: [32, 32], channels: [16, 32], feature: 8, spatial_attention: true };
+        let config = EncoderConfig {
+            image_hw: [32, 32],
+            channels: [16, 32],
+            feature: 8,
+            spatial_attention: true,
+        };
         let encoder = Encoder::new(&(vs.root() / "encoder"), &config);
         let images = Tensor::randint(255, [5, 32, 32, 3], (Kind::Uint8, Device::Cpu));
         let out = encoder.forward(&images);

@@ -30,15 +30,29 @@ impl State {
 }
 
 impl Memory {
-    pub fn new(path: &nn::Path, input: i64, hidden: i64, window: i64, attention_hidden: i64) -> Self {
+    pub fn new(
+        path: &nn::Path,
+        input: i64,
+        hidden: i64,
+        window: i64,
+        attention_hidden: i64,
+    ) -> Self {
         Self {
             lstm: nn::lstm(path / "lstm", input, hidden, Default::default()),
-            score_hidden: nn::linear(path / "attention" / "w", hidden, attention_hidden, Default::default()),
+            score_hidden: nn::linear(
+                path / "attention" / "w",
+                hidden,
+                attention_hidden,
+                Default::default(),
+            ),
             score_out: nn::linear(
                 path / "attention" / "v",
                 attention_hidden,
                 1,
-                nn::LinearConfig { bias: false, ..Default::default() },
+                nn::LinearConfig {
+                    bias: false,
+                    ..Default::default()
+                },
             ),
             hidden,
             window,
@@ -47,15 +61,21 @@ impl Memory {
 
     /// One LSTM step: y (B, dy), state -> the new state; s_t is its `h`.
     pub fn step(&self, y: &Tensor, state: &State) -> State {
-        let nn::LSTMState((h, c)) = self
-            .lstm
-            .step(y, &nn::LSTMState((state.h.unsqueeze(0), state.c.unsqueeze(0))));
-        State { h: h.squeeze_dim(0), c: c.squeeze_dim(0) }
+        let nn::LSTMState((h, c)) = self.lstm.step(
+            y,
+            &nn::LSTMState((state.h.unsqueeze(0), state.c.unsqueeze(0))),
+        );
+        State {
+            h: h.squeeze_dim(0),
+            c: c.squeeze_dim(0),
+        }
     }
 
     /// e for every state: (..., hidden) -> (...).
     pub fn scores(&self, states: &Tensor) -> Tensor {
-        self.score_out.forward(&self.score_hidden.forward(states).tanh()).squeeze_dim(-1)
+        self.score_out
+            .forward(&self.score_hidden.forward(states).tanh())
+            .squeeze_dim(-1)
     }
 
     /// Contextual attention over windows: `states` (..., W, hidden), `scores` (..., W),
@@ -72,13 +92,26 @@ impl Memory {
     /// `outputs` positions. `y` (B, L, dy); `first` (B, L) marks the first valid position of
     /// each sequence, where `initial` (the stored acting state) is loaded; `valid` (B, L).
     /// Returns z = [g, s] (B, outputs, 2 hidden) and alpha (B, outputs, W).
-    pub fn unroll(&self, y: &Tensor, first: &Tensor, valid: &Tensor, initial: &State, outputs: i64) -> (Tensor, Tensor) {
+    pub fn unroll(
+        &self,
+        y: &Tensor,
+        first: &Tensor,
+        valid: &Tensor,
+        initial: &State,
+        outputs: i64,
+    ) -> (Tensor, Tensor) {
         let (_, length, _) = y.size3().expect("y is (B, L, dy)");
-        let mut state = State { h: initial.h.zeros_like(), c: initial.c.zeros_like() };
+        let mut state = State {
+            h: initial.h.zeros_like(),
+            c: initial.c.zeros_like(),
+        };
         let mut hs = Vec::with_capacity(length as usize);
         for t in 0..length {
             let load = first.select(1, t).unsqueeze(1);
-            state = State { h: initial.h.where_self(&load, &state.h), c: initial.c.where_self(&load, &state.c) };
+            state = State {
+                h: initial.h.where_self(&load, &state.h),
+                c: initial.c.where_self(&load, &state.c),
+            };
             state = self.step(&y.select(1, t), &state);
             hs.push(state.h.shallow_clone());
         }
@@ -86,7 +119,10 @@ impl Memory {
         let scores = self.scores(&states); // (B, L)
         let w = self.window;
         let start = length - outputs - w + 1;
-        assert!(start >= 0, "sequences need window - 1 steps of context before the outputs");
+        assert!(
+            start >= 0,
+            "sequences need window - 1 steps of context before the outputs"
+        );
         let span = states.narrow(1, start, outputs + w - 1);
         // (B, outputs, H, W) -> (B, outputs, W, H)
         let windows = span.unfold(1, w, 1).transpose(-1, -2);
@@ -109,10 +145,14 @@ pub struct Window {
 
 impl Window {
     pub fn new(envs: i64, memory: &Memory, device: tch::Device) -> Self {
+        Self::with_sizes(envs, memory.hidden, memory.window, device)
+    }
+
+    pub fn with_sizes(envs: i64, hidden: i64, window: i64, device: tch::Device) -> Self {
         Self {
-            state: State::zeros(envs, memory.hidden, device),
-            states: Tensor::zeros([envs, memory.window, memory.hidden], (Kind::Float, device)),
-            valid: Tensor::zeros([envs, memory.window], (Kind::Bool, device)),
+            state: State::zeros(envs, hidden, device),
+            states: Tensor::zeros([envs, window, hidden], (Kind::Float, device)),
+            valid: Tensor::zeros([envs, window], (Kind::Bool, device)),
         }
     }
 
@@ -128,7 +168,10 @@ impl Window {
     pub fn advance(&mut self, memory: &Memory, y: &Tensor) -> Tensor {
         self.state = memory.step(y, &self.state);
         let s = &self.state.h;
-        self.states = Tensor::cat(&[self.states.narrow(1, 1, memory.window - 1), s.unsqueeze(1)], 1);
+        self.states = Tensor::cat(
+            &[self.states.narrow(1, 1, memory.window - 1), s.unsqueeze(1)],
+            1,
+        );
         let ones = Tensor::ones([s.size()[0], 1], (Kind::Bool, s.device()));
         self.valid = Tensor::cat(&[self.valid.narrow(1, 1, memory.window - 1), ones], 1);
         let scores = memory.scores(&self.states);
@@ -167,7 +210,13 @@ mod tests {
         let (g2, _) = m.context(&changed, &m.scores(&changed), &valid);
         assert!((g2.get(1) - g.get(1)).abs().max().double_value(&[]) < 1e-6);
         // The last row attends to its only valid step: g is that state.
-        assert!((g.get(2) - states.get(2).get(4)).abs().max().double_value(&[]) < 1e-6);
+        assert!(
+            (g.get(2) - states.get(2).get(4))
+                .abs()
+                .max()
+                .double_value(&[])
+                < 1e-6
+        );
     }
 
     #[test]
@@ -178,20 +227,33 @@ mod tests {
         let y = Tensor::randn([1, length, 17], (Kind::Float, Device::Cpu));
         // Acting: from a zero state, step by step.
         let mut window = Window::new(1, &m, Device::Cpu);
-        let acted: Vec<Tensor> = (0..length).map(|t| window.advance(&m, &y.select(1, t))).collect();
+        let acted: Vec<Tensor> = (0..length)
+            .map(|t| window.advance(&m, &y.select(1, t)))
+            .collect();
         // Training: the same sequence, padded on the left by 2 steps.
-        let padded = Tensor::cat(&[Tensor::zeros([1, 2, 17], (Kind::Float, Device::Cpu)), y.shallow_clone()], 1);
+        let padded = Tensor::cat(
+            &[
+                Tensor::zeros([1, 2, 17], (Kind::Float, Device::Cpu)),
+                y.shallow_clone(),
+            ],
+            1,
+        );
         let mut first = vec![0u8; (length + 2) as usize];
         first[2] = 1;
         let first = Tensor::from_slice(&first).to_kind(Kind::Bool).view([1, -1]);
-        let valid = Tensor::from_slice(&[0u8, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1]).to_kind(Kind::Bool).view([1, -1]);
+        let valid = Tensor::from_slice(&[0u8, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1])
+            .to_kind(Kind::Bool)
+            .view([1, -1]);
         let initial = State::zeros(1, 16, Device::Cpu);
         let outputs = length + 2 - 4; // window 5 needs 4 steps before the first output
         let (z, alpha) = m.unroll(&padded, &first, &valid, &initial, outputs);
         assert_eq!(z.size(), [1, outputs, 32]);
         assert_eq!(alpha.size(), [1, outputs, 5]);
         for (j, t) in (length - outputs..length).enumerate() {
-            let diff = (z.get(0).get(j as i64) - acted[t as usize].get(0)).abs().max().double_value(&[]);
+            let diff = (z.get(0).get(j as i64) - acted[t as usize].get(0))
+                .abs()
+                .max()
+                .double_value(&[]);
             assert!(diff < 1e-5, "position {t}: {diff}");
         }
     }

@@ -25,19 +25,27 @@ impl Mlp {
             .enumerate()
             .map(|(i, d)| nn::linear(path / format!("fc{i}"), d[0], d[1], Default::default()))
             .collect();
-        linears.push(nn::linear(path / "out", *dims.last().unwrap(), output, Default::default()));
+        linears.push(nn::linear(
+            path / "out",
+            *dims.last().unwrap(),
+            output,
+            Default::default(),
+        ));
         Self { layers: linears }
     }
 
     pub fn forward(&self, x: &Tensor) -> Tensor {
         let last = self.layers.len() - 1;
-        self.layers.iter().enumerate().fold(x.shallow_clone(), |x, (i, layer)| {
-            let y = layer.forward(&x);
-            if i < last {
-                y.relu()
-            } else {
-                y
-            }
-        })
+        self.layers
+            .iter()
+            .enumerate()
+            .fold(x.shallow_clone(), |x, (i, layer)| {
+                let y = layer.forward(&x);
+                if i < last {
+                    y.relu()
+                } else {
+                    y
+                }
+            })
     }
 }

@@ -22,14 +22,20 @@ pub struct Sample {
 
 impl Actor {
     pub fn new(path: &nn::Path, input: i64, hidden: i64, layers: usize, action_dim: i64) -> Self {
-        Self { net: Mlp::new(&(path / "net"), input, hidden, layers, 2 * action_dim), action_dim }
+        Self {
+            net: Mlp::new(&(path / "net"), input, hidden, layers, 2 * action_dim),
+            action_dim,
+        }
     }
 
     /// (mean, log_std) of the pre-squash Gaussian.
     pub fn distribution(&self, z: &Tensor) -> (Tensor, Tensor) {
         let out = self.net.forward(z);
         let parts = out.chunk(2, -1);
-        (parts[0].shallow_clone(), parts[1].clamp(LOG_STD_MIN, LOG_STD_MAX))
+        (
+            parts[0].shallow_clone(),
+            parts[1].clamp(LOG_STD_MIN, LOG_STD_MAX),
+        )
     }
 
     /// Samples with the reparameterisation trick from noise `eps` (standard normal).
@@ -37,7 +43,10 @@ impl Actor {
     pub fn sample_with(&self, z: &Tensor, eps: &Tensor, log_scale: f64) -> Sample {
         let (mean, log_std) = self.distribution(z);
         let x = &mean + log_std.exp() * eps;
-        Sample { squashed: x.tanh(), log_prob: squashed_log_prob(&x, &mean, &log_std, log_scale) }
+        Sample {
+            squashed: x.tanh(),
+            log_prob: squashed_log_prob(&x, &mean, &log_std, log_scale),
+        }
     }
 
     pub fn sample(&self, z: &Tensor, log_scale: f64) -> Sample {
@@ -53,7 +62,9 @@ impl Actor {
 /// log pi(a) of a = low + (tanh(x) + 1) (high - low) / 2 for x ~ N(mean, std), summed over
 /// the action's entries.
 pub fn squashed_log_prob(x: &Tensor, mean: &Tensor, log_std: &Tensor, log_scale: f64) -> Tensor {
-    let gaussian = ((x - mean) / log_std.exp()).square() * -0.5 - log_std - 0.5 * (2.0 * std::f64::consts::PI).ln();
+    let gaussian = ((x - mean) / log_std.exp()).square() * -0.5
+        - log_std
+        - 0.5 * (2.0 * std::f64::consts::PI).ln();
     // log(1 - tanh(x)^2), computed stably: 2 (log 2 - x - softplus(-2x)).
     let softplus = (x * -2.0).softplus();
     let jacobian = (-x - softplus + std::f64::consts::LN_2) * 2.0;
@@ -93,7 +104,11 @@ mod tests {
         let s = actor.sample(&z, 0.0);
         assert_eq!(s.squashed.size(), [7, 6]);
         assert_eq!(s.log_prob.size(), [7]);
-        let a = to_bounds(&s.squashed, &Tensor::zeros([6], (Kind::Float, Device::Cpu)), &Tensor::ones([6], (Kind::Float, Device::Cpu)));
+        let a = to_bounds(
+            &s.squashed,
+            &Tensor::zeros([6], (Kind::Float, Device::Cpu)),
+            &Tensor::ones([6], (Kind::Float, Device::Cpu)),
+        );
         assert!(a.min().double_value(&[]) >= 0.0 && a.max().double_value(&[]) <= 1.0);
     }
 }

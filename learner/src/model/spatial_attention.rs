@@ -11,8 +11,13 @@ pub struct SpatialAttention {
 impl SpatialAttention {
     /// A 3x3 convolution from the feature map's `channels` to one mask channel.
     pub fn new(path: &nn::Path, channels: i64) -> Self {
-        let config = nn::ConvConfig { padding: 1, ..Default::default() };
-        Self { conv: nn::conv2d(path / "conv", channels, 1, 3, config) }
+        let config = nn::ConvConfig {
+            padding: 1,
+            ..Default::default()
+        };
+        Self {
+            conv: nn::conv2d(path / "conv", channels, 1, 3, config),
+        }
     }
 
     /// The mask W(r_t) in [0, 1], (N, 1, h, w): the model's own saliency.
@@ -40,7 +45,8 @@ mod tests {
         let (masked, mask) = attention.forward(&features);
         assert_eq!(mask.size(), [3, 1, 8, 8]);
         assert!(mask.min().double_value(&[]) >= 0.0 && mask.max().double_value(&[]) <= 1.0);
-        let ratio = (&masked.abs().sum(Kind::Float) / features.abs().sum(Kind::Float)).double_value(&[]);
+        let ratio =
+            (&masked.abs().sum(Kind::Float) / features.abs().sum(Kind::Float)).double_value(&[]);
         assert!(ratio < 1.0);
     }
 }

@@ -1,0 +1,301 @@
+//! The learner against the mock env service (`vacm/Mock-v0`) over real gRPC on loopback:
+//! each model learns, a killed worker is reconnected, a run resumes from its checkpoint.
+//!
+//! The mock's reward is only earned by reading the image: a random policy scores a
+//! success of 0.667 on it, the best policy that ignores the image 0.75, one that reads
+//! the square up to 1.0.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+const RANDOM_SUCCESS: f64 = 2.0 / 3.0;
+
+fn python() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vacm-it-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// Settings that make the mock learnable in a couple of thousand steps.
+const FAST: &[&str] = &[
+    "--set",
+    "sac.warmup_steps=300",
+    "--set",
+    "sac.batch=64",
+    "--set",
+    "sac.sequence=16",
+    "--set",
+    "run.max_lead_steps=100",
+    "--set",
+    "sac.gamma=0.5",
+    "--set",
+    "sac.critic_lr=0.001",
+    "--set",
+    "sac.actor_lr=0.001",
+    "--set",
+    "run.eval_every=0",
+    "--no-progress",
+];
+
+fn vacm(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_vacm"))
+        .args(args)
+        .env("VACM_PYTHON", python())
+        .env("RUST_LOG", "info")
+        .output()
+        .expect("vacm runs")
+}
+
+fn records(run: &Path, kind: &str) -> Vec<Value> {
+    std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v["kind"] == kind)
+        .collect()
+}
+
+fn summary(output: &std::process::Output) -> Value {
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "vacm failed: {}\n{stdout}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_str(&stdout).expect("a JSON summary on stdout")
+}
+
+fn trains_and_beats_random(model: &str) {
+    let out = scratch(model);
+    let output = vacm(
+        &[
+            &[
+                "train",
+                "--model",
+                model,
+                "--env",
+                "vacm/Mock-v0",
+                "--seed",
+                "1",
+                "--steps",
+                "2500",
+                "--workers",
+                "1",
+                "--envs-per-worker",
+                "4",
+                "--out",
+                out.to_str().unwrap(),
+            ][..],
+            FAST,
+        ]
+        .concat(),
+    );
+    let summary = summary(&output);
+    let success = summary["eval_success"]
+        .as_f64()
+        .expect("a final evaluation");
+    assert!(
+        success > RANDOM_SUCCESS + 0.06,
+        "{model}: deterministic success {success:.3} does not beat random ({RANDOM_SUCCESS:.3})"
+    );
+    assert!(summary["updates"].as_u64().unwrap() > 1000);
+    // The run recorded what it needs to be reproduced.
+    let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(config.contains(&format!("kind = \"{model}\"")) && config.contains("seed = 1"));
+    let run: Value = serde_json::from_str(
+        std::fs::read_to_string(out.join("runs.jsonl"))
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap(),
+    )
+    .unwrap();
+    assert!(run["code_version"].as_str().unwrap().starts_with("0.1.0"));
+    assert!(!records(&out, "train").is_empty() && !records(&out, "episode").is_empty());
+    assert!(std::fs::read_dir(out.join("tensorboard")).unwrap().count() == 1);
+    let _ = std::fs::remove_dir_all(out);
+}
+
+#[test]
+fn sac_learns_the_mock() {
+    trains_and_beats_random("sac");
+}
+
+#[test]
+fn vision_model_learns_the_mock() {
+    trains_and_beats_random("vision");
+}
+
+#[test]
+fn cognition_model_learns_the_mock() {
+    trains_and_beats_random("cognition");
+}
+
+#[test]
+fn vacm_learns_the_mock() {
+    trains_and_beats_random("vacm");
+}
+
+/// A worker process of our own, on a fixed port.
+fn start_worker(port: u16) -> Child {
+    let mut child = Command::new(python())
+        .args([
+            "-m",
+            "envserver",
+            "serve",
+            "--env",
+            "vacm/Mock-v0",
+            "--num-envs",
+            "4",
+            "--port",
+            &port.to_string(),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("worker starts");
+    let mut line = String::new();
+    BufReader::new(child.stdout.as_mut().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert!(line.starts_with("listening on"), "{line}");
+    child
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn a_killed_worker_is_reconnected_and_training_goes_on() {
+    let out = scratch("reconnect");
+    let port = free_port();
+    let mut worker = start_worker(port);
+    let address = format!("127.0.0.1:{port}");
+    let mut learner = Command::new(env!("CARGO_BIN_EXE_vacm"))
+        .args([
+            "train",
+            "--model",
+            "sac",
+            "--env-addr",
+            &address,
+            "--steps",
+            "3000",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(FAST)
+        .env("VACM_PYTHON", python())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill the worker once training is under way, and bring it back.
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while records(&out, "episode").len() < 10 {
+        assert!(Instant::now() < deadline, "training did not start");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    worker.kill().unwrap();
+    worker.wait().unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    let mut worker = start_worker(port);
+    let status = learner.wait().unwrap();
+    worker.kill().unwrap();
+    worker.wait().unwrap();
+    assert!(status.success());
+    let dropped = records(&out, "worker");
+    assert!(!dropped.is_empty(), "no worker drop was recorded");
+    let episodes = records(&out, "episode");
+    let last = episodes.last().unwrap()["env_steps"].as_u64().unwrap();
+    assert!(last >= 2900, "training stopped at {last} env steps");
+    let _ = std::fs::remove_dir_all(out);
+}
+
+#[test]
+fn resume_continues_from_the_saved_step() {
+    let out = scratch("resume");
+    let first = vacm(
+        &[
+            &[
+                "train",
+                "--model",
+                "cognition",
+                "--env",
+                "vacm/Mock-v0",
+                "--steps",
+                "1200",
+                "--workers",
+                "1",
+                "--envs-per-worker",
+                "4",
+                "--out",
+                out.to_str().unwrap(),
+            ][..],
+            FAST,
+        ]
+        .concat(),
+    );
+    let first = summary(&first);
+    let saved: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("checkpoint/state.json")).unwrap())
+            .unwrap();
+    let saved_steps = saved["counters"]["env_steps"].as_u64().unwrap();
+    let saved_updates = saved["counters"]["updates"].as_u64().unwrap();
+    assert!(saved_steps >= 1200 && saved_updates > 0);
+    assert_eq!(first["updates"].as_u64().unwrap(), saved_updates);
+    // Without --resume the folder is refused: nothing stored is lost.
+    let refused = vacm(&[
+        "train",
+        "--env",
+        "vacm/Mock-v0",
+        "--out",
+        out.to_str().unwrap(),
+        "--steps",
+        "10",
+    ]);
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--resume"));
+    let second = vacm(
+        &[
+            &[
+                "train",
+                "--resume",
+                out.to_str().unwrap(),
+                "--steps",
+                "2000",
+            ][..],
+            &["--no-progress"],
+        ]
+        .concat(),
+    );
+    let second = summary(&second);
+    assert!(second["env_steps"].as_u64().unwrap() >= 2000);
+    assert!(second["updates"].as_u64().unwrap() > saved_updates);
+    let runs = std::fs::read_to_string(out.join("runs.jsonl")).unwrap();
+    assert_eq!(runs.lines().count(), 2);
+    assert!(runs.lines().nth(1).unwrap().contains("\"resumed\":true"));
+    // Episodes after the resume carry on from the saved step count.
+    let steps: Vec<u64> = records(&out, "episode")
+        .iter()
+        .map(|e| e["env_steps"].as_u64().unwrap())
+        .collect();
+    let resumed_at = steps
+        .iter()
+        .position(|&s| s > saved_steps + 400)
+        .expect("episodes after the resume");
+    assert!(steps[resumed_at..].iter().all(|&s| s > saved_steps));
+    let _ = std::fs::remove_dir_all(out);
+}
