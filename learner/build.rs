@@ -36,6 +36,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for dir in [lib.clone(), nvidia] {
             println!("cargo:rustc-link-arg=-Wl,-rpath,{}", dir.display());
         }
+        // --as-needed drops libtorch_cuda (no symbol of it is named): a binary meant for a
+        // GPU keeps it explicitly. Build with VACM_CUDA=1 for that.
+        println!("cargo:rerun-if-env-changed=VACM_CUDA");
+        if std::env::var("VACM_CUDA").is_ok_and(|v| v == "1")
+            && lib.join("libtorch_cuda.so").exists()
+        {
+            println!("cargo:rustc-link-arg=-Wl,--no-as-needed,-ltorch_cuda,--as-needed");
+        }
     }
     Ok(())
 }

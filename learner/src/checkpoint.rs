@@ -79,3 +79,103 @@ pub fn load(run: &Path, sac: &mut Sac) -> Result<State> {
     sac.updates = state.counters.updates;
     Ok(state)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::nets::Dims;
+    use tch::{Device, Kind};
+
+    #[test]
+    fn save_and_load_give_identical_outputs() {
+        let config = Config::default();
+        let dims = Dims {
+            image: [32, 32, 3],
+            joints: 9,
+            action: 6,
+            privileged: 5,
+        };
+        tch::manual_seed(1);
+        let saved = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        tch::manual_seed(2);
+        let mut loaded = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        let images = Tensor::randint(255, [3, 32, 32, 3], (Kind::Uint8, Device::Cpu));
+        let joints = Tensor::randn([3, 9], (Kind::Float, Device::Cpu));
+        let outputs = |sac: &Sac| {
+            tch::no_grad(|| {
+                let (y, mask) = sac.nets.observation_features(&images, &joints);
+                let z = Tensor::randn([3, 128], (Kind::Float, Device::Cpu)) * 0.0
+                    + y.sum_dim_intlist(-1, true, Kind::Float);
+                let action = sac.nets.actor.deterministic(&z);
+                let (q1, _) = sac.nets.critic.forward(
+                    &Tensor::cat(
+                        &[
+                            z.shallow_clone(),
+                            Tensor::zeros([3, 5], (Kind::Float, Device::Cpu)),
+                        ],
+                        -1,
+                    ),
+                    &action,
+                );
+                (
+                    y,
+                    mask.unwrap_or_else(|| Tensor::zeros([1], (Kind::Float, Device::Cpu))),
+                    action,
+                    q1,
+                )
+            })
+        };
+        let before = outputs(&saved);
+        assert!(
+            (&before.0 - outputs(&loaded).0)
+                .abs()
+                .max()
+                .double_value(&[])
+                > 0.0
+        );
+        let run = std::env::temp_dir().join(format!("vacm-ckpt-{}", std::process::id()));
+        std::fs::create_dir_all(&run).unwrap();
+        let state = State {
+            counters: Counters {
+                env_steps: 42,
+                updates: 7,
+                episodes: 1,
+                resets: vec![3],
+            },
+            rng: SplitMix64::new(5),
+            code_version: "test".into(),
+        };
+        save(&run, &saved, &state).unwrap();
+        save(&run, &saved, &state).unwrap(); // over an existing checkpoint
+        let restored = load(&run, &mut loaded).unwrap();
+        assert_eq!(restored.counters, state.counters);
+        assert_eq!(restored.rng, state.rng);
+        assert_eq!(loaded.updates, 7);
+        let after = outputs(&loaded);
+        for (a, b) in [
+            (&before.0, &after.0),
+            (&before.1, &after.1),
+            (&before.2, &after.2),
+            (&before.3, &after.3),
+        ] {
+            assert_eq!((a - b).abs().max().double_value(&[]), 0.0);
+        }
+        assert!((loaded.alpha() - saved.alpha()).abs() < 1e-12);
+        std::fs::remove_dir_all(run).unwrap();
+    }
+
+    #[test]
+    fn a_missing_checkpoint_is_a_clear_error() {
+        let config = Config::default();
+        let dims = Dims {
+            image: [32, 32, 3],
+            joints: 9,
+            action: 6,
+            privileged: 0,
+        };
+        let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        let error = load(Path::new("/nonexistent/run"), &mut sac).unwrap_err();
+        assert!(error.to_string().contains("no checkpoint"), "{error}");
+    }
+}

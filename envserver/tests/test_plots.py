@@ -1,0 +1,43 @@
+"""Learning-curve figures from a run's metrics.jsonl."""
+
+import csv
+import json
+
+import cv2
+import pytest
+
+from envserver import plots
+
+
+def fake_run(path, successes):
+    path.mkdir()
+    with open(path / "metrics.jsonl", "w") as out:
+        for i, s in enumerate(successes):
+            out.write(
+                json.dumps({"kind": "episode", "env_steps": 80 * (i + 1), "success": s}) + "\n"
+            )
+        out.write(
+            json.dumps({"kind": "eval", "env_steps": 80 * len(successes), "success_mean": 0.9})
+            + "\n"
+        )
+    return path
+
+
+def test_curves_write_image_and_data(tmp_path):
+    runs = [
+        fake_run(tmp_path / "a", [0.4 + i / 100 for i in range(50)]),
+        fake_run(tmp_path / "b", [0.5] * 30),
+    ]
+    out = tmp_path / "fig" / "curves.png"
+    plots.curves(runs, out, window=5)
+    image = cv2.imread(str(out))
+    assert image is not None and image.shape[0] > 100
+    with open(out.with_suffix(".csv")) as data:
+        rows = list(csv.DictReader(data))
+    assert len(rows) == 50 + 30 + 2
+    assert {r["run"] for r in rows} == {"a", "b"}
+
+
+def test_curves_reject_a_folder_without_metrics(tmp_path):
+    with pytest.raises(SystemExit):
+        plots.main(["curves", str(tmp_path), "--out", str(tmp_path / "x.png")])
