@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from envserver.valve_env import EPISODE_STEPS, RESET_POSE
+from envserver.valve_env import EPISODE_STEPS, RESET_POSE, clipped_action, reset_scenario
 from envserver.visual_changes import SCENARIOS
 
 IMAGE_SIZE = 32  # pixels per side
@@ -99,14 +99,7 @@ class MockEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        scenario = options.pop("scenario", None)
-        if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['scenario']")
-        if scenario is not None:
-            if scenario not in SCENARIOS:
-                raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
-            self.scenario = scenario
+        self.scenario = reset_scenario(options, self.scenario)
         self._steps = 0
         self._square_rgb = np.full(3, 255, np.uint8)
         if self.scenario == "object_change":
@@ -121,14 +114,7 @@ class MockEnv(gym.Env):
             raise RuntimeError(
                 f"the episode ended after {self.episode_steps} steps: call reset() first"
             )
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != self.action_space.shape:
-            raise ValueError(f"action has shape {action.shape}, expected {self.action_space.shape}")
-        bad = ~np.isfinite(action)
-        if bad.any():
-            raise ValueError(
-                f"action contains NaN or infinite values at indices {np.flatnonzero(bad).tolist()}"
-            )
+        action = clipped_action(action, self.action_space)
         if self.step_delay > 0:
             import time
 
@@ -136,7 +122,6 @@ class MockEnv(gym.Env):
         self._steps += 1
         if self.fail_at_step is not None and self._steps == int(self.fail_at_step):
             raise RuntimeError(f"mock failure injected at step {self._steps}")
-        action = np.clip(action, 0.0, 1.0)
         error = float(np.abs(action[:2] - self._position).sum())
         reward = 1.0 - error
         self._position = self.np_random.uniform(0, 1, 2)

@@ -67,6 +67,38 @@ def success_rate(target_error: float) -> float:
     return 1.0 - abs(float(target_error)) / np.pi
 
 
+def clipped_action(action: Any, space: spaces.Box, context: str = "") -> np.ndarray:
+    """``action`` as float64, clipped to ``space``; ValueError naming a wrong shape, a
+    non-numeric value, NaN or infinity."""
+    try:
+        array = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"action must be numeric, got {action!r}: {error}") from None
+    if array.shape != space.shape:
+        note = f" ({context})" if context else ""
+        raise ValueError(f"action has shape {array.shape}, expected {space.shape}{note}")
+    bad = ~np.isfinite(array)
+    if bad.any():
+        raise ValueError(
+            f"action contains NaN or infinite values at indices {np.flatnonzero(bad).tolist()}"
+        )
+    return np.clip(array, space.low, space.high)
+
+
+def reset_scenario(options: dict[str, Any] | None, current: str) -> str:
+    """The scenario a reset asks for (``options={"scenario": ...}``), else ``current``;
+    ValueError naming an unknown scenario or any other option."""
+    options = dict(options or {})
+    scenario = options.pop("scenario", None)
+    if options:
+        raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['scenario']")
+    if scenario is None:
+        return current
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
+    return scenario
+
+
 class ValveScrewEnv(gym.Env):
     """Turn ROBEL's 3-spoke valve with the D'Claw so that it follows a target moving at 0.5 rad/s.
 
@@ -264,23 +296,6 @@ class ValveScrewEnv(gym.Env):
         half = self._target_angle / 2
         self.model.body_quat[self._target_body] = (np.cos(half), 0.0, 0.0, np.sin(half))
 
-    def _check_action(self, action: Any) -> np.ndarray:
-        try:
-            array = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"action must be numeric, got {action!r}: {error}") from None
-        if array.shape != self.action_space.shape:
-            raise ValueError(
-                f"action has shape {array.shape}, expected {self.action_space.shape} "
-                f"(action_mode={self.action_mode!r})"
-            )
-        bad = ~np.isfinite(array)
-        if bad.any():
-            raise ValueError(
-                f"action contains NaN or infinite values at indices {np.flatnonzero(bad).tolist()}"
-            )
-        return np.clip(array, self.action_space.low, self.action_space.high)
-
     def physics_step(self, action: np.ndarray) -> None:
         """Advances the target and the simulation by one control step (no rendering)."""
         self.data.ctrl[:NUM_CLAW_JOINTS] = self.bounded_targets(self.joint_targets(action))
@@ -291,12 +306,7 @@ class ValveScrewEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        scenario = options.pop("scenario", None)
-        if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['scenario']")
-        if scenario is not None:
-            self.scenario = self._check_scenario(scenario)
+        self.scenario = reset_scenario(options, self.scenario)
         mujoco, data = self._mujoco, self.data
         mujoco.mj_resetData(self.model, data)
         data.qpos[:NUM_CLAW_JOINTS] = RESET_POSE
@@ -314,7 +324,9 @@ class ValveScrewEnv(gym.Env):
             raise RuntimeError(
                 f"the episode ended after {self.episode_steps} steps: call reset() first"
             )
-        self.physics_step(self._check_action(action))
+        self.physics_step(
+            clipped_action(action, self.action_space, f"action_mode={self.action_mode!r}")
+        )
         self._steps += 1
         self._visual_params = self.visuals.on_step(self.scenario, self._steps, self.np_random)
         observation = self._observe()

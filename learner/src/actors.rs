@@ -221,6 +221,34 @@ pub struct ActorContext {
     pub resets: Arc<AtomicU64>,
 }
 
+impl ActorContext {
+    /// Batched inference on the acting copy of the networks, off the async executor.
+    fn act(
+        &self,
+        batch: &Batch,
+        window: Option<&mut Window>,
+        noise: &[f32],
+        mode: Mode,
+        rng: &mut SplitMix64,
+    ) -> Acted {
+        tokio::task::block_in_place(|| {
+            let nets = self.shared.policy.lock().expect("policy lock");
+            act(
+                &nets,
+                &self.dims,
+                &batch.images,
+                &batch.joints,
+                window,
+                noise,
+                mode,
+                rng,
+                &self.action_low,
+                &self.action_high,
+            )
+        })
+    }
+}
+
 /// An episode being collected for one env.
 #[derive(Default)]
 struct Open {
@@ -384,21 +412,7 @@ async fn drive(
                 Mode::Explore
             };
             noise.advance(rng);
-            let acted = tokio::task::block_in_place(|| {
-                let nets = ctx.shared.policy.lock().expect("policy lock");
-                act(
-                    &nets,
-                    &ctx.dims,
-                    &batch.images,
-                    &batch.joints,
-                    window.as_mut(),
-                    &noise.values,
-                    mode,
-                    rng,
-                    &ctx.action_low,
-                    &ctx.action_high,
-                )
-            });
+            let acted = ctx.act(&batch, window.as_mut(), &noise.values, mode, rng);
             let next = client.step(&acted.actions).await?;
             ctx.shared.env_steps.fetch_add(k as u64, Ordering::SeqCst);
             let success = next.info("success").map(|s| s.to_vec());
@@ -520,21 +534,7 @@ async fn evaluate(
     let mut successes: Vec<Vec<f64>> = vec![vec![]; k];
     let mut ended = vec![false; k];
     while !ended.iter().all(|&e| e) {
-        let acted = tokio::task::block_in_place(|| {
-            let nets = ctx.shared.policy.lock().expect("policy lock");
-            act(
-                &nets,
-                &ctx.dims,
-                &batch.images,
-                &batch.joints,
-                window.as_mut(),
-                &[],
-                Mode::Deterministic,
-                rng,
-                &ctx.action_low,
-                &ctx.action_high,
-            )
-        });
+        let acted = ctx.act(&batch, window.as_mut(), &[], Mode::Deterministic, rng);
         let next = client.step(&acted.actions).await?;
         for i in 0..k {
             if ended[i] {

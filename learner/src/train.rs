@@ -256,6 +256,19 @@ struct Evaluation {
     env_steps: u64,
 }
 
+impl Evaluation {
+    /// Asks every actor for one more round of deterministic episodes.
+    fn request(shared: &Shared, env_steps: u64) -> Self {
+        let round = shared.eval_round.fetch_add(1, Ordering::SeqCst) + 1;
+        Self {
+            round,
+            results: vec![],
+            reported: Default::default(),
+            env_steps,
+        }
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn learn(
     config: Config,
@@ -320,13 +333,7 @@ fn learn(
             finishing = true;
             if !interrupted && run.eval_episodes > 0 {
                 // A final deterministic evaluation before stopping.
-                let round = shared.eval_round.fetch_add(1, Ordering::SeqCst) + 1;
-                book.evaluation = Some(Evaluation {
-                    round,
-                    results: vec![],
-                    reported: Default::default(),
-                    env_steps,
-                });
+                book.evaluation = Some(Evaluation::request(&shared, env_steps));
             }
         }
         if finishing {
@@ -340,13 +347,7 @@ fn learn(
             }
         }
         if env_steps >= next_eval && book.evaluation.is_none() && !finishing {
-            let round = shared.eval_round.fetch_add(1, Ordering::SeqCst) + 1;
-            book.evaluation = Some(Evaluation {
-                round,
-                results: vec![],
-                reported: Default::default(),
-                env_steps,
-            });
+            book.evaluation = Some(Evaluation::request(&shared, env_steps));
             next_eval += run.eval_every;
         }
         let owed =
