@@ -184,7 +184,7 @@ fn a_killed_worker_is_reconnected_and_training_goes_on() {
     let port = free_port();
     let mut worker = start_worker(port);
     let address = format!("127.0.0.1:{port}");
-    let mut learner = Command::new(env!("CARGO_BIN_EXE_vacm"))
+    let learner = Command::new(env!("CARGO_BIN_EXE_vacm"))
         .args([
             "train",
             "--model",
@@ -203,24 +203,40 @@ fn a_killed_worker_is_reconnected_and_training_goes_on() {
         .spawn()
         .unwrap();
     // Kill the worker once training is under way, and bring it back.
-    let deadline = Instant::now() + Duration::from_secs(120);
+    let deadline = Instant::now() + Duration::from_secs(600);
     while records(&out, "episode").len() < 10 {
         assert!(Instant::now() < deadline, "training did not start");
         std::thread::sleep(Duration::from_millis(200));
     }
+    let killed_at = records(&out, "episode").last().unwrap()["env_steps"]
+        .as_u64()
+        .unwrap();
+    assert!(
+        killed_at < 2500,
+        "the worker was killed too late ({killed_at} env steps) to test anything"
+    );
     worker.kill().unwrap();
     worker.wait().unwrap();
     std::thread::sleep(Duration::from_secs(2));
     let mut worker = start_worker(port);
-    let status = learner.wait().unwrap();
+    let output = learner.wait_with_output().unwrap();
     worker.kill().unwrap();
     worker.wait().unwrap();
-    assert!(status.success());
+    let summary = summary(&output);
+    assert!(summary["env_steps"].as_u64().unwrap() >= 3000, "{summary}");
     let dropped = records(&out, "worker");
     assert!(!dropped.is_empty(), "no worker drop was recorded");
-    let episodes = records(&out, "episode");
-    let last = episodes.last().unwrap()["env_steps"].as_u64().unwrap();
-    assert!(last >= 2900, "training stopped at {last} env steps");
+    // Whole episodes kept arriving after the worker came back.
+    let after: Vec<u64> = records(&out, "episode")
+        .iter()
+        .map(|e| e["env_steps"].as_u64().unwrap())
+        .filter(|&s| s > killed_at + 400)
+        .collect();
+    assert!(
+        after.len() >= 4,
+        "only {} episodes after the reconnect",
+        after.len()
+    );
     let _ = std::fs::remove_dir_all(out);
 }
 

@@ -51,6 +51,8 @@ impl Metrics {
         }
         record.extend(fields);
         writeln!(self.jsonl, "{}", Value::Object(record))?;
+        // A record is on disk when it is written: people tail this file, and tests read it.
+        self.jsonl.flush()?;
         Ok(())
     }
 
