@@ -82,14 +82,7 @@ def bench_vector(num_envs: int, asynchronous: bool, steps: int) -> float:
     else:
         envs = gym.vector.SyncVectorEnv(make)
     try:
-        envs.reset(seed=0)
-        envs.action_space.seed(0)
-        for _ in range(5):
-            envs.step(envs.action_space.sample())
-        start = time.perf_counter()
-        for _ in range(steps):
-            envs.step(envs.action_space.sample())
-        return steps * num_envs / (time.perf_counter() - start)
+        return _vector_rate(envs, steps)[0]
     finally:
         envs.close()
 

@@ -8,7 +8,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from envserver.valve_env import EPISODE_STEPS, RESET_POSE, clipped_action, reset_scenario
+from envserver.valve_env import (
+    EPISODE_STEPS,
+    RESET_POSE,
+    check_scenario,
+    check_steppable,
+    clipped_action,
+    reset_scenario,
+)
 from envserver.visual_changes import SCENARIOS
 
 IMAGE_SIZE = 32  # pixels per side
@@ -61,8 +68,7 @@ class MockEnv(gym.Env):
         fail_at_step: int | None = None,
         render_mode: str | None = None,
     ) -> None:
-        if scenario not in SCENARIOS:
-            raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
+        check_scenario(scenario)
         if int(episode_steps) < 1:
             raise ValueError(f"episode_steps must be >= 1, got {episode_steps!r}")
         if render_mode not in (None, "rgb_array"):
@@ -108,12 +114,7 @@ class MockEnv(gym.Env):
         return self._draw(), {"success": 1.0, "step": 0, "scenario": self.scenario}
 
     def step(self, action):
-        if self._steps is None:
-            raise RuntimeError("step() called before reset(): call reset() first")
-        if self._steps >= self.episode_steps:
-            raise RuntimeError(
-                f"the episode ended after {self.episode_steps} steps: call reset() first"
-            )
+        check_steppable(self._steps, self.episode_steps)
         action = clipped_action(action, self.action_space)
         if self.step_delay > 0:
             import time

@@ -85,6 +85,21 @@ def clipped_action(action: Any, space: spaces.Box, context: str = "") -> np.ndar
     return np.clip(array, space.low, space.high)
 
 
+def check_scenario(scenario: str) -> str:
+    """``scenario`` if it is one of SCENARIOS; ValueError naming it otherwise."""
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
+    return scenario
+
+
+def check_steppable(steps: int | None, episode_steps: int) -> None:
+    """RuntimeError for a step before the first reset or after the episode ended."""
+    if steps is None:
+        raise RuntimeError("step() called before reset(): call reset() first")
+    if steps >= episode_steps:
+        raise RuntimeError(f"the episode ended after {episode_steps} steps: call reset() first")
+
+
 def reset_scenario(options: dict[str, Any] | None, current: str) -> str:
     """The scenario a reset asks for (``options={"scenario": ...}``), else ``current``;
     ValueError naming an unknown scenario or any other option."""
@@ -92,11 +107,7 @@ def reset_scenario(options: dict[str, Any] | None, current: str) -> str:
     scenario = options.pop("scenario", None)
     if options:
         raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['scenario']")
-    if scenario is None:
-        return current
-    if scenario not in SCENARIOS:
-        raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
-    return scenario
+    return current if scenario is None else check_scenario(scenario)
 
 
 class ValveScrewEnv(gym.Env):
@@ -197,7 +208,7 @@ class ValveScrewEnv(gym.Env):
         import mujoco
 
         self._mujoco = mujoco
-        self.scenario = self._check_scenario(scenario)
+        self.scenario = check_scenario(scenario)
         if action_mode not in ACTION_MODES:
             raise ValueError(f"unknown action_mode {action_mode!r}; expected one of {ACTION_MODES}")
         self.action_mode = action_mode
@@ -263,12 +274,6 @@ class ValveScrewEnv(gym.Env):
         self._frame: np.ndarray | None = None
         self._visual_params: dict[str, Any] = {}
 
-    @staticmethod
-    def _check_scenario(scenario: str) -> str:
-        if scenario not in SCENARIOS:
-            raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
-        return scenario
-
     # -- task ------------------------------------------------------------------------------
 
     def joint_targets(self, action: np.ndarray) -> np.ndarray:
@@ -318,12 +323,7 @@ class ValveScrewEnv(gym.Env):
         return self._observe(), self._info()
 
     def step(self, action):
-        if self._steps is None:
-            raise RuntimeError("step() called before reset(): call reset() first")
-        if self._steps >= self.episode_steps:
-            raise RuntimeError(
-                f"the episode ended after {self.episode_steps} steps: call reset() first"
-            )
+        check_steppable(self._steps, self.episode_steps)
         self.physics_step(
             clipped_action(action, self.action_space, f"action_mode={self.action_mode!r}")
         )
