@@ -73,31 +73,30 @@ fn summary(output: &std::process::Output) -> Value {
     serde_json::from_str(&stdout).expect("a JSON summary on stdout")
 }
 
+/// `vacm train` of `model` on one local mock worker of 4 envs, with the FAST settings.
+fn train_on_mock(model: &str, steps: u64, out: &Path, extra: &[&str]) -> std::process::Output {
+    let steps = steps.to_string();
+    let common = [
+        "train",
+        "--model",
+        model,
+        "--env",
+        "vacm/Mock-v0",
+        "--steps",
+        &steps,
+        "--workers",
+        "1",
+        "--envs-per-worker",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    vacm(&[&common[..], FAST, extra].concat())
+}
+
 fn trains_and_beats_random(model: &str) {
     let out = scratch(model);
-    let output = vacm(
-        &[
-            &[
-                "train",
-                "--model",
-                model,
-                "--env",
-                "vacm/Mock-v0",
-                "--seed",
-                "1",
-                "--steps",
-                "2500",
-                "--workers",
-                "1",
-                "--envs-per-worker",
-                "4",
-                "--out",
-                out.to_str().unwrap(),
-            ][..],
-            FAST,
-        ]
-        .concat(),
-    );
+    let output = train_on_mock(model, 2500, &out, &["--seed", "1"]);
     let summary = summary(&output);
     let success = summary["eval_success"]
         .as_f64()
@@ -107,6 +106,9 @@ fn trains_and_beats_random(model: &str) {
         "{model}: deterministic success {success:.3} does not beat random ({RANDOM_SUCCESS:.3})"
     );
     assert!(summary["updates"].as_u64().unwrap() > 1000);
+    // The final evaluation played run.eval_episodes (default 8) episodes: 2 batches of K = 4.
+    let evals = records(&out, "eval");
+    assert_eq!(evals.last().expect("an eval record")["episodes"], 8.0);
     // The run recorded what it needs to be reproduced.
     let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
     assert!(config.contains(&format!("kind = \"{model}\"")) && config.contains("seed = 1"));
@@ -243,27 +245,7 @@ fn a_killed_worker_is_reconnected_and_training_goes_on() {
 #[test]
 fn resume_continues_from_the_saved_step() {
     let out = scratch("resume");
-    let first = vacm(
-        &[
-            &[
-                "train",
-                "--model",
-                "cognition",
-                "--env",
-                "vacm/Mock-v0",
-                "--steps",
-                "1200",
-                "--workers",
-                "1",
-                "--envs-per-worker",
-                "4",
-                "--out",
-                out.to_str().unwrap(),
-            ][..],
-            FAST,
-        ]
-        .concat(),
-    );
+    let first = train_on_mock("cognition", 1200, &out, &[]);
     let first = summary(&first);
     let saved: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("checkpoint/state.json")).unwrap())

@@ -2,8 +2,9 @@
 
     python -m envserver.plots curves RUN [RUN ...] --out curves.png
 
-Learning curves: success rate (eq. 6, mean over each episode) against env steps, one line
-per run (training episodes smoothed over 20 episodes; deterministic evaluations as markers).
+Learning curves: success rate (eq. 6, mean over each episode) against env steps and against
+wall time, one line per run (training episodes smoothed over 20 episodes; deterministic
+evaluations as markers).
 Also writes the plotted data as ``curves.csv`` beside the image.
 """
 
@@ -34,42 +35,63 @@ def smooth(values: np.ndarray, window: int) -> np.ndarray:
 
 
 def curves(runs: list[Path], out: Path, window: int = 20) -> None:
+    """Two panels: success against env steps, and against wall time in hours (from the
+    run's first record; a resumed run's pause shows as a gap)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figure, axis = plt.subplots(figsize=(7, 4), dpi=120)
+    figure, (by_steps, by_time) = plt.subplots(1, 2, figsize=(12, 4.2), dpi=120, sharey=True)
     rows = []
     for run in runs:
         metrics = read_metrics(run)
         label = run.name
+        start = min(r["time"] for kind in metrics.values() for r in kind)
+        color = None
         episodes = metrics.get("episode", [])
         if episodes:
             steps = np.array([e["env_steps"] for e in episodes])
+            hours = (np.array([e["time"] for e in episodes]) - start) / 3600
             success = np.array([e["success"] for e in episodes])
             smoothed = smooth(success, window)
-            axis.plot(steps[len(steps) - len(smoothed) :], smoothed, label=f"{label} (training)")
-            rows += [(label, "train", s, v) for s, v in zip(steps, success, strict=True)]
+            cut = len(steps) - len(smoothed)
+            (line,) = by_steps.plot(steps[cut:], smoothed, label=f"{label} (training)")
+            color = line.get_color()
+            by_time.plot(hours[cut:], smoothed, color=color)
+            rows += [
+                (label, "train", s, round(h * 3600, 1), v)
+                for s, h, v in zip(steps, hours, success, strict=True)
+            ]
         evals = metrics.get("eval", [])
         if evals:
             steps = [e["env_steps"] for e in evals]
+            hours = [(e["time"] - start) / 3600 for e in evals]
             means = [e["success_mean"] for e in evals]
-            axis.plot(steps, means, "o--", label=f"{label} (deterministic eval)")
-            rows += [(label, "eval", s, v) for s, v in zip(steps, means, strict=True)]
-    axis.axhline(0.4175, color="grey", lw=0.8, ls=":", label="zero action (0.418)")
-    axis.axhline(0.890, color="grey", lw=0.8, ls="-.", label="scripted gait (0.89)")
-    axis.set_xlabel("env steps")
-    axis.set_ylabel("success rate (eq. 6)")
-    axis.set_ylim(0, 1)
-    axis.grid(alpha=0.3)
-    axis.legend(fontsize=7, loc="lower right")
+            (line,) = by_steps.plot(
+                steps, means, "o--", color=color, label=f"{label} (deterministic eval)"
+            )
+            by_time.plot(hours, means, "o--", color=line.get_color())
+            rows += [
+                (label, "eval", s, round(h * 3600, 1), v)
+                for s, h, v in zip(steps, hours, means, strict=True)
+            ]
+    for axis in (by_steps, by_time):
+        axis.axhline(0.4175, color="grey", lw=0.8, ls=":", label="zero action (0.418)")
+        axis.axhline(0.890, color="grey", lw=0.8, ls="-.", label="scripted gait (0.89)")
+        axis.axhline(0.9, color="black", lw=0.6, ls="--", label="target (0.9)")
+        axis.set_ylim(0, 1)
+        axis.grid(alpha=0.3)
+    by_steps.set_xlabel("env steps")
+    by_time.set_xlabel("wall time (hours)")
+    by_steps.set_ylabel("success rate (eq. 6)")
+    by_steps.legend(fontsize=7, loc="lower right")
     figure.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(out)
     with open(out.with_suffix(".csv"), "w", newline="") as handle:
         writer = csv.writer(handle)
-        writer.writerow(["run", "kind", "env_steps", "success"])
+        writer.writerow(["run", "kind", "env_steps", "wall_s", "success"])
         writer.writerows(rows)
     print(f"wrote {out} and {out.with_suffix('.csv')}")
 

@@ -13,13 +13,10 @@ def fake_run(path, successes):
     path.mkdir()
     with open(path / "metrics.jsonl", "w") as out:
         for i, s in enumerate(successes):
-            out.write(
-                json.dumps({"kind": "episode", "env_steps": 80 * (i + 1), "success": s}) + "\n"
-            )
-        out.write(
-            json.dumps({"kind": "eval", "env_steps": 80 * len(successes), "success_mean": 0.9})
-            + "\n"
-        )
+            episode = {"kind": "episode", "env_steps": 80 * (i + 1), "success": s}
+            out.write(json.dumps(episode | {"time": 1000.0 + 10 * i}) + "\n")
+        evaluation = {"kind": "eval", "env_steps": 80 * len(successes), "success_mean": 0.9}
+        out.write(json.dumps(evaluation | {"time": 1000.0 + 10 * len(successes)}) + "\n")
     return path
 
 
@@ -36,6 +33,9 @@ def test_curves_write_image_and_data(tmp_path):
         rows = list(csv.DictReader(data))
     assert len(rows) == 50 + 30 + 2
     assert {r["run"] for r in rows} == {"a", "b"}
+    # Wall time counts from each run's first record.
+    evaluation_a = next(r for r in rows if r["run"] == "a" and r["kind"] == "eval")
+    assert float(evaluation_a["wall_s"]) == 500.0
 
 
 def test_curves_reject_a_folder_without_metrics(tmp_path):

@@ -1,7 +1,9 @@
-//! Where an update's time goes (a development aid; prints figures).
+//! Where an update's time goes (a development aid; prints figures, asserts nothing).
 use std::time::Instant;
-use tch::{nn, Device, Kind, Tensor};
-use vacm::model::encoder::{Encoder, EncoderConfig};
+use tch::{Device, Kind, Tensor};
+use vacm::config::{Config, ModelKind};
+use vacm::model::memory::State;
+use vacm::nets::Networks;
 
 fn time<F: FnMut()>(label: &str, n: usize, mut f: F) {
     f();
@@ -10,71 +12,92 @@ fn time<F: FnMut()>(label: &str, n: usize, mut f: F) {
         f();
     }
     println!(
-        "{label:<40} {:8.2} ms",
+        "{label:<44} {:8.2} ms",
         t.elapsed().as_secs_f64() * 1000.0 / n as f64
     );
 }
 
 fn main() {
-    let vs = nn::VarStore::new(Device::Cpu);
-    let enc = Encoder::new(
-        &(vs.root() / "encoder"),
-        &EncoderConfig {
-            image_hw: [32, 32],
-            channels: [16, 32],
-            feature: 8,
-            spatial_attention: false,
-        },
+    tch::set_num_threads(
+        std::env::var("THREADS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(2),
     );
-    let images = Tensor::randint(255, [512, 32, 32, 3], (Kind::Uint8, Device::Cpu));
-    time("encoder forward 512", 10, || {
-        let _ = tch::no_grad(|| enc.forward(&images).features);
-    });
-    time("encoder forward+backward 512", 10, || {
-        let f = enc.forward(&images).features;
-        f.sum(Kind::Float).backward();
-    });
-    let x = images.permute([0, 3, 1, 2]).to_kind(Kind::Float);
-    time("uint8->float permute 512", 10, || {
-        let _ = images.permute([0, 3, 1, 2]).to_kind(Kind::Float) / 255.0;
-    });
-    let conv = nn::conv2d(
-        vs.root() / "c",
-        3,
-        16,
-        3,
-        nn::ConvConfig {
-            stride: 2,
-            padding: 1,
-            ..Default::default()
-        },
-    );
-    time("conv1 forward 512", 10, || {
-        let _ = tch::no_grad(|| x.apply(&conv));
-    });
-    let xc = x.contiguous();
-    time("conv1 forward 512 contiguous", 10, || {
-        let _ = tch::no_grad(|| xc.apply(&conv));
-    });
-    for kind in [Kind::Float, Kind::BFloat16] {
-        let w1 = Tensor::randn([16, 3, 3, 3], (kind, Device::Cpu)).set_requires_grad(true);
-        let w2 = Tensor::randn([32, 16, 3, 3], (kind, Device::Cpu)).set_requires_grad(true);
-        let xk = images.permute([0, 3, 1, 2]).to_kind(kind);
-        time(&format!("conv1+conv2 fwd+bwd {kind:?}"), 10, || {
-            let h = xk
-                .conv2d(&w1, None::<Tensor>, [2, 2], [1, 1], [1, 1], 1)
-                .relu();
-            let y = h
-                .conv2d(&w2, None::<Tensor>, [2, 2], [1, 1], [1, 1], 1)
-                .relu();
+    let dims = vacm::nets::Dims {
+        image: [32, 32, 3],
+        joints: 9,
+        action: 6,
+        privileged: 5,
+    };
+    for kind in [ModelKind::Sac, ModelKind::Vacm] {
+        let mut config = Config::default();
+        config.model.kind = kind;
+        let nets = Networks::new(&config, &dims, Device::Cpu);
+        let (b, t) = config.sequence_shape();
+        let l = config.prefix() + t + 1;
+        println!("{} : {b} sequences x {l} frames", kind.name());
+        let images = Tensor::randint(255, [b * l, 32, 32, 3], (Kind::Uint8, Device::Cpu));
+        let joints = Tensor::randn([b * l, 9], (Kind::Float, Device::Cpu));
+        time("encoder forward+backward", 10, || {
+            let (y, _) = nets.observation_features(&images, &joints);
             y.sum(Kind::Float).backward();
         });
+        if let Some(memory) = &nets.memory {
+            let y = Tensor::randn([b, l, 17], (Kind::Float, Device::Cpu)).set_requires_grad(true);
+            let first = Tensor::zeros([b, l], (Kind::Bool, Device::Cpu));
+            let _ = first.narrow(1, 0, 1).fill_(1);
+            let valid = Tensor::ones([b, l], (Kind::Bool, Device::Cpu));
+            let initial = State::zeros(b, memory.hidden, Device::Cpu);
+            time("memory unroll forward+backward", 10, || {
+                let (z, _) = memory.unroll(&y, &first, &valid, &initial, t + 1);
+                z.sum(Kind::Float).backward();
+            });
+        }
+        let mut sac = vacm::sac::Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        let layout = vacm::replay::Layout {
+            image: 3072,
+            joints: 9,
+            privileged: 5,
+            state: sac.nets.state_size(),
+            action: 6,
+        };
+        let mut rng = vacm::rng::SplitMix64::new(0);
+        let replay = vacm::bench::filled_replay(layout, 40, &mut rng);
+        let prefix = config.prefix() as usize;
+        time("replay sample", 10, || {
+            let _ = replay.sample(&mut rng, b as usize, t as usize, prefix);
+        });
+        let batch = replay.sample(&mut rng, b as usize, t as usize, prefix);
+        time("sequence features forward+backward", 10, || {
+            let f = sac.nets.sequence_features(&batch);
+            f.z.sum(Kind::Float).backward();
+        });
+        time("whole update (sampled once)", 10, || {
+            sac.update(&batch);
+        });
+        time("critic adam: clip + step", 10, || {
+            sac.critic_optimizer.clip(10.0);
+            sac.critic_optimizer.step();
+        });
+        time("actor adam: clip + step", 10, || {
+            sac.actor_optimizer.clip(10.0);
+            sac.actor_optimizer.step();
+        });
+        time("polyak", 10, || {
+            vacm::sac::polyak(&sac.target_store, &sac.nets.representation, 0.005);
+        });
+        let z = Tensor::randn(
+            [b * t, if kind.memory() { 128 } else { 17 } + 5],
+            (Kind::Float, Device::Cpu),
+        );
+        let a = Tensor::rand([b * t, 6], (Kind::Float, Device::Cpu));
+        time("twin critic forward+backward", 10, || {
+            let (q1, q2) = nets.critic.forward(&z, &a);
+            (q1 + q2).sum(Kind::Float).backward();
+        });
     }
-    let data: Vec<u8> = vec![7; 512 * 3072];
-    time("from_slice 1.5 MB", 10, || {
-        let _ = Tensor::from_slice(&data);
-    });
 }
 
 #[allow(dead_code)]
-fn unused() {}
+fn whole_updates() {}

@@ -33,6 +33,11 @@ pub fn privileged_keys(info_keys: &[String]) -> Vec<(String, Feature)> {
             out.push((key.into(), Feature::Sin));
         }
     }
+    if info_keys.iter().any(|k| k == "valve_angle") {
+        // The 3-spoke valve looks the same every 2 pi / 3: what an image can tell.
+        out.push(("valve_angle".into(), Feature::Cos3));
+        out.push(("valve_angle".into(), Feature::Sin3));
+    }
     out
 }
 
@@ -41,6 +46,9 @@ pub enum Feature {
     Raw,
     Cos,
     Sin,
+    /// cos(3 x) and sin(3 x).
+    Cos3,
+    Sin3,
 }
 
 fn privileged_of(batch: &Batch, keys: &[(String, Feature)], env: usize) -> Vec<f32> {
@@ -52,6 +60,8 @@ fn privileged_of(batch: &Batch, keys: &[(String, Feature)], env: usize) -> Vec<f
                 Feature::Raw => value,
                 Feature::Cos => value.cos(),
                 Feature::Sin => value.sin(),
+                Feature::Cos3 => (3.0 * value).cos(),
+                Feature::Sin3 => (3.0 * value).sin(),
             }) as f32
         })
         .collect()
@@ -208,6 +218,8 @@ impl Noise {
 
 pub struct ActorContext {
     pub worker: usize,
+    /// Workers in the run (they share the evaluation episodes).
+    pub workers: usize,
     pub address: String,
     pub local: Option<Arc<LocalWorker>>,
     pub shared: Arc<Shared>,
@@ -516,7 +528,8 @@ async fn wait_for_learner(ctx: &ActorContext, evals_done: u64) {
         .fetch_add(started.elapsed().as_nanos() as u64, Ordering::SeqCst);
 }
 
-/// One deterministic episode on each of the worker's K envs, with seeds of their own.
+/// Deterministic episodes on the worker's K envs, with seeds of their own: this worker's
+/// share of `eval_episodes`, in whole batches of K.
 async fn evaluate(
     ctx: &ActorContext,
     client: &mut EnvClient,
@@ -525,30 +538,51 @@ async fn evaluate(
     memory_sizes: Option<(i64, i64)>,
 ) -> Result<Vec<f64>> {
     let k = client.spec.num_envs;
-    let seeds: Vec<i64> = (0..k as i64)
-        .map(|i| 2_000_000_000 + (round as i64) * 10_000 + (ctx.worker as i64) * 100 + i)
-        .collect();
-    let mut batch = client.reset(&seeds, "").await?;
-    let mut window =
-        memory_sizes.map(|(h, w)| Window::with_sizes(k as i64, h, w, tch::Device::Cpu));
-    let mut successes: Vec<Vec<f64>> = vec![vec![]; k];
-    let mut ended = vec![false; k];
-    while !ended.iter().all(|&e| e) {
-        let acted = ctx.act(&batch, window.as_mut(), &[], Mode::Deterministic, rng);
-        let next = client.step(&acted.actions).await?;
-        for i in 0..k {
-            if ended[i] {
-                continue;
+    let batches = ctx
+        .config
+        .run
+        .eval_episodes
+        .div_ceil(ctx.workers.max(1) * k)
+        .max(1);
+    let mut scores = Vec::with_capacity(batches * k);
+    for batch_index in 0..batches {
+        let seeds: Vec<i64> = (0..k as i64)
+            .map(|i| {
+                2_000_000_000
+                    + (round as i64) * 100_000
+                    + (batch_index as i64) * 1_000
+                    + (ctx.worker as i64) * 100
+                    + i
+            })
+            .collect();
+        let mut batch = client.reset(&seeds, "").await?;
+        let mut window =
+            memory_sizes.map(|(h, w)| Window::with_sizes(k as i64, h, w, tch::Device::Cpu));
+        let mut successes: Vec<Vec<f64>> = vec![vec![]; k];
+        let mut ended = vec![false; k];
+        while !ended.iter().all(|&e| e) {
+            let acted = ctx.act(&batch, window.as_mut(), &[], Mode::Deterministic, rng);
+            let next = client.step(&acted.actions).await?;
+            for i in 0..k {
+                if ended[i] {
+                    continue;
+                }
+                if let Some(s) = next.info("success") {
+                    successes[i].push(s[i]);
+                }
+                ended[i] = next.terminated[i] || next.truncated[i];
             }
-            if let Some(s) = next.info("success") {
-                successes[i].push(s[i]);
-            }
-            ended[i] = next.terminated[i] || next.truncated[i];
+            batch = next;
         }
-        batch = next;
+        scores.extend(successes.iter().map(|s| mean(s)));
     }
-    info!(worker = ctx.worker, round, "evaluation episodes done");
-    Ok(successes.iter().map(|s| mean(s)).collect())
+    info!(
+        worker = ctx.worker,
+        round,
+        episodes = scores.len(),
+        "evaluation episodes done"
+    );
+    Ok(scores)
 }
 
 pub fn mean(values: &[f64]) -> f64 {

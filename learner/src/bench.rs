@@ -42,10 +42,10 @@ const VALVE: Dims = Dims {
     image: [32, 32, 3],
     joints: 9,
     action: 6,
-    privileged: 5,
+    privileged: 7,
 };
 
-fn filled_replay(layout: Layout, episodes: usize, rng: &mut SplitMix64) -> Replay {
+pub fn filled_replay(layout: Layout, episodes: usize, rng: &mut SplitMix64) -> Replay {
     let mut replay = Replay::new(layout, 100_000);
     for _ in 0..episodes {
         let n = 80;
@@ -83,7 +83,7 @@ fn time_update(
     let layout = Layout {
         image: 3072,
         joints: 9,
-        privileged: 5,
+        privileged: 7,
         state: sac.nets.state_size(),
         action: 6,
     };

@@ -117,6 +117,13 @@ pub struct SacConfig {
     /// error, from the env's info) while the actor sees only pixels and joints (Pinto et
     /// al. 2017; not in the paper). The policy and its saliency stay pixel-only.
     pub asymmetric_critic: bool,
+    /// Weight of an auxiliary loss: a linear head on the actor's features z predicts the
+    /// privileged state (target error, valve and target angles, and the valve's angle
+    /// modulo its 3-fold symmetry) from pixels, joints and memory, trained with the critic
+    /// loss (0: off; not in the paper). The critics can read that state directly, so
+    /// without this the encoder has little reason to learn to see the valve; the actor
+    /// reads z, so what the head forces into z is what the policy can use.
+    pub auxiliary_weight: f64,
     /// Exploration noise that is correlated in time: each env's Gaussian draw is an AR(1)
     /// process with this coefficient (0: white noise, SAC's own; not in the paper).
     pub noise_correlation: f64,
@@ -142,6 +149,7 @@ impl Default for SacConfig {
             warmup_steps: 5_000,
             reward_scale: 0.1,
             asymmetric_critic: true,
+            auxiliary_weight: 1.0,
             noise_correlation: 0.8,
             grad_clip: 10.0,
         }
@@ -165,6 +173,9 @@ pub struct RunConfig {
     pub env_options: Vec<String>,
     /// Total env steps.
     pub steps: u64,
+    /// Seconds of wall time after which the run ends as if it had reached `steps`: final
+    /// evaluation, checkpoint (0: no limit). Counted per invocation; `--resume` starts anew.
+    pub wall_time_limit_s: f64,
     /// Seed of everything: networks, sampling, exploration, env resets.
     pub seed: u64,
     /// Updates between weight copies to the actors.
@@ -176,7 +187,9 @@ pub struct RunConfig {
     pub checkpoint_every: u64,
     /// Env steps between deterministic evaluations (0: none).
     pub eval_every: u64,
-    /// Episodes per evaluation.
+    /// Episodes per evaluation, shared by the workers and rounded up to whole batches of
+    /// each worker's K envs. (On the base scene, reset is deterministic, so a deterministic
+    /// policy plays the same episode on every env; the visual changes make them differ.)
     pub eval_episodes: usize,
     /// Seconds a worker may take to answer before it is dropped and reconnected.
     pub worker_deadline_s: f64,
@@ -195,6 +208,7 @@ impl Default for RunConfig {
             env_addr: vec![],
             env_options: vec![],
             steps: 200_000,
+            wall_time_limit_s: 0.0,
             seed: 0,
             weight_sync_every: 10,
             max_lead_steps: 2_000,
@@ -268,6 +282,12 @@ impl Config {
         }
         if !(0.0..1.0).contains(&self.sac.noise_correlation) {
             return bad("sac.noise_correlation must lie in [0, 1)".into());
+        }
+        if !(self.run.wall_time_limit_s >= 0.0 && self.run.wall_time_limit_s.is_finite()) {
+            return bad("run.wall_time_limit_s must be a finite number >= 0".into());
+        }
+        if !(self.sac.auxiliary_weight >= 0.0 && self.sac.auxiliary_weight.is_finite()) {
+            return bad("sac.auxiliary_weight must be a finite number >= 0".into());
         }
         if self.sac.updates_per_step <= 0.0 {
             return bad("sac.updates_per_step must be > 0".into());

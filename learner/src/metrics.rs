@@ -4,7 +4,8 @@
 //! - `episode`: `env_steps`, `return` (sum of eq. 5 rewards), `success` (mean of eq. 6 over
 //!   the episode), `worker`.
 //! - `train`: `env_steps`, `updates`, `critic_loss`, `actor_loss`, `alpha`, `alpha_loss`,
-//!   `q_mean`, `entropy` (of the policy, nats), `critic_grad_norm`, `env_steps_per_s`,
+//!   `q_mean`, `entropy` (of the policy, nats), `critic_grad_norm`, `auxiliary_loss` (MSE of the
+//!   privileged-state head, `sac.auxiliary_weight`), `env_steps_per_s`,
 //!   `updates_per_s`, `learner_wait_share` (of wall time the learner waited for data),
 //!   `env_wait_share` (of actor time the envs waited for the learner), `replay`.
 //! - `eval`: `env_steps`, `success_mean`, `success_std`, `episodes` (deterministic policy).

@@ -5,7 +5,7 @@
 //! loss, as the encoder of SAC from pixels usually is) and `actor` (trained on detached
 //! features). Variable names are paths (`encoder.conv1.weight`, `critic.q1.fc0.bias`, ...).
 
-use tch::nn::VarStore;
+use tch::nn::{self, VarStore};
 use tch::{Device, Kind, Tensor};
 
 use crate::config::{Config, ModelConfig};
@@ -38,6 +38,8 @@ pub struct Networks {
     pub memory: Option<Memory>,
     pub critic: TwinCritic,
     pub actor: Actor,
+    /// Predicts the privileged state from z (`sac.auxiliary_weight`), when there is any.
+    pub auxiliary: Option<nn::Linear>,
     pub dims: Dims,
     pub model: ModelConfig,
 }
@@ -48,6 +50,8 @@ pub struct SequenceFeatures {
     pub zc: Tensor,
     /// (B, T + 1, W) contextual attention, for the memory models.
     pub alpha: Option<Tensor>,
+    /// (B, T + 1, P) privileged state at the same positions (P > 0 only).
+    pub privileged: Option<Tensor>,
 }
 
 impl Networks {
@@ -87,6 +91,8 @@ impl Networks {
             model.hidden,
             model.hidden_layers,
         );
+        let auxiliary = (config.sac.auxiliary_weight > 0.0 && dims.privileged > 0)
+            .then(|| nn::linear(&root / "auxiliary", dz, dims.privileged, Default::default()));
         let actor = Actor::new(
             &(actor_store.root() / "actor"),
             dz,
@@ -101,6 +107,7 @@ impl Networks {
             memory,
             critic,
             actor,
+            auxiliary,
             dims: dims.clone(),
             model: model.clone(),
         }
@@ -162,16 +169,22 @@ impl Networks {
             }
             None => (y.narrow(1, l - t - 1, t + 1), None),
         };
-        let zc = if self.dims.privileged > 0 {
-            let privileged = Tensor::from_slice(&batch.privileged)
+        let privileged = (self.dims.privileged > 0).then(|| {
+            Tensor::from_slice(&batch.privileged)
                 .view([b, l, self.dims.privileged])
                 .to_device(device)
-                .narrow(1, l - t - 1, t + 1);
-            Tensor::cat(&[z.shallow_clone(), privileged], -1)
-        } else {
-            z.shallow_clone()
+                .narrow(1, l - t - 1, t + 1)
+        });
+        let zc = match &privileged {
+            Some(privileged) => Tensor::cat(&[z.shallow_clone(), privileged.shallow_clone()], -1),
+            None => z.shallow_clone(),
         };
-        SequenceFeatures { z, zc, alpha }
+        SequenceFeatures {
+            z,
+            zc,
+            alpha,
+            privileged,
+        }
     }
 
     /// Acting: z for K envs' current observations, advancing their memory window.

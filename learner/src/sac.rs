@@ -2,7 +2,7 @@
 //! tanh-squashed Gaussian actor on detached features. A time-limit end is not terminal:
 //! only true terminations cut the bootstrap.
 
-use tch::nn::VarStore;
+use tch::nn::{Module, VarStore};
 use tch::{Device, Kind, Tensor};
 
 use crate::config::Config;
@@ -157,6 +157,8 @@ pub struct UpdateStats {
     pub q_mean: f64,
     pub entropy: f64,
     pub critic_grad_norm: f64,
+    /// Mean squared error of the auxiliary head (0 without it).
+    pub auxiliary_loss: f64,
 }
 
 pub struct Sac {
@@ -267,8 +269,18 @@ impl Sac {
         let (q1, q2) = self.nets.critic.forward(&zc_now, &actions);
         let critic_loss =
             (&q1 - &target).square().mean(Kind::Float) + (&q2 - &target).square().mean(Kind::Float);
+        let auxiliary_loss = match (&self.nets.auxiliary, &features.privileged) {
+            (Some(head), Some(privileged)) => {
+                Some((head.forward(z) - privileged).square().mean(Kind::Float))
+            }
+            _ => None,
+        };
+        let representation_loss = match &auxiliary_loss {
+            Some(aux) => &critic_loss + aux * sac.auxiliary_weight,
+            None => critic_loss.shallow_clone(),
+        };
         self.critic_optimizer.zero_grad();
-        critic_loss.backward();
+        representation_loss.backward();
         let critic_grad_norm = self.critic_optimizer.clip(sac.grad_clip);
         self.critic_optimizer.step();
 
@@ -296,6 +308,7 @@ impl Sac {
             q_mean: q1.mean(Kind::Float).double_value(&[]),
             entropy: -log_prob.mean(Kind::Float).double_value(&[]),
             critic_grad_norm,
+            auxiliary_loss: auxiliary_loss.map_or(0.0, |a| a.double_value(&[])),
         }
     }
 
@@ -378,5 +391,53 @@ mod tests {
             adam.step();
         }
         assert!(x.abs().max().double_value(&[]) < 0.05);
+    }
+
+    #[test]
+    fn auxiliary_head_trains_on_the_privileged_state() {
+        use crate::config::ModelKind;
+        use crate::replay::Layout;
+        use crate::rng::SplitMix64;
+        let dims = Dims {
+            image: [32, 32, 3],
+            joints: 9,
+            action: 6,
+            privileged: 7,
+        };
+        let mut config = Config::default();
+        config.model.kind = ModelKind::Sac;
+        config.sac.batch = 32;
+        config.sac.critic_lr = 1e-2;
+        let layout = Layout {
+            image: 3072,
+            joints: 9,
+            privileged: 7,
+            state: 0,
+            action: 6,
+        };
+        let mut rng = SplitMix64::new(3);
+        let replay = crate::bench::filled_replay(layout, 2, &mut rng);
+        let batch = replay.sample(&mut rng, 8, 4, 0);
+        let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        assert!(sac.nets.auxiliary.is_some());
+        let first = sac.update(&batch).auxiliary_loss;
+        let last = (0..40)
+            .map(|_| sac.update(&batch).auxiliary_loss)
+            .last()
+            .unwrap();
+        assert!(first > 0.0 && last < 0.7 * first, "{first} -> {last}");
+        // Off: no head, no loss, and no checkpoint key.
+        config.sac.auxiliary_weight = 0.0;
+        let mut off = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        assert!(off.nets.auxiliary.is_none());
+        assert_eq!(off.update(&batch).auxiliary_loss, 0.0);
+        assert!(!off
+            .state_tensors()
+            .iter()
+            .any(|(k, _)| k.contains("auxiliary")));
+        assert!(sac
+            .state_tensors()
+            .iter()
+            .any(|(k, _)| k.contains("auxiliary")));
     }
 }

@@ -194,6 +194,7 @@ async fn run_with_workers(
     for (worker, address) in addresses.iter().enumerate() {
         let ctx = ActorContext {
             worker,
+            workers: addresses.len(),
             address: address.clone(),
             local: locals.get(worker).cloned(),
             shared: shared.clone(),
@@ -329,7 +330,12 @@ fn learn(
         let env_steps = shared.env_steps.load(Ordering::SeqCst);
         bar.set_position(env_steps.min(run.steps));
         let interrupted = shared.stop.load(Ordering::SeqCst);
-        if (env_steps >= run.steps || interrupted) && !finishing {
+        let out_of_time =
+            run.wall_time_limit_s > 0.0 && started.elapsed().as_secs_f64() >= run.wall_time_limit_s;
+        if (env_steps >= run.steps || interrupted || out_of_time) && !finishing {
+            if out_of_time {
+                info!(env_steps, "wall-time limit reached: finishing");
+            }
             finishing = true;
             if !interrupted && run.eval_episodes > 0 {
                 // A final deterministic evaluation before stopping.

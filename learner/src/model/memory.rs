@@ -90,8 +90,13 @@ impl Memory {
 
     /// Runs a batch of left-padded sequences and attends over each window ending at the last
     /// `outputs` positions. `y` (B, L, dy); `first` (B, L) marks the first valid position of
-    /// each sequence, where `initial` (the stored acting state) is loaded; `valid` (B, L).
-    /// Returns z = [g, s] (B, outputs, 2 hidden) and alpha (B, outputs, W).
+    /// each sequence (everything before it is padding), where `initial` (the stored acting
+    /// state) is loaded; `valid` (B, L). Returns z = [g, s] (B, outputs, 2 hidden) and alpha
+    /// (B, outputs, W).
+    ///
+    /// The LSTM runs as one fused call over the whole length rather than step by step (8x
+    /// faster forward and backward here): each sequence is shifted left so that it starts at
+    /// position 0 from its stored state, and its states are shifted back afterwards.
     pub fn unroll(
         &self,
         y: &Tensor,
@@ -100,22 +105,29 @@ impl Memory {
         initial: &State,
         outputs: i64,
     ) -> (Tensor, Tensor) {
-        let (_, length, _) = y.size3().expect("y is (B, L, dy)");
-        let mut state = State {
-            h: initial.h.zeros_like(),
-            c: initial.c.zeros_like(),
-        };
-        let mut hs = Vec::with_capacity(length as usize);
-        for t in 0..length {
-            let load = first.select(1, t).unsqueeze(1);
-            state = State {
-                h: initial.h.where_self(&load, &state.h),
-                c: initial.c.where_self(&load, &state.c),
-            };
-            state = self.step(&y.select(1, t), &state);
-            hs.push(state.h.shallow_clone());
-        }
-        let states = Tensor::stack(&hs, 1); // (B, L, H)
+        let (batch, length, dy) = y.size3().expect("y is (B, L, dy)");
+        let device = y.device();
+        let pad = first.to_kind(Kind::Int64).argmax(1, true); // (B, 1)
+        let positions = Tensor::arange(length, (Kind::Int64, device)).unsqueeze(0);
+        // Shifted: position p holds frame p + pad (past the end: the last frame, whose
+        // states are never read back).
+        let forward = (&positions + &pad).clamp_max(length - 1);
+        let shifted = y.gather(
+            1,
+            &forward.unsqueeze(-1).expand([batch, length, dy], false),
+            false,
+        );
+        let (shifted_states, _) = self.lstm.seq_init(
+            &shifted,
+            &nn::LSTMState((initial.h.unsqueeze(0), initial.c.unsqueeze(0))),
+        );
+        let hidden = self.hidden;
+        let back = (&positions - &pad).clamp_min(0);
+        let states = shifted_states.gather(
+            1,
+            &back.unsqueeze(-1).expand([batch, length, hidden], false),
+            false,
+        ) * valid.unsqueeze(-1).to_kind(Kind::Float); // (B, L, H); padding: zeros
         let scores = self.scores(&states); // (B, L)
         let w = self.window;
         let start = length - outputs - w + 1;
@@ -223,38 +235,36 @@ mod tests {
     fn unroll_matches_step_by_step_acting() {
         let vs = nn::VarStore::new(Device::Cpu);
         let m = memory(&vs);
-        let length = 9;
-        let y = Tensor::randn([1, length, 17], (Kind::Float, Device::Cpu));
-        // Acting: from a zero state, step by step.
-        let mut window = Window::new(1, &m, Device::Cpu);
-        let acted: Vec<Tensor> = (0..length)
-            .map(|t| window.advance(&m, &y.select(1, t)))
-            .collect();
-        // Training: the same sequence, padded on the left by 2 steps.
-        let padded = Tensor::cat(
-            &[
-                Tensor::zeros([1, 2, 17], (Kind::Float, Device::Cpu)),
-                y.shallow_clone(),
-            ],
-            1,
-        );
-        let mut first = vec![0u8; (length + 2) as usize];
-        first[2] = 1;
-        let first = Tensor::from_slice(&first).to_kind(Kind::Bool).view([1, -1]);
-        let valid = Tensor::from_slice(&[0u8, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1])
-            .to_kind(Kind::Bool)
-            .view([1, -1]);
-        let initial = State::zeros(1, 16, Device::Cpu);
-        let outputs = length + 2 - 4; // window 5 needs 4 steps before the first output
+        let (length, pads) = (11, [2i64, 0, 5]);
+        // Acting: from a zero state, step by step, each sequence's own valid frames.
+        let y = Tensor::randn([3, length, 17], (Kind::Float, Device::Cpu));
+        let valid = Tensor::arange(length, (Kind::Int64, Device::Cpu))
+            .unsqueeze(0)
+            .ge_tensor(&Tensor::from_slice(&pads).unsqueeze(1));
+        let first = Tensor::arange(length, (Kind::Int64, Device::Cpu))
+            .unsqueeze(0)
+            .eq_tensor(&Tensor::from_slice(&pads).unsqueeze(1));
+        // Padding holds garbage, which must not matter.
+        let padded = y.where_self(&valid.unsqueeze(-1), &(y.ones_like() * 1e3));
+        let initial = State::zeros(3, 16, Device::Cpu);
+        let outputs = length - 4; // window 5 needs 4 steps before the first output
         let (z, alpha) = m.unroll(&padded, &first, &valid, &initial, outputs);
-        assert_eq!(z.size(), [1, outputs, 32]);
-        assert_eq!(alpha.size(), [1, outputs, 5]);
-        for (j, t) in (length - outputs..length).enumerate() {
-            let diff = (z.get(0).get(j as i64) - acted[t as usize].get(0))
-                .abs()
-                .max()
-                .double_value(&[]);
-            assert!(diff < 1e-5, "position {t}: {diff}");
+        assert_eq!(z.size(), [3, outputs, 32]);
+        assert_eq!(alpha.size(), [3, outputs, 5]);
+        for (b, pad) in pads.iter().enumerate() {
+            let b = b as i64;
+            let mut window = Window::new(1, &m, Device::Cpu);
+            for t in *pad..length {
+                let acted = window.advance(&m, &y.get(b).narrow(0, t, 1));
+                let j = t - (length - outputs);
+                if j >= 0 {
+                    let diff = (z.get(b).get(j) - acted.get(0))
+                        .abs()
+                        .max()
+                        .double_value(&[]);
+                    assert!(diff < 1e-5, "sequence {b} position {t}: {diff}");
+                }
+            }
         }
     }
 }

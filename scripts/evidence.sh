@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Issue 4's learning evidence: SAC and VACM on vacm/ValveScrew-v0 (base), trained side by
+# side on this machine (each run: 1 local worker x 4 envs, 1 torch thread, so the two share
+# the 2 cores without oversubscribing them), each ending after a wall-time limit with a
+# final deterministic evaluation. Resumable: run it again and each run continues from its
+# last checkpoint (the wall-time limit counts per invocation).
+#   scripts/evidence.sh [SECONDS]      # default 7000 s: inside issue 4's 2-hour budget
+# Then: python -m envserver.plots curves runs/evidence-sac runs/evidence-vacm --out X.png
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$root"
+source scripts/env.sh
+limit=${1:-7000}
+pids=()
+for model in sac vacm; do
+  run=runs/evidence-$model
+  common=(--set run.wall_time_limit_s="$limit")
+  if [ -f "$run/checkpoint/state.json" ]; then
+    args=(train --resume "$run" "${common[@]}")
+  else
+    # ROBEL's 9-D action mode: with the paper's 6-D mode (third joint held) no gait turns
+    # the valve (README, "Learning evidence").
+    args=(train --model "$model" --seed 0 --steps 200000 --workers 1 --envs-per-worker 4
+      --out "$run" --env-option action_mode=robel
+      --set run.torch_threads=1 --set run.eval_every=5000 --set run.eval_episodes=16
+      --set run.checkpoint_every=5000 "${common[@]}")
+  fi
+  target/release/vacm "${args[@]}" >"$run.log" 2>&1 &
+  pids+=($!)
+done
+trap 'kill -INT "${pids[@]}" 2>/dev/null; wait' INT TERM
+wait "${pids[@]}"
