@@ -3,7 +3,7 @@ use std::time::Instant;
 use tch::{Device, Kind, Tensor};
 use vacm::config::{Config, ModelKind};
 use vacm::model::memory::State;
-use vacm::nets::Networks;
+use vacm::nets::{Networks, VALVE};
 
 fn time<F: FnMut()>(label: &str, n: usize, mut f: F) {
     f();
@@ -24,12 +24,7 @@ fn main() {
             .and_then(|v| v.parse().ok())
             .unwrap_or(2),
     );
-    let dims = vacm::nets::Dims {
-        image: [32, 32, 3],
-        joints: 9,
-        action: 6,
-        privileged: 5,
-    };
+    let dims = VALVE;
     for kind in [ModelKind::Sac, ModelKind::Vacm] {
         let mut config = Config::default();
         config.model.kind = kind;
@@ -44,7 +39,8 @@ fn main() {
             y.sum(Kind::Float).backward();
         });
         if let Some(memory) = &nets.memory {
-            let y = Tensor::randn([b, l, 17], (Kind::Float, Device::Cpu)).set_requires_grad(true);
+            let dy = config.model.image_feature + dims.joints;
+            let y = Tensor::randn([b, l, dy], (Kind::Float, Device::Cpu)).set_requires_grad(true);
             let first = Tensor::zeros([b, l], (Kind::Bool, Device::Cpu));
             let _ = first.narrow(1, 0, 1).fill_(1);
             let valid = Tensor::ones([b, l], (Kind::Bool, Device::Cpu));
@@ -55,15 +51,8 @@ fn main() {
             });
         }
         let mut sac = vacm::sac::Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
-        let layout = vacm::replay::Layout {
-            image: 3072,
-            joints: 9,
-            privileged: 5,
-            state: sac.nets.state_size(),
-            action: 6,
-        };
         let mut rng = vacm::rng::SplitMix64::new(0);
-        let replay = vacm::bench::filled_replay(layout, 40, &mut rng);
+        let replay = vacm::bench::filled_replay(sac.nets.replay_layout(), 40, &mut rng);
         let prefix = config.prefix() as usize;
         time("replay sample", 10, || {
             let _ = replay.sample(&mut rng, b as usize, t as usize, prefix);
@@ -87,17 +76,16 @@ fn main() {
         time("polyak", 10, || {
             vacm::sac::polyak(&sac.target_store, &sac.nets.representation, 0.005);
         });
-        let z = Tensor::randn(
-            [b * t, if kind.memory() { 128 } else { 17 } + 5],
-            (Kind::Float, Device::Cpu),
-        );
-        let a = Tensor::rand([b * t, 6], (Kind::Float, Device::Cpu));
+        let dz = if kind.memory() {
+            2 * config.model.lstm_hidden
+        } else {
+            config.model.image_feature + dims.joints
+        };
+        let z = Tensor::randn([b * t, dz + dims.privileged], (Kind::Float, Device::Cpu));
+        let a = Tensor::rand([b * t, dims.action], (Kind::Float, Device::Cpu));
         time("twin critic forward+backward", 10, || {
             let (q1, q2) = nets.critic.forward(&z, &a);
             (q1 + q2).sum(Kind::Float).backward();
         });
     }
 }
-
-#[allow(dead_code)]
-fn whole_updates() {}

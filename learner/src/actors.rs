@@ -555,26 +555,7 @@ async fn evaluate(
                     + i
             })
             .collect();
-        let mut batch = client.reset(&seeds, "").await?;
-        let mut window =
-            memory_sizes.map(|(h, w)| Window::with_sizes(k as i64, h, w, tch::Device::Cpu));
-        let mut successes: Vec<Vec<f64>> = vec![vec![]; k];
-        let mut ended = vec![false; k];
-        while !ended.iter().all(|&e| e) {
-            let acted = ctx.act(&batch, window.as_mut(), &[], Mode::Deterministic, rng);
-            let next = client.step(&acted.actions).await?;
-            for i in 0..k {
-                if ended[i] {
-                    continue;
-                }
-                if let Some(s) = next.info("success") {
-                    successes[i].push(s[i]);
-                }
-                ended[i] = next.terminated[i] || next.truncated[i];
-            }
-            batch = next;
-        }
-        scores.extend(successes.iter().map(|s| mean(s)));
+        scores.extend(evaluation_batch(ctx, client, rng, &seeds, memory_sizes).await?);
     }
     info!(
         worker = ctx.worker,
@@ -583,6 +564,37 @@ async fn evaluate(
         "evaluation episodes done"
     );
     Ok(scores)
+}
+
+/// One deterministic episode on each of the K envs, reset with `seeds`: their success rates.
+async fn evaluation_batch(
+    ctx: &ActorContext,
+    client: &mut EnvClient,
+    rng: &mut SplitMix64,
+    seeds: &[i64],
+    memory_sizes: Option<(i64, i64)>,
+) -> Result<Vec<f64>> {
+    let k = seeds.len();
+    let mut batch = client.reset(seeds, "").await?;
+    let mut window =
+        memory_sizes.map(|(h, w)| Window::with_sizes(k as i64, h, w, tch::Device::Cpu));
+    let mut successes: Vec<Vec<f64>> = vec![vec![]; k];
+    let mut ended = vec![false; k];
+    while !ended.iter().all(|&e| e) {
+        let acted = ctx.act(&batch, window.as_mut(), &[], Mode::Deterministic, rng);
+        let next = client.step(&acted.actions).await?;
+        for i in 0..k {
+            if ended[i] {
+                continue;
+            }
+            if let Some(s) = next.info("success") {
+                successes[i].push(s[i]);
+            }
+            ended[i] = next.terminated[i] || next.truncated[i];
+        }
+        batch = next;
+    }
+    Ok(successes.iter().map(|s| mean(s)).collect())
 }
 
 pub fn mean(values: &[f64]) -> f64 {

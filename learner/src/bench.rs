@@ -14,7 +14,7 @@ use serde_json::Value;
 
 use crate::config::{Config, ModelKind};
 use crate::error::Result;
-use crate::nets::Dims;
+use crate::nets::VALVE;
 use crate::replay::{Episode, Layout, Replay};
 use crate::rng::SplitMix64;
 use crate::sac::Sac;
@@ -37,13 +37,6 @@ pub struct BenchArgs {
     #[arg(long, default_value = "vacm/ValveScrew-v0")]
     pub env: String,
 }
-
-const VALVE: Dims = Dims {
-    image: [32, 32, 3],
-    joints: 9,
-    action: 6,
-    privileged: 7,
-};
 
 pub fn filled_replay(layout: Layout, episodes: usize, rng: &mut SplitMix64) -> Replay {
     let mut replay = Replay::new(layout, 100_000);
@@ -80,15 +73,8 @@ fn time_update(
     iterations: usize,
 ) -> f64 {
     let mut sac = Sac::new(config, &VALVE, &[0.0; 6], &[1.0; 6], tch::Device::Cpu);
-    let layout = Layout {
-        image: 3072,
-        joints: 9,
-        privileged: 7,
-        state: sac.nets.state_size(),
-        action: 6,
-    };
     let mut rng = SplitMix64::new(0);
-    let replay = filled_replay(layout, 40, &mut rng);
+    let replay = filled_replay(sac.nets.replay_layout(), 40, &mut rng);
     let mut times = vec![];
     for i in 0..iterations + 2 {
         let started = Instant::now();

@@ -84,18 +84,13 @@ pub fn load(run: &Path, sac: &mut Sac) -> Result<State> {
 mod tests {
     use super::*;
     use crate::config::Config;
-    use crate::nets::Dims;
+    use crate::nets::{Dims, VALVE};
     use tch::{Device, Kind};
 
     #[test]
     fn save_and_load_give_identical_outputs() {
         let config = Config::default();
-        let dims = Dims {
-            image: [32, 32, 3],
-            joints: 9,
-            action: 6,
-            privileged: 5,
-        };
+        let dims = VALVE;
         tch::manual_seed(1);
         let saved = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
         tch::manual_seed(2);
@@ -105,14 +100,16 @@ mod tests {
         let outputs = |sac: &Sac| {
             tch::no_grad(|| {
                 let (y, mask) = sac.nets.observation_features(&images, &joints);
-                let z = Tensor::randn([3, 128], (Kind::Float, Device::Cpu)) * 0.0
-                    + y.sum_dim_intlist(-1, true, Kind::Float);
+                // Any (3, 128) input that depends on y serves the actor and critics.
+                let z = y
+                    .sum_dim_intlist(-1, true, Kind::Float)
+                    .expand([3, 128], false);
                 let action = sac.nets.actor.deterministic(&z);
                 let (q1, _) = sac.nets.critic.forward(
                     &Tensor::cat(
                         &[
                             z.shallow_clone(),
-                            Tensor::zeros([3, 5], (Kind::Float, Device::Cpu)),
+                            Tensor::zeros([3, dims.privileged], (Kind::Float, Device::Cpu)),
                         ],
                         -1,
                     ),
@@ -169,10 +166,8 @@ mod tests {
     fn a_missing_checkpoint_is_a_clear_error() {
         let config = Config::default();
         let dims = Dims {
-            image: [32, 32, 3],
-            joints: 9,
-            action: 6,
             privileged: 0,
+            ..VALVE
         };
         let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
         let error = load(Path::new("/nonexistent/run"), &mut sac).unwrap_err();

@@ -122,7 +122,8 @@ pub struct SacConfig {
     /// modulo its 3-fold symmetry) from pixels, joints and memory, trained with the critic
     /// loss (0: off; not in the paper). The critics can read that state directly, so
     /// without this the encoder has little reason to learn to see the valve; the actor
-    /// reads z, so what the head forces into z is what the policy can use.
+    /// reads z, so what the head forces into z is what the policy can use. The privileged
+    /// state is recorded only with `asymmetric_critic`, so without it there is no head.
     pub auxiliary_weight: f64,
     /// Exploration noise that is correlated in time: each env's Gaussian draw is an AR(1)
     /// process with this coefficient (0: white noise, SAC's own; not in the paper).

@@ -13,7 +13,7 @@ use crate::model::critic::TwinCritic;
 use crate::model::encoder::{Encoder, EncoderConfig};
 use crate::model::memory::{Memory, State, Window};
 use crate::model::policy::Actor;
-use crate::replay::Sampled;
+use crate::replay::{Layout, Sampled};
 
 /// Sizes the env dictates.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -24,6 +24,15 @@ pub struct Dims {
     /// Privileged entries the asymmetric critic reads (0: none).
     pub privileged: i64,
 }
+
+/// The valve env's sizes in the paper's action mode, with the privileged state the
+/// asymmetric critic reads: for benchmarks and tests that need valve-shaped data.
+pub const VALVE: Dims = Dims {
+    image: [32, 32, 3],
+    joints: 9,
+    action: 6,
+    privileged: 7,
+};
 
 impl Dims {
     pub fn image_bytes(&self) -> usize {
@@ -120,6 +129,17 @@ impl Networks {
     /// LSTM (h, c) entries stored per frame.
     pub fn state_size(&self) -> usize {
         self.memory.as_ref().map_or(0, |m| 2 * m.hidden as usize)
+    }
+
+    /// What the replay stores per frame and transition for these networks.
+    pub fn replay_layout(&self) -> Layout {
+        Layout {
+            image: self.dims.image_bytes(),
+            joints: self.dims.joints as usize,
+            privileged: self.dims.privileged as usize,
+            state: self.state_size(),
+            action: self.dims.action as usize,
+        }
     }
 
     /// y = [image feature, joints] for (N, H, W, C) images and (N, J) joints.

@@ -396,29 +396,16 @@ mod tests {
     #[test]
     fn auxiliary_head_trains_on_the_privileged_state() {
         use crate::config::ModelKind;
-        use crate::replay::Layout;
+        use crate::nets::VALVE as dims;
         use crate::rng::SplitMix64;
-        let dims = Dims {
-            image: [32, 32, 3],
-            joints: 9,
-            action: 6,
-            privileged: 7,
-        };
         let mut config = Config::default();
         config.model.kind = ModelKind::Sac;
         config.sac.batch = 32;
         config.sac.critic_lr = 1e-2;
-        let layout = Layout {
-            image: 3072,
-            joints: 9,
-            privileged: 7,
-            state: 0,
-            action: 6,
-        };
-        let mut rng = SplitMix64::new(3);
-        let replay = crate::bench::filled_replay(layout, 2, &mut rng);
-        let batch = replay.sample(&mut rng, 8, 4, 0);
         let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        let mut rng = SplitMix64::new(3);
+        let replay = crate::bench::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+        let batch = replay.sample(&mut rng, 8, 4, 0);
         assert!(sac.nets.auxiliary.is_some());
         let first = sac.update(&batch).auxiliary_loss;
         let last = (0..40)

@@ -222,13 +222,7 @@ async fn run_with_workers(
             }
         });
     }
-    let layout = Layout {
-        image: dims.image_bytes(),
-        joints: dims.joints as usize,
-        privileged: dims.privileged as usize,
-        state: sac.nets.state_size(),
-        action: dims.action as usize,
-    };
+    let layout = sac.nets.replay_layout();
     let learner = {
         let (config, shared, out) = (config.clone(), shared.clone(), options.out.clone());
         let progress = options.progress;
