@@ -5,6 +5,8 @@
 # final deterministic evaluation. Resumable: run it again and each run continues from its
 # last checkpoint (the wall-time limit counts per invocation).
 #   scripts/evidence.sh [SECONDS]      # default 7000 s: inside issue 4's 2-hour budget
+# On the base scene reset is deterministic, so a deterministic evaluation plays one
+# episode: 4 (one batch of the K envs) say all that 16 would.
 # Then: python -m envserver.plots curves runs/evidence-sac runs/evidence-vacm --out X.png
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -22,7 +24,7 @@ for model in sac vacm; do
     # the valve (README, "Learning evidence").
     args=(train --model "$model" --seed 0 --steps 200000 --workers 1 --envs-per-worker 4
       --out "$run" --env-option action_mode=robel
-      --set run.torch_threads=1 --set run.eval_every=5000 --set run.eval_episodes=16
+      --set run.torch_threads=1 --set run.eval_every=5000 --set run.eval_episodes=4
       --set run.checkpoint_every=5000 "${common[@]}")
   fi
   target/release/vacm "${args[@]}" >"$run.log" 2>&1 &

@@ -89,14 +89,20 @@ pub struct SacConfig {
     /// per update). Consecutive steps share their frames, so each is encoded once.
     pub sequence: i64,
     /// The same for the models without memory (shorter: their samples need no context,
-    /// only the next frame, so short runs keep the batch diverse).
+    /// only the next frame, so short runs keep the batch diverse; long enough that most
+    /// steps get their full `n_step` return).
     pub sequence_without_memory: i64,
     /// Replay capacity in transitions (paper: 1e6).
     pub replay_capacity: usize,
     /// Updates per env step (paper: 1).
     pub updates_per_step: f64,
-    /// Discount.
+    /// Discount (not in the paper; 0.95, a horizon of about 20 of the 80 steps, beat 0.99
+    /// side by side for both SAC and VACM: README, "Learning evidence").
     pub gamma: f64,
+    /// Steps of reward summed before the critic target bootstraps (1: SAC's own one-step
+    /// target; not in the paper). Off-policy without correction, as DrQ-v2 and Rainbow use
+    /// it; a return is cut short at the end of its sampled span and at a true termination.
+    pub n_step: usize,
     /// Polyak factor of the target critics.
     pub tau: f64,
     /// Learning rates.
@@ -130,6 +136,10 @@ pub struct SacConfig {
     pub noise_correlation: f64,
     /// Gradient-norm clip for every network.
     pub grad_clip: f64,
+    /// DrQ's random shift of the sampled frames, in pixels each way, edges replicated
+    /// (0: off; not in the paper). One offset per sampled sequence; acting sees the
+    /// frames as rendered.
+    pub random_shift: usize,
 }
 
 impl Default for SacConfig {
@@ -137,10 +147,11 @@ impl Default for SacConfig {
         Self {
             batch: 256,
             sequence: 32,
-            sequence_without_memory: 4,
+            sequence_without_memory: 8,
             replay_capacity: 1_000_000,
             updates_per_step: 1.0,
-            gamma: 0.99,
+            gamma: 0.95,
+            n_step: 3,
             tau: 0.005,
             actor_lr: 3e-4,
             critic_lr: 3e-4,
@@ -153,6 +164,7 @@ impl Default for SacConfig {
             auxiliary_weight: 1.0,
             noise_correlation: 0.8,
             grad_clip: 10.0,
+            random_shift: 2,
         }
     }
 }
@@ -290,6 +302,12 @@ impl Config {
         if !(self.sac.auxiliary_weight >= 0.0 && self.sac.auxiliary_weight.is_finite()) {
             return bad("sac.auxiliary_weight must be a finite number >= 0".into());
         }
+        if self.sac.n_step < 1 {
+            return bad("sac.n_step must be >= 1".into());
+        }
+        if !(self.sac.gamma > 0.0 && self.sac.gamma <= 1.0) {
+            return bad(format!("sac.gamma must lie in (0, 1], got {}", self.sac.gamma));
+        }
         if self.sac.updates_per_step <= 0.0 {
             return bad("sac.updates_per_step must be > 0".into());
         }
@@ -339,10 +357,10 @@ mod tests {
     }
 
     #[test]
-    fn non_recurrent_models_sample_single_steps() {
+    fn non_recurrent_models_sample_short_spans_without_context() {
         let mut c = Config::default();
         c.model.kind = ModelKind::Sac;
-        assert_eq!(c.sequence_shape(), (64, 4));
+        assert_eq!(c.sequence_shape(), (32, 8));
         assert_eq!(c.prefix(), 0);
         c.model.kind = ModelKind::Vacm;
         assert_eq!(c.sequence_shape(), (8, 32));

@@ -2,6 +2,7 @@
 //! over gRPC env workers.
 
 pub mod actors;
+pub mod augment;
 pub mod bench;
 pub mod checkpoint;
 pub mod config;

@@ -147,6 +147,44 @@ pub fn polyak(target: &VarStore, online: &VarStore, tau: f64) {
     });
 }
 
+/// Critic targets over a span of `t` consecutive transitions ([b, t] each): for step i,
+/// sum_{k<m} gamma^k r_{i+k} + gamma^m V(s_{i+m}) with m = min(n, t - i), where
+/// `next_value[:, j]` is V(s_{j+1}); a true termination stops both the sum and the bootstrap.
+pub fn n_step_targets(
+    rewards: &Tensor,
+    terminal: &Tensor,
+    next_value: &Tensor,
+    gamma: f64,
+    n: usize,
+) -> Tensor {
+    let t = rewards.size()[1];
+    let n = (n as i64).clamp(1, t);
+    // Shift a [b, t] tensor left by k steps, zero-filled at the end.
+    let ahead = |x: &Tensor, k: i64| {
+        if k == 0 {
+            x.shallow_clone()
+        } else {
+            x.narrow(1, k, t - k).pad([0, k], "constant", Some(0.0))
+        }
+    };
+    let step = Tensor::arange(t, (Kind::Float, rewards.device()));
+    let mut total = rewards.zeros_like();
+    let mut discount = rewards.ones_like();
+    for k in 0..n {
+        let inside = step.lt(t - k).to_kind(Kind::Float);
+        total += &discount * ahead(rewards, k) * &inside;
+        discount = &discount * (1.0 - ahead(terminal, k)) * gamma;
+        // The bootstrap of step i comes after its last summed reward, k = m_i - 1.
+        let last = if k == n - 1 {
+            inside
+        } else {
+            step.eq(t - 1 - k).to_kind(Kind::Float)
+        };
+        total += &discount * ahead(next_value, k) * last;
+    }
+    total
+}
+
 /// One update's numbers (the metric names of metrics.jsonl).
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct UpdateStats {
@@ -264,7 +302,7 @@ impl Sac {
             let next = self.nets.actor.sample(&z_next, self.log_scale);
             let (q1, q2) = self.target_critic.forward(&zc_next, &next.squashed);
             let value = q1.minimum(&q2) - &alpha * &next.log_prob;
-            &rewards + (1.0 - &terminal) * sac.gamma * value
+            n_step_targets(&rewards, &terminal, &value, sac.gamma, sac.n_step)
         });
         let (q1, q2) = self.nets.critic.forward(&zc_now, &actions);
         let critic_loss =
@@ -365,6 +403,36 @@ impl Sac {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn n_step_targets_match_a_hand_computation() {
+        let gamma = 0.5;
+        let r = Tensor::from_slice(&[1.0f32, 2.0, 3.0, 4.0, 1.0, 1.0, 1.0, 1.0]).view([2, 4]);
+        let v = Tensor::from_slice(&[10.0f32, 20.0, 30.0, 40.0, 8.0, 8.0, 8.0, 8.0]).view([2, 4]);
+        // The second row's third transition is a true termination.
+        let done = Tensor::from_slice(&[0.0f32, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]).view([2, 4]);
+        let got = n_step_targets(&r, &done, &v, gamma, 3);
+        let got: Vec<f32> = got.view([-1]).try_into().unwrap();
+        let g = gamma as f32;
+        let want = [
+            1.0 + g * 2.0 + g * g * 3.0 + g * g * g * 30.0,
+            2.0 + g * 3.0 + g * g * 4.0 + g * g * g * 40.0,
+            3.0 + g * 4.0 + g * g * 40.0,
+            4.0 + g * 40.0,
+            // The sums stop at the termination and do not bootstrap.
+            1.0 + g + g * g,
+            1.0 + g,
+            1.0,
+            1.0 + g * 8.0,
+        ];
+        for (a, b) in got.iter().zip(want) {
+            assert!((a - b).abs() < 1e-5, "{got:?} vs {want:?}");
+        }
+        // n = 1 is SAC's own target.
+        let one = n_step_targets(&r, &done, &v, gamma, 1);
+        let own = &r + (1.0 - &done) * gamma * &v;
+        assert!(one.allclose(&own, 1e-6, 1e-6, false));
+    }
 
     #[test]
     fn polyak_moves_targets_by_tau() {

@@ -15,6 +15,7 @@ use serde_json::{json, Map, Value};
 use tracing::{info, warn};
 
 use crate::actors::{self, ActorContext, ActorMessage, Shared};
+use crate::augment::random_shift;
 use crate::checkpoint::{self, Counters};
 use crate::config::Config;
 use crate::error::{LearnerError, Result};
@@ -283,6 +284,7 @@ fn learn(
     let mut replay = Replay::new(layout, sac_config.replay_capacity);
     let (sequences, steps) = config.sequence_shape();
     let prefix = config.prefix() as usize;
+    let image_shape = sac.nets.dims.image.map(|d| d as usize);
     let started = Instant::now();
     let start_steps = state.counters.env_steps;
     let start_updates = state.counters.updates;
@@ -355,7 +357,16 @@ fn learn(
         let ready = replay.can_sample(steps as usize);
         shared.learner_ready.store(ready, Ordering::SeqCst);
         if !finishing && (sac.updates as f64) < owed && ready {
-            let batch = replay.sample(&mut state.rng, sequences as usize, steps as usize, prefix);
+            let mut batch =
+                replay.sample(&mut state.rng, sequences as usize, steps as usize, prefix);
+            random_shift(
+                &mut batch.images,
+                batch.sequences,
+                batch.length,
+                image_shape,
+                sac_config.random_shift,
+                &mut state.rng,
+            );
             last_stats = sac.update(&batch);
             shared.updates.store(sac.updates, Ordering::SeqCst);
             if sac.updates.is_multiple_of(run.weight_sync_every) {
