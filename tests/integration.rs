@@ -5,7 +5,7 @@
 //! success of 0.667 on it, the best policy that ignores the image 0.75, one that reads
 //! the square up to 1.0.
 
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -146,8 +146,39 @@ fn vacm_learns_the_mock() {
     trains_and_beats_random("vacm");
 }
 
+/// A child process killed and reaped when dropped, so a failing assertion leaves no
+/// worker or learner behind to compete with the next test for the cores.
+struct Reaped(Child);
+
+impl Reaped {
+    fn stop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+
+    /// Waits for the process to end by itself and returns its status and stdout.
+    fn output(mut self) -> std::process::Output {
+        let mut stdout = Vec::new();
+        if let Some(mut pipe) = self.0.stdout.take() {
+            pipe.read_to_end(&mut stdout).unwrap();
+        }
+        let status = self.0.wait().unwrap();
+        std::process::Output {
+            status,
+            stdout,
+            stderr: Vec::new(),
+        }
+    }
+}
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
 /// A worker process of our own, on a fixed port.
-fn start_worker(port: u16) -> Child {
+fn start_worker(port: u16) -> Reaped {
     let mut child = Command::new(python())
         .args([
             "-m",
@@ -169,7 +200,7 @@ fn start_worker(port: u16) -> Child {
         .read_line(&mut line)
         .unwrap();
     assert!(line.starts_with("listening on"), "{line}");
-    child
+    Reaped(child)
 }
 
 fn free_port() -> u16 {
@@ -186,24 +217,26 @@ fn a_killed_worker_is_reconnected_and_training_goes_on() {
     let port = free_port();
     let mut worker = start_worker(port);
     let address = format!("127.0.0.1:{port}");
-    let learner = Command::new(env!("CARGO_BIN_EXE_vacm"))
-        .args([
-            "train",
-            "--model",
-            "sac",
-            "--env-addr",
-            &address,
-            "--steps",
-            "3000",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .args(FAST)
-        .env("VACM_PYTHON", python())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let learner = Reaped(
+        Command::new(env!("CARGO_BIN_EXE_vacm"))
+            .args([
+                "train",
+                "--model",
+                "sac",
+                "--env-addr",
+                &address,
+                "--steps",
+                "3000",
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .args(FAST)
+            .env("VACM_PYTHON", python())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
     // Kill the worker once training is under way, and bring it back.
     let deadline = Instant::now() + Duration::from_secs(600);
     while records(&out, "episode").len() < 10 {
@@ -217,13 +250,11 @@ fn a_killed_worker_is_reconnected_and_training_goes_on() {
         killed_at < 2500,
         "the worker was killed too late ({killed_at} env steps) to test anything"
     );
-    worker.kill().unwrap();
-    worker.wait().unwrap();
+    worker.stop();
     std::thread::sleep(Duration::from_secs(2));
     let mut worker = start_worker(port);
-    let output = learner.wait_with_output().unwrap();
-    worker.kill().unwrap();
-    worker.wait().unwrap();
+    let output = learner.output();
+    worker.stop();
     let summary = summary(&output);
     assert!(summary["env_steps"].as_u64().unwrap() >= 3000, "{summary}");
     let dropped = records(&out, "worker");

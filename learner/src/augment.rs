@@ -15,7 +15,11 @@ pub fn random_shift(
     rng: &mut impl Rng,
 ) {
     let frame_bytes = h * w * c;
-    assert_eq!(images.len(), sequences * frames * frame_bytes, "image batch size");
+    assert_eq!(
+        images.len(),
+        sequences * frames * frame_bytes,
+        "image batch size"
+    );
     if pad == 0 {
         return;
     }

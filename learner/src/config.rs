@@ -306,7 +306,10 @@ impl Config {
             return bad("sac.n_step must be >= 1".into());
         }
         if !(self.sac.gamma > 0.0 && self.sac.gamma <= 1.0) {
-            return bad(format!("sac.gamma must lie in (0, 1], got {}", self.sac.gamma));
+            return bad(format!(
+                "sac.gamma must lie in (0, 1], got {}",
+                self.sac.gamma
+            ));
         }
         if self.sac.updates_per_step <= 0.0 {
             return bad("sac.updates_per_step must be > 0".into());
