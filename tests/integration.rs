@@ -151,9 +151,10 @@ fn vacm_learns_the_mock() {
 struct Reaped(Child);
 
 impl Reaped {
+    /// Kills the process as a step of a test: it must still be there to kill.
     fn stop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        self.0.kill().expect("the process is there to kill");
+        self.0.wait().unwrap();
     }
 
     /// Waits for the process to end by itself and returns its status and stdout.
@@ -173,7 +174,9 @@ impl Reaped {
 
 impl Drop for Reaped {
     fn drop(&mut self) {
-        self.stop();
+        // Already ended or reaped is fine here: this only makes sure it is gone.
+        let _ = self.0.kill();
+        let _ = self.0.wait();
     }
 }
 

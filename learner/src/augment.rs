@@ -23,14 +23,14 @@ pub fn random_shift(
     if pad == 0 {
         return;
     }
+    let pad = pad as i64;
+    let clamp = |v: i64, size: usize| v.clamp(0, size as i64 - 1) as usize;
     let mut source = vec![0u8; frame_bytes];
     for sequence in images.chunks_exact_mut(frames * frame_bytes) {
-        let pad = pad as i64;
         let (dy, dx) = (rng.random_range(-pad..=pad), rng.random_range(-pad..=pad));
         if dy == 0 && dx == 0 {
             continue;
         }
-        let clamp = |v: i64, size: usize| v.clamp(0, size as i64 - 1) as usize;
         for frame in sequence.chunks_exact_mut(frame_bytes) {
             source.copy_from_slice(frame);
             for y in 0..h {
