@@ -5,6 +5,9 @@
 # final deterministic evaluation. Resumable: run it again and each run continues from its
 # last checkpoint (the wall-time limit counts per invocation).
 #   scripts/evidence.sh [SECONDS]      # default 7000 s: inside issue 4's 2-hour budget
+#   RUNS="vacm:0 vacm:1" scripts/evidence.sh   # which MODEL:SEED runs (default "sac:0 vacm:0")
+# Runs land in runs/evidence-MODEL (seed 0) or runs/evidence-MODEL-seedN; each keeps its best
+# evaluated policy in best/ beside the checkpoint.
 # On the base scene reset is deterministic, so a deterministic evaluation plays one
 # episode: 4 (one batch of the K envs) say all that 16 would.
 # Then: python -m envserver.plots curves runs/evidence-sac runs/evidence-vacm --out X.png
@@ -14,15 +17,18 @@ cd "$root"
 source scripts/env.sh
 limit=${1:-7000}
 pids=()
-for model in sac vacm; do
+for spec in ${RUNS:-sac:0 vacm:0}; do
+  model=${spec%%:*}
+  seed=${spec#*:}
   run=runs/evidence-$model
+  [ "$seed" = 0 ] || run+="-seed$seed"
   common=(--set run.wall_time_limit_s="$limit")
   if [ -f "$run/checkpoint/state.json" ]; then
     args=(train --resume "$run" "${common[@]}")
   else
     # ROBEL's 9-D action mode: with the paper's 6-D mode (third joint held) no gait turns
     # the valve (README, "Learning evidence").
-    args=(train --model "$model" --seed 0 --steps 200000 --workers 1 --envs-per-worker 4
+    args=(train --model "$model" --seed "$seed" --steps 200000 --workers 1 --envs-per-worker 4
       --out "$run" --env-option action_mode=robel
       --set run.torch_threads=1 --set run.eval_every=5000 --set run.eval_episodes=4
       --set run.checkpoint_every=5000 "${common[@]}")

@@ -109,6 +109,13 @@ fn trains_and_beats_random(model: &str) {
     // The final evaluation played run.eval_episodes (default 8) episodes: 2 batches of K = 4.
     let evals = records(&out, "eval");
     assert_eq!(evals.last().expect("an eval record")["episodes"], 8.0);
+    // Its weights are the run's best policy (the only evaluation of the run), kept in best/.
+    let best: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("best/best.json")).unwrap())
+            .unwrap();
+    assert_eq!(best["success"].as_f64(), Some(success));
+    assert_eq!(summary["best_eval"]["success"].as_f64(), Some(success));
+    assert!(out.join("best/model.safetensors").exists());
     // The run recorded what it needs to be reproduced.
     let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
     assert!(config.contains(&format!("kind = \"{model}\"")) && config.contains("seed = 1"));

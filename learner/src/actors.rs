@@ -82,6 +82,9 @@ pub struct Shared {
     pub eval_round: AtomicU64,
     /// The acting copy of the networks; the learner refreshes it every few updates.
     pub policy: Mutex<Networks>,
+    /// The weights of the current evaluation round, copied when the learner asks for it, so
+    /// every episode of a round plays one policy while the learner keeps updating.
+    pub eval_policy: Mutex<Networks>,
 }
 
 pub enum ActorMessage {
@@ -234,7 +237,8 @@ pub struct ActorContext {
 }
 
 impl ActorContext {
-    /// Batched inference on the acting copy of the networks, off the async executor.
+    /// Batched inference on the acting copy of the networks (or, for `Mode::Deterministic`,
+    /// the evaluation round's copy), off the async executor.
     fn act(
         &self,
         batch: &Batch,
@@ -244,7 +248,12 @@ impl ActorContext {
         rng: &mut SplitMix64,
     ) -> Acted {
         tokio::task::block_in_place(|| {
-            let nets = self.shared.policy.lock().expect("policy lock");
+            let policy = if mode == Mode::Deterministic {
+                &self.shared.eval_policy
+            } else {
+                &self.shared.policy
+            };
+            let nets = policy.lock().expect("policy lock");
             act(
                 &nets,
                 &self.dims,

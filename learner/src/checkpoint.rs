@@ -1,6 +1,11 @@
 //! Checkpoints: networks, targets, optimizer state, entropy coefficient (one safetensors
 //! file, keys by path), counters and RNG state (state.json). Written into a fresh folder and
 //! renamed over the old one, so a crash mid-write never leaves a half checkpoint.
+//!
+//! Besides the checkpoint to resume from, a run keeps `best/`: the acting networks (no
+//! targets, no optimizers) of its best deterministic evaluation so far, with `best.json`
+//! saying when and how well they scored. Off-policy learning on this task is not monotone,
+//! so the last weights are not always the best ones (SB3's `EvalCallback` keeps the same).
 
 use std::path::{Path, PathBuf};
 
@@ -8,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use tch::Tensor;
 
 use crate::error::{LearnerError, Result};
+use crate::nets::Networks;
 use crate::rng::SplitMix64;
 use crate::sac::Sac;
 
@@ -25,41 +31,135 @@ pub struct State {
     pub counters: Counters,
     pub rng: SplitMix64,
     pub code_version: String,
+    /// The best deterministic evaluation so far (what `best/` holds); none before the first.
+    #[serde(default)]
+    pub best: Option<BestEvaluation>,
+}
+
+/// When the networks in `best/` were evaluated, and how they scored.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BestEvaluation {
+    /// Mean success rate of the deterministic evaluation episodes.
+    pub success: f64,
+    pub episodes: usize,
+    /// Env steps and updates when the evaluation round started (the weights it played).
+    pub env_steps: u64,
+    pub updates: u64,
+    pub code_version: String,
 }
 
 pub fn dir(run: &Path) -> PathBuf {
     run.join("checkpoint")
 }
 
-pub fn save(run: &Path, sac: &Sac, state: &State) -> Result<()> {
-    let target = dir(run);
-    let staging = run.join(format!(".checkpoint-{}", std::process::id()));
+pub fn best_dir(run: &Path) -> PathBuf {
+    run.join("best")
+}
+
+/// Writes the tensors and a JSON file into a fresh folder beside `target`, then renames it
+/// over `target`.
+fn publish(
+    target: &Path,
+    tensors: &[(String, Tensor)],
+    json_name: &str,
+    json: String,
+) -> Result<()> {
     let fail = |message: String| LearnerError::Checkpoint {
         path: target.display().to_string(),
         message,
     };
+    let parent = target.parent().unwrap_or(Path::new("."));
+    let name = target
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let staging = parent.join(format!(".{name}-{}", std::process::id()));
     if staging.exists() {
         std::fs::remove_dir_all(&staging)?;
     }
     std::fs::create_dir_all(&staging)?;
-    let tensors = sac.state_tensors();
     let named: Vec<(&str, &Tensor)> = tensors.iter().map(|(n, t)| (n.as_str(), t)).collect();
     Tensor::write_safetensors(&named, staging.join("model.safetensors"))
         .map_err(|e| fail(e.to_string()))?;
-    let json = serde_json::to_string_pretty(state).map_err(|e| fail(e.to_string()))?;
-    std::fs::write(staging.join("state.json"), json)?;
-    let previous = run.join(".checkpoint-previous");
+    std::fs::write(staging.join(json_name), json)?;
+    let previous = parent.join(format!(".{name}-previous"));
     if previous.exists() {
         std::fs::remove_dir_all(&previous)?;
     }
     if target.exists() {
-        std::fs::rename(&target, &previous)?;
+        std::fs::rename(target, &previous)?;
     }
-    std::fs::rename(&staging, &target)?;
+    std::fs::rename(&staging, target)?;
     if previous.exists() {
         std::fs::remove_dir_all(&previous)?;
     }
     Ok(())
+}
+
+pub fn save(run: &Path, sac: &Sac, state: &State) -> Result<()> {
+    let json = serde_json::to_string_pretty(state).map_err(|e| LearnerError::Checkpoint {
+        path: dir(run).display().to_string(),
+        message: e.to_string(),
+    })?;
+    publish(&dir(run), &sac.state_tensors(), "state.json", json)
+}
+
+/// Keeps `nets` (the weights an evaluation played) as the run's best policy.
+pub fn save_best(run: &Path, nets: &Networks, best: &BestEvaluation) -> Result<()> {
+    let json = serde_json::to_string_pretty(best).map_err(|e| LearnerError::Checkpoint {
+        path: best_dir(run).display().to_string(),
+        message: e.to_string(),
+    })?;
+    publish(&best_dir(run), &nets.named_variables(), "best.json", json)
+}
+
+/// What a run's `best/` says about itself, if it has one.
+pub fn read_best(run: &Path) -> Result<Option<BestEvaluation>> {
+    let path = best_dir(run).join("best.json");
+    if !path.exists() {
+        return Ok(None);
+    }
+    serde_json::from_str(&std::fs::read_to_string(&path)?)
+        .map(Some)
+        .map_err(|e| LearnerError::Checkpoint {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })
+}
+
+/// Loads a run's best policy into `nets` (built with the run's config).
+pub fn load_best(run: &Path, nets: &mut Networks) -> Result<BestEvaluation> {
+    let target = best_dir(run);
+    let fail = |message: String| LearnerError::Checkpoint {
+        path: target.display().to_string(),
+        message,
+    };
+    if !target.join("best.json").exists() {
+        return Err(fail(
+            "no best policy here (a run keeps one after its first evaluation)".into(),
+        ));
+    }
+    let best = read_best(run)?.ok_or_else(|| fail("best.json vanished".into()))?;
+    let saved: std::collections::HashMap<String, Tensor> =
+        Tensor::read_safetensors(target.join("model.safetensors"))
+            .map_err(|e| fail(e.to_string()))?
+            .into_iter()
+            .collect();
+    tch::no_grad(|| {
+        for (name, mut t) in nets.named_variables() {
+            let s = saved.get(&name).ok_or(fail(format!("{name} missing")))?;
+            if s.size() != t.size() {
+                return Err(fail(format!(
+                    "{name}: shape {:?}, the model has {:?}",
+                    s.size(),
+                    t.size()
+                )));
+            }
+            t.copy_(s);
+        }
+        Ok(())
+    })?;
+    Ok(best)
 }
 
 pub fn load(run: &Path, sac: &mut Sac) -> Result<State> {
@@ -142,6 +242,7 @@ mod tests {
             },
             rng: SplitMix64::new(5),
             code_version: "test".into(),
+            best: None,
         };
         save(&run, &saved, &state).unwrap();
         save(&run, &saved, &state).unwrap(); // over an existing checkpoint
@@ -159,6 +260,56 @@ mod tests {
             assert_eq!((a - b).abs().max().double_value(&[]), 0.0);
         }
         assert!((loaded.alpha() - saved.alpha()).abs() < 1e-12);
+        std::fs::remove_dir_all(run).unwrap();
+    }
+
+    #[test]
+    fn the_best_policy_loads_into_fresh_networks_with_identical_outputs() {
+        let config = Config {
+            model: crate::config::ModelConfig {
+                kind: crate::config::ModelKind::Vacm,
+                ..Default::default()
+            },
+            ..Config::default()
+        };
+        let dims = VALVE;
+        tch::manual_seed(3);
+        let saved = Networks::new(&config, &dims, Device::Cpu);
+        tch::manual_seed(4);
+        let mut loaded = Networks::new(&config, &dims, Device::Cpu);
+        let images = Tensor::randint(255, [2, 32, 32, 3], (Kind::Uint8, Device::Cpu));
+        let joints = Tensor::randn([2, 9], (Kind::Float, Device::Cpu));
+        let features =
+            |nets: &Networks| tch::no_grad(|| nets.observation_features(&images, &joints).0);
+        let before = features(&saved);
+        assert!((&before - features(&loaded)).abs().max().double_value(&[]) > 0.0);
+        let run = std::env::temp_dir().join(format!("vacm-best-{}", std::process::id()));
+        std::fs::create_dir_all(&run).unwrap();
+        let best = BestEvaluation {
+            success: 0.93,
+            episodes: 4,
+            env_steps: 65_000,
+            updates: 58_000,
+            code_version: "test".into(),
+        };
+        save_best(&run, &saved, &best).unwrap();
+        save_best(&run, &saved, &best).unwrap(); // over an existing one
+        assert_eq!(load_best(&run, &mut loaded).unwrap(), best);
+        assert_eq!(
+            (&before - features(&loaded)).abs().max().double_value(&[]),
+            0.0
+        );
+        // A model of another shape is refused by name, and the error says which tensor.
+        let other = Config {
+            model: crate::config::ModelConfig {
+                hidden: 64,
+                ..config.model.clone()
+            },
+            ..config.clone()
+        };
+        let mut wrong = Networks::new(&other, &dims, Device::Cpu);
+        let error = load_best(&run, &mut wrong).unwrap_err().to_string();
+        assert!(error.contains("shape"), "{error}");
         std::fs::remove_dir_all(run).unwrap();
     }
 

@@ -41,8 +41,10 @@ pub struct Summary {
     pub wall_s: f64,
     /// Mean success of the last 20 training episodes.
     pub train_success: f64,
-    /// Deterministic evaluation at the end.
+    /// Deterministic evaluation at the end (the last weights).
     pub eval_success: Option<f64>,
+    /// The best deterministic evaluation of the run, whose weights `best/` holds.
+    pub best_eval: Option<checkpoint::BestEvaluation>,
 }
 
 pub struct TrainOptions {
@@ -158,9 +160,14 @@ async fn run_with_workers(
         },
         rng: SplitMix64::new(config.run.seed),
         code_version: CODE_VERSION.into(),
+        best: None,
     };
     if options.resume {
         state = checkpoint::load(&options.out, &mut sac)?;
+        // best/ may be newer than the checkpoint (it is written when an evaluation ends).
+        if let Some(best) = checkpoint::read_best(&options.out)? {
+            state.best = Some(best);
+        }
         state.counters.resets.resize(addresses.len(), 0);
         // Torch's generator is not saved: reseed it from where the run stands.
         tch::manual_seed(
@@ -174,6 +181,8 @@ async fn run_with_workers(
     }
     let mut acting = Networks::new(config, &dims, tch::Device::Cpu);
     acting.copy_from(&sac.nets)?;
+    let mut evaluated = Networks::new(config, &dims, tch::Device::Cpu);
+    evaluated.copy_from(&sac.nets)?;
     let shared = Arc::new(Shared {
         env_steps: AtomicU64::new(state.counters.env_steps),
         updates: AtomicU64::new(state.counters.updates),
@@ -183,6 +192,7 @@ async fn run_with_workers(
         eval_round: AtomicU64::new(0),
         learner_ready: AtomicBool::new(false),
         policy: Mutex::new(acting),
+        eval_policy: Mutex::new(evaluated),
     });
     let (sender, receiver) = bounded::<ActorMessage>(64);
     let resets: Vec<Arc<AtomicU64>> = state
@@ -250,18 +260,26 @@ struct Evaluation {
     results: Vec<f64>,
     reported: std::collections::HashSet<usize>,
     env_steps: u64,
+    updates: u64,
 }
 
 impl Evaluation {
-    /// Asks every actor for one more round of deterministic episodes.
-    fn request(shared: &Shared, env_steps: u64) -> Self {
+    /// Freezes the learner's current weights for the round, then asks every actor for one
+    /// more round of deterministic episodes on them.
+    fn request(shared: &Shared, nets: &Networks, env_steps: u64) -> Result<Self> {
+        shared
+            .eval_policy
+            .lock()
+            .expect("eval policy lock")
+            .copy_from(nets)?;
         let round = shared.eval_round.fetch_add(1, Ordering::SeqCst) + 1;
-        Self {
+        Ok(Self {
             round,
             results: vec![],
             reported: Default::default(),
             env_steps,
-        }
+            updates: shared.updates.load(Ordering::SeqCst),
+        })
     }
 }
 
@@ -313,6 +331,7 @@ fn learn(
         connected: vec![false; workers],
         evaluation: None,
         final_eval: None,
+        out: out.clone(),
     };
     let mut learner_wait = Duration::ZERO;
     let mut last_stats = Default::default();
@@ -335,7 +354,7 @@ fn learn(
             finishing = true;
             if !interrupted && run.eval_episodes > 0 {
                 // A final deterministic evaluation before stopping.
-                book.evaluation = Some(Evaluation::request(&shared, env_steps));
+                book.evaluation = Some(Evaluation::request(&shared, &sac.nets, env_steps)?);
             }
         }
         if finishing {
@@ -349,7 +368,7 @@ fn learn(
             }
         }
         if env_steps >= next_eval && book.evaluation.is_none() && !finishing {
-            book.evaluation = Some(Evaluation::request(&shared, env_steps));
+            book.evaluation = Some(Evaluation::request(&shared, &sac.nets, env_steps)?);
             next_eval += run.eval_every;
         }
         let owed =
@@ -445,6 +464,7 @@ fn learn(
         wall_s: started.elapsed().as_secs_f64(),
         train_success: actors::mean(book.recent.make_contiguous()),
         eval_success: book.final_eval,
+        best_eval: state.best.clone(),
     };
     std::fs::write(
         out.join("summary.json"),
@@ -459,6 +479,8 @@ struct Book {
     connected: Vec<bool>,
     evaluation: Option<Evaluation>,
     final_eval: Option<f64>,
+    /// The run folder (for `best/`).
+    out: PathBuf,
 }
 
 impl Book {
@@ -512,6 +534,24 @@ impl Book {
                             "evaluation"
                         );
                         self.final_eval = Some(mean);
+                        let improved = state.best.as_ref().is_none_or(|b| mean > b.success);
+                        if improved {
+                            let best = checkpoint::BestEvaluation {
+                                success: mean,
+                                episodes: eval.results.len(),
+                                env_steps: eval.env_steps,
+                                updates: eval.updates,
+                                code_version: CODE_VERSION.into(),
+                            };
+                            let nets = shared.eval_policy.lock().expect("eval policy lock");
+                            checkpoint::save_best(&self.out, &nets, &best)?;
+                            info!(
+                                env_steps = eval.env_steps,
+                                success = mean,
+                                "new best evaluation: kept in best/"
+                            );
+                            state.best = Some(best);
+                        }
                         self.evaluation = None;
                     }
                 }
