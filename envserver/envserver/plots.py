@@ -4,7 +4,7 @@
 
 Learning curves: success rate (eq. 6, mean over each episode) against env steps and against
 wall time, one line per run (training episodes smoothed over 20 episodes; deterministic
-evaluations as markers).
+evaluations as markers, the one whose weights the run kept in ``best/`` as a star).
 Also writes the plotted data as ``curves.csv`` beside the image.
 """
 
@@ -25,6 +25,12 @@ def read_metrics(run: Path) -> dict[str, list[dict]]:
             record = json.loads(line)
             records.setdefault(record["kind"], []).append(record)
     return records
+
+
+def read_best(run: Path) -> dict | None:
+    """The run's best evaluation (`best/best.json`, written by the learner), if any."""
+    path = run / "best" / "best.json"
+    return json.loads(path.read_text()) if path.exists() else None
 
 
 def smooth(values: np.ndarray, window: int) -> np.ndarray:
@@ -76,6 +82,19 @@ def curves(runs: list[Path], out: Path, window: int = 20) -> None:
                 (label, "eval", s, round(h * 3600, 1), v)
                 for s, h, v in zip(steps, hours, means, strict=True)
             ]
+        best = read_best(run)
+        if best is not None:
+            # The weights the run kept in best/ (where the first evaluation at least that
+            # good was recorded, for the wall-time panel).
+            match = next(
+                (e for e in evals if e["env_steps"] == best["env_steps"]),
+                None,
+            )
+            by_steps.plot(best["env_steps"], best["success"], "*", ms=13, color=color)
+            if match is not None:
+                hours_best = (match["time"] - start) / 3600
+                by_time.plot(hours_best, best["success"], "*", ms=13, color=color)
+            rows.append((label, "best", best["env_steps"], None, best["success"]))
     for axis in (by_steps, by_time):
         axis.axhline(0.4175, color="grey", lw=0.8, ls=":", label="zero action (0.418)")
         axis.axhline(0.890, color="grey", lw=0.8, ls="-.", label="scripted gait (0.89)")

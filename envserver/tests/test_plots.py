@@ -38,6 +38,20 @@ def test_curves_write_image_and_data(tmp_path):
     assert float(evaluation_a["wall_s"]) == 500.0
 
 
+def test_curves_mark_the_kept_best_policy(tmp_path):
+    run = fake_run(tmp_path / "a", [0.5] * 10)
+    (run / "best").mkdir()
+    best = {"success": 0.9, "episodes": 4, "env_steps": 800, "updates": 700}
+    (run / "best" / "best.json").write_text(json.dumps(best))
+    out = tmp_path / "curves.png"
+    plots.curves([run], out, window=5)
+    with open(out.with_suffix(".csv")) as data:
+        rows = list(csv.DictReader(data))
+    kept = [r for r in rows if r["kind"] == "best"]
+    assert len(kept) == 1 and float(kept[0]["success"]) == 0.9
+    assert int(kept[0]["env_steps"]) == 800
+
+
 def test_curves_reject_a_folder_without_metrics(tmp_path):
     with pytest.raises(SystemExit):
         plots.main(["curves", str(tmp_path), "--out", str(tmp_path / "x.png")])
