@@ -6,7 +6,9 @@
 # last checkpoint (the wall-time limit counts per invocation).
 #   scripts/evidence.sh [SECONDS]      # default 7000 s: inside issue 4's 2-hour budget
 #   RUNS="vacm:0 vacm:1" scripts/evidence.sh   # which MODEL:SEED runs (default "sac:0 vacm:0")
-# Runs land in runs/evidence-MODEL (seed 0) or runs/evidence-MODEL-seedN; each keeps its best
+#   SUFFIX=-target EXTRA="--set sac.target_representation=true" RUNS=vacm:0 scripts/evidence.sh
+#                                      # a variant: options appended to a new run's flags
+# Runs land in runs/evidence-MODEL[-seedN]SUFFIX (seed 0 has no -seedN); each keeps its best
 # evaluated policy in best/ beside the checkpoint.
 # On the base scene reset is deterministic, so a deterministic evaluation plays one
 # episode: 4 (one batch of the K envs) say all that 16 would.
@@ -22,6 +24,7 @@ for spec in ${RUNS:-sac:0 vacm:0}; do
   seed=${spec#*:}
   run=runs/evidence-$model
   [ "$seed" = 0 ] || run+="-seed$seed"
+  run+=${SUFFIX:-}
   common=(--set run.wall_time_limit_s="$limit")
   if [ -f "$run/checkpoint/state.json" ]; then
     args=(train --resume "$run" "${common[@]}")
@@ -31,7 +34,7 @@ for spec in ${RUNS:-sac:0 vacm:0}; do
     args=(train --model "$model" --seed "$seed" --steps 200000 --workers 1 --envs-per-worker 4
       --out "$run" --env-option action_mode=robel
       --set run.torch_threads=1 --set run.eval_every=5000 --set run.eval_episodes=4
-      --set run.checkpoint_every=5000 "${common[@]}")
+      --set run.checkpoint_every=5000 ${EXTRA:-} "${common[@]}")
   fi
   target/release/vacm "${args[@]}" >"$run.log" 2>&1 &
   pids+=($!)

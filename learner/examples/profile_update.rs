@@ -74,7 +74,7 @@ fn main() {
             sac.actor_optimizer.step();
         });
         time("polyak", 10, || {
-            vacm::sac::polyak(&sac.target_store, &sac.nets.representation, 0.005);
+            vacm::sac::polyak(sac.target_store(), &sac.nets.representation, 0.005);
         });
         let dz = if kind.memory() {
             2 * config.model.lstm_hidden

@@ -140,6 +140,11 @@ pub struct SacConfig {
     /// (0: off; not in the paper). One offset per sampled sequence; acting sees the
     /// frames as rendered.
     pub random_shift: usize,
+    /// Target networks for the encoder and memory too, not only the critic heads: the
+    /// critic target then reads features of the Polyak-averaged representation (as DrQ and
+    /// CURL do) at the cost of one more forward pass of it per update. Off: the target
+    /// critics read the online features, which move with every update.
+    pub target_representation: bool,
 }
 
 impl Default for SacConfig {
@@ -165,6 +170,7 @@ impl Default for SacConfig {
             noise_correlation: 0.8,
             grad_clip: 10.0,
             random_shift: 2,
+            target_representation: false,
         }
     }
 }

@@ -185,6 +185,15 @@ pub fn n_step_targets(
     total
 }
 
+impl Target {
+    fn store(&self) -> &VarStore {
+        match self {
+            Target::Heads { store, .. } => store,
+            Target::Representation(nets) => &nets.representation,
+        }
+    }
+}
+
 /// One update's numbers (the metric names of metrics.jsonl).
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct UpdateStats {
@@ -199,11 +208,17 @@ pub struct UpdateStats {
     pub auxiliary_loss: f64,
 }
 
+/// The Polyak-averaged target networks.
+enum Target {
+    /// Only the critic heads, over the online features.
+    Heads { store: VarStore, critic: TwinCritic },
+    /// Encoder, memory and critic heads (`sac.target_representation`).
+    Representation(Box<Networks>),
+}
+
 pub struct Sac {
     pub nets: Networks,
-    /// The target critics: only the critic heads, over the online features.
-    pub target_store: VarStore,
-    target_critic: TwinCritic,
+    target: Target,
     pub alpha_store: VarStore,
     log_alpha: Tensor,
     pub critic_optimizer: Adam,
@@ -225,22 +240,27 @@ impl Sac {
         device: Device,
     ) -> Self {
         let nets = Networks::new(config, dims, device);
-        let target_store = VarStore::new(device);
-        let dz = if nets.memory.is_some() {
-            2 * config.model.lstm_hidden
+        let target = if config.sac.target_representation {
+            Target::Representation(Box::new(Networks::new(config, dims, device)))
         } else {
-            config.model.image_feature + dims.joints
+            let store = VarStore::new(device);
+            let dz = if nets.memory.is_some() {
+                2 * config.model.lstm_hidden
+            } else {
+                config.model.image_feature + dims.joints
+            };
+            let critic = TwinCritic::new(
+                &(store.root() / "critic"),
+                dz + dims.privileged,
+                dims.action,
+                config.model.hidden,
+                config.model.hidden_layers,
+            );
+            Target::Heads { store, critic }
         };
-        let target_critic = TwinCritic::new(
-            &(target_store.root() / "critic"),
-            dz + dims.privileged,
-            dims.action,
-            config.model.hidden,
-            config.model.hidden_layers,
-        );
         tch::no_grad(|| {
             let online = nets.representation.variables();
-            for (name, mut t) in target_store.variables() {
+            for (name, mut t) in target.store().variables() {
                 t.copy_(&online[&name]);
             }
         });
@@ -260,8 +280,7 @@ impl Sac {
             actor_optimizer: Adam::of_store(&nets.actor_store, config.sac.actor_lr),
             alpha_optimizer: Adam::of_store(&alpha_store, config.sac.alpha_lr),
             nets,
-            target_store,
-            target_critic,
+            target,
             alpha_store,
             log_alpha,
             config: config.clone(),
@@ -269,6 +288,11 @@ impl Sac {
             target_entropy: config.sac.target_entropy_per_dim * dims.action as f64,
             updates: 0,
         }
+    }
+
+    /// The target networks' variables, named as their online counterparts.
+    pub fn target_store(&self) -> &VarStore {
+        self.target.store()
     }
 
     pub fn alpha(&self) -> f64 {
@@ -297,10 +321,19 @@ impl Sac {
         let alpha = self.log_alpha.exp().detach();
 
         let target = tch::no_grad(|| {
+            // The next action comes from the online actor on online features, as in DrQ;
+            // only its value is the target's.
             let z_next = z.narrow(1, 1, t).detach();
-            let zc_next = zc.narrow(1, 1, t).detach();
             let next = self.nets.actor.sample(&z_next, self.log_scale);
-            let (q1, q2) = self.target_critic.forward(&zc_next, &next.squashed);
+            let (q1, q2) = match &self.target {
+                Target::Heads { critic, .. } => {
+                    critic.forward(&zc.narrow(1, 1, t).detach(), &next.squashed)
+                }
+                Target::Representation(target) => {
+                    let zc_target = target.sequence_features(batch).zc.narrow(1, 1, t);
+                    target.critic.forward(&zc_target, &next.squashed)
+                }
+            };
             let value = q1.minimum(&q2) - &alpha * &next.log_prob;
             n_step_targets(&rewards, &terminal, &value, sac.gamma, sac.n_step)
         });
@@ -336,7 +369,7 @@ impl Sac {
         alpha_loss.backward();
         self.alpha_optimizer.step();
 
-        polyak(&self.target_store, &self.nets.representation, sac.tau);
+        polyak(self.target.store(), &self.nets.representation, sac.tau);
         self.updates += 1;
         UpdateStats {
             critic_loss: critic_loss.double_value(&[]),
@@ -359,7 +392,8 @@ impl Sac {
             .map(|(n, t)| (format!("online.{n}"), t))
             .collect();
         out.extend(
-            self.target_store
+            self.target
+                .store()
                 .variables()
                 .into_iter()
                 .map(|(n, t)| (format!("target.{n}"), t)),
@@ -387,7 +421,7 @@ impl Sac {
                 }
                 t.copy_(&s);
             }
-            for (name, mut t) in self.target_store.variables() {
+            for (name, mut t) in self.target.store().variables() {
                 t.copy_(&get(&format!("target.{name}")).ok_or(format!("target.{name} missing"))?);
             }
             self.log_alpha
@@ -494,5 +528,48 @@ mod tests {
             .state_tensors()
             .iter()
             .any(|(k, _)| k.contains("auxiliary")));
+    }
+
+    #[test]
+    fn a_target_representation_is_polyak_averaged_and_checkpointed() {
+        use crate::config::ModelKind;
+        use crate::nets::VALVE as dims;
+        use crate::rng::SplitMix64;
+        let mut config = Config::default();
+        config.model.kind = ModelKind::Vacm;
+        config.sac.target_representation = true;
+        config.sac.tau = 0.25;
+        let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        let key = "encoder.conv1.weight";
+        let online = |sac: &Sac| sac.nets.representation.variables()[key].copy();
+        let target = |sac: &Sac| sac.target_store().variables()[key].copy();
+        assert!(sac
+            .target_store()
+            .variables()
+            .contains_key("memory.lstm.weight_ih_l0"));
+        assert_eq!(
+            (online(&sac) - target(&sac)).abs().max().double_value(&[]),
+            0.0
+        );
+        let mut rng = SplitMix64::new(5);
+        let replay = crate::bench::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+        let batch = replay.sample(&mut rng, 4, 8, config.prefix() as usize);
+        let before = target(&sac);
+        let stats = sac.update(&batch);
+        assert!(stats.critic_loss.is_finite());
+        // The target moved a quarter of the way to the updated online weights.
+        let expected = &before * 0.75 + online(&sac) * 0.25;
+        assert!((target(&sac) - expected).abs().max().double_value(&[]) < 1e-6);
+        assert!((target(&sac) - online(&sac)).abs().max().double_value(&[]) > 0.0);
+        let names: Vec<String> = sac.state_tensors().into_iter().map(|(n, _)| n).collect();
+        assert!(names.contains(&format!("target.{key}")));
+        // Off: the target holds the critic heads only.
+        config.sac.target_representation = false;
+        let heads = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        assert!(heads
+            .target_store()
+            .variables()
+            .keys()
+            .all(|k| k.starts_with("critic.")));
     }
 }
