@@ -48,6 +48,13 @@ pub struct BestEvaluation {
     pub code_version: String,
 }
 
+fn error(path: &Path, message: impl ToString) -> LearnerError {
+    LearnerError::Checkpoint {
+        path: path.display().to_string(),
+        message: message.to_string(),
+    }
+}
+
 pub fn dir(run: &Path) -> PathBuf {
     run.join("checkpoint")
 }
@@ -64,10 +71,6 @@ fn publish(
     json_name: &str,
     json: String,
 ) -> Result<()> {
-    let fail = |message: String| LearnerError::Checkpoint {
-        path: target.display().to_string(),
-        message,
-    };
     let parent = target.parent().unwrap_or(Path::new("."));
     let name = target
         .file_name()
@@ -80,7 +83,7 @@ fn publish(
     std::fs::create_dir_all(&staging)?;
     let named: Vec<(&str, &Tensor)> = tensors.iter().map(|(n, t)| (n.as_str(), t)).collect();
     Tensor::write_safetensors(&named, staging.join("model.safetensors"))
-        .map_err(|e| fail(e.to_string()))?;
+        .map_err(|e| error(target, e))?;
     std::fs::write(staging.join(json_name), json)?;
     let previous = parent.join(format!(".{name}-previous"));
     if previous.exists() {
@@ -97,19 +100,13 @@ fn publish(
 }
 
 pub fn save(run: &Path, sac: &Sac, state: &State) -> Result<()> {
-    let json = serde_json::to_string_pretty(state).map_err(|e| LearnerError::Checkpoint {
-        path: dir(run).display().to_string(),
-        message: e.to_string(),
-    })?;
+    let json = serde_json::to_string_pretty(state).map_err(|e| error(&dir(run), e))?;
     publish(&dir(run), &sac.state_tensors(), "state.json", json)
 }
 
 /// Keeps `nets` (the weights an evaluation played) as the run's best policy.
 pub fn save_best(run: &Path, nets: &Networks, best: &BestEvaluation) -> Result<()> {
-    let json = serde_json::to_string_pretty(best).map_err(|e| LearnerError::Checkpoint {
-        path: best_dir(run).display().to_string(),
-        message: e.to_string(),
-    })?;
+    let json = serde_json::to_string_pretty(best).map_err(|e| error(&best_dir(run), e))?;
     publish(&best_dir(run), &nets.named_variables(), "best.json", json)
 }
 
@@ -121,61 +118,38 @@ pub fn read_best(run: &Path) -> Result<Option<BestEvaluation>> {
     }
     serde_json::from_str(&std::fs::read_to_string(&path)?)
         .map(Some)
-        .map_err(|e| LearnerError::Checkpoint {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })
+        .map_err(|e| error(&path, e))
 }
 
 /// Loads a run's best policy into `nets` (built with the run's config).
 pub fn load_best(run: &Path, nets: &mut Networks) -> Result<BestEvaluation> {
     let target = best_dir(run);
-    let fail = |message: String| LearnerError::Checkpoint {
-        path: target.display().to_string(),
-        message,
-    };
-    if !target.join("best.json").exists() {
-        return Err(fail(
-            "no best policy here (a run keeps one after its first evaluation)".into(),
-        ));
-    }
-    let best = read_best(run)?.ok_or_else(|| fail("best.json vanished".into()))?;
-    let saved: std::collections::HashMap<String, Tensor> =
-        Tensor::read_safetensors(target.join("model.safetensors"))
-            .map_err(|e| fail(e.to_string()))?
-            .into_iter()
-            .collect();
-    tch::no_grad(|| {
-        for (name, mut t) in nets.named_variables() {
-            let s = saved.get(&name).ok_or(fail(format!("{name} missing")))?;
-            if s.size() != t.size() {
-                return Err(fail(format!(
-                    "{name}: shape {:?}, the model has {:?}",
-                    s.size(),
-                    t.size()
-                )));
-            }
-            t.copy_(s);
-        }
-        Ok(())
+    let best = read_best(run)?.ok_or_else(|| {
+        error(
+            &target,
+            "no best policy here (a run keeps one after its first evaluation)",
+        )
     })?;
+    let saved = Tensor::read_safetensors(target.join("model.safetensors"))
+        .map_err(|e| error(&target, e))?
+        .into_iter()
+        .collect();
+    nets.load_variables(&saved, "")
+        .map_err(|e| error(&target, e))?;
     Ok(best)
 }
 
 pub fn load(run: &Path, sac: &mut Sac) -> Result<State> {
     let target = dir(run);
-    let fail = |message: String| LearnerError::Checkpoint {
-        path: target.display().to_string(),
-        message,
-    };
     if !target.join("state.json").exists() {
-        return Err(fail("no checkpoint here (run with --out first)".into()));
+        return Err(error(&target, "no checkpoint here (run with --out first)"));
     }
     let state: State = serde_json::from_str(&std::fs::read_to_string(target.join("state.json"))?)
-        .map_err(|e| fail(format!("state.json: {e}")))?;
+        .map_err(|e| error(&target, format!("state.json: {e}")))?;
     let tensors = Tensor::read_safetensors(target.join("model.safetensors"))
-        .map_err(|e| fail(e.to_string()))?;
-    sac.load_state_tensors(tensors).map_err(fail)?;
+        .map_err(|e| error(&target, e))?;
+    sac.load_state_tensors(tensors)
+        .map_err(|e| error(&target, e))?;
     sac.updates = state.counters.updates;
     Ok(state)
 }

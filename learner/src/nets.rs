@@ -228,6 +228,30 @@ impl Networks {
         self.actor_store.copy(&other.actor_store)
     }
 
+    /// Copies saved tensors into every variable, looking each up as `{prefix}{path}`; a
+    /// missing key or a different shape is an error naming the tensor.
+    pub fn load_variables(
+        &self,
+        saved: &std::collections::HashMap<String, Tensor>,
+        prefix: &str,
+    ) -> Result<(), String> {
+        tch::no_grad(|| {
+            for (name, mut t) in self.named_variables() {
+                let key = format!("{prefix}{name}");
+                let s = saved.get(&key).ok_or(format!("{key} missing"))?;
+                if s.size() != t.size() {
+                    return Err(format!(
+                        "{key}: shape {:?}, the model has {:?}",
+                        s.size(),
+                        t.size()
+                    ));
+                }
+                t.copy_(s);
+            }
+            Ok(())
+        })
+    }
+
     /// Every variable by its path, both stores.
     pub fn named_variables(&self) -> Vec<(String, Tensor)> {
         let mut all: Vec<(String, Tensor)> = self

@@ -409,18 +409,8 @@ impl Sac {
     pub fn load_state_tensors(&mut self, saved: Vec<(String, Tensor)>) -> Result<(), String> {
         let map: std::collections::HashMap<String, Tensor> = saved.into_iter().collect();
         let get = |name: &str| map.get(name).map(|t| t.shallow_clone());
+        self.nets.load_variables(&map, "online.")?;
         tch::no_grad(|| -> Result<(), String> {
-            for (name, mut t) in self.nets.named_variables() {
-                let s = get(&format!("online.{name}")).ok_or(format!("online.{name} missing"))?;
-                if s.size() != t.size() {
-                    return Err(format!(
-                        "online.{name}: shape {:?}, the model has {:?}",
-                        s.size(),
-                        t.size()
-                    ));
-                }
-                t.copy_(&s);
-            }
             for (name, mut t) in self.target.store().variables() {
                 t.copy_(&get(&format!("target.{name}")).ok_or(format!("target.{name} missing"))?);
             }
