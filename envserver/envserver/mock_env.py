@@ -23,6 +23,10 @@ SQUARE = 6  # side of the drawn square, pixels
 MARGIN = SQUARE // 2  # the square stays wholly inside the frame
 BACKGROUND = 60  # grey level of the base background
 JOINT_WAVE_PERIOD = 16  # steps; the joints are a clock, independent of the square
+# Expected success of the best policy that ignores the image (a = 0.5: E|0.5 - p| = 1/4
+# per coordinate), and of uniformly random actions (E max(0, 1 - |a0-p0| - |a1-p1|)).
+BLIND_OPTIMUM = 0.5
+RANDOM_SUCCESS = 11 / 30  # exact, for independent uniform a and p
 
 
 class MockEnv(gym.Env):
@@ -41,9 +45,10 @@ class MockEnv(gym.Env):
 
     ## Rewards
     ``r = 1 - |a0 - px| - |a1 - py|``: 1 for an action that points at the square.
-    A policy that ignores the image can do no better than a = 0.5 (expected reward 0.5);
-    a uniformly random one gets 1/3 in expectation; reading the square gives up to 1.
-    ``info["success"] = 1 - (|a0 - px| + |a1 - py|) / 2``.
+    ``info["success"] = max(0, r)``. A policy that ignores the image can do no better than
+    a = 0.5: expected reward and success 0.5 (``BLIND_OPTIMUM``); a uniformly random one
+    gets a reward of 1/3 and a success of 11/30 (``RANDOM_SUCCESS``); reading the square
+    gives up to 1. A learner that scores clearly above 0.5 has read the pixels.
 
     ## Starting state / Episode end
     ``p`` drawn from the env's generator (seeded by ``reset(seed=...)``: deterministic).
@@ -128,7 +133,7 @@ class MockEnv(gym.Env):
         self._position = self.np_random.uniform(0, 1, 2)
         observation = self._draw()
         truncated = self._steps >= self.episode_steps
-        info = {"success": 1.0 - error / 2, "step": self._steps, "scenario": self.scenario}
+        info = {"success": max(0.0, reward), "step": self._steps, "scenario": self.scenario}
         return observation, reward, False, truncated, info
 
     def render(self):

@@ -13,7 +13,8 @@ def gait_joint_targets(step: int) -> np.ndarray:
     """DESIGN.md's open-loop scripted gait: all fingers alike, a 12-step cycle.
 
     j0 = 0.48 sin(phi), j1 = 0.4 cos(phi), j2 = -0.5 cos(phi), phi = 2 pi step / 12.
-    Turns the valve at about the target's pace (success rate ~0.89).
+    Turns the valve at about the target's pace (success rate ~0.89). The bottom joint moves
+    as -1.25 x the middle one, paper mode's flexion synergy, so both action modes play it.
     """
     phi = 2 * np.pi * step / GAIT_PERIOD
     top, middle, bottom = GAIT_AMPLITUDES
@@ -22,10 +23,6 @@ def gait_joint_targets(step: int) -> np.ndarray:
 
 
 def gait_action(env, step: int) -> np.ndarray:
-    """The gait as an action of ``env`` (a :class:`~envserver.valve_env.ValveScrewEnv`,
-    robel action mode), inverting the env's map from actions to joint targets."""
-    base = env.unwrapped
-    if base.action_mode != "robel":
-        raise ValueError("the scripted gait drives all nine joints: use action_mode='robel'")
-    action = (gait_joint_targets(step) - base._ctrl_centre) / base._ctrl_half
-    return np.clip(action, -1, 1).astype(np.float32)
+    """The gait as an action of ``env`` (a :class:`~envserver.valve_env.ValveScrewEnv` in
+    either action mode), inverting the env's map from actions to joint targets."""
+    return env.unwrapped.action_for_targets(gait_joint_targets(step))

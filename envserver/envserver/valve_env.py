@@ -27,8 +27,19 @@ CONTROL_DT = TIMESTEP * FRAME_SKIP  # s, 0.1
 EPISODE_STEPS = 80  # control steps per episode (T)
 TARGET_VELOCITY = 0.5  # rad/s the target advances, unbounded
 RESET_POSE = np.array([0.0, -np.pi / 3, np.pi / 3] * 3)  # rad, per finger: top, middle, bottom
-# ROBEL's RobotComponent bounds on the claw's joint targets (robel/dclaw/base_env.py).
+# The D'Claw group's qpos_range in ROBEL (robel 0.1.2, robel/dclaw/base_env.py,
+# BaseDClawEnv._configure_robot): the bounds on the claw's joint targets (rad), and, since
+# the group runs in joint-position control, also the range ROBEL denormalises its [-1, 1]
+# action onto (robel/components/robot/group_config.py: actuator_range defaults to
+# qpos_range), not the position actuators' wider ctrlrange.
 JOINT_RANGES = np.array([(-0.48, 0.48), (-np.pi / 3, np.pi / 3), (-np.pi / 2, np.pi / 2)] * 3)
+JOINT_CENTRES = JOINT_RANGES.mean(axis=1)
+JOINT_HALF_RANGES = (JOINT_RANGES[:, 1] - JOINT_RANGES[:, 0]) / 2
+# Paper mode's flexion synergy: one flexion value drives a finger's middle joint over its
+# range and the bottom joint by bottom = FLEXION_SYNERGY x middle (rad/rad). The scripted
+# gait (envserver.policies) moves the two joints this way, so it is expressible; the bottom
+# joint then spans +-1.25 pi/3 = +-1.31 rad, inside its +-pi/2 range.
+FLEXION_SYNERGY = -1.25
 MAX_JOINT_SPEED = 2 * np.pi / 3  # rad/s, ROBEL's qvel_range
 NUM_CLAW_JOINTS = 9
 JOINTS_PER_FINGER = 3
@@ -45,6 +56,7 @@ VELOCITY_COST = 1.0
 VELOCITY_COST_THRESHOLD = 0.5  # rad/s
 
 ACTION_MODES = ("paper", "robel")
+PAPER_ACTION_DIM = 2 * 3  # per finger: abduction, flexion
 
 
 def wrap_angle(angle):
@@ -110,6 +122,30 @@ def reset_scenario(options: dict[str, Any] | None, current: str) -> str:
     return current if scenario is None else check_scenario(scenario)
 
 
+def paper_joint_targets(action: np.ndarray) -> np.ndarray:
+    """Paper mode's map: six values in [0, 1], per finger (abduction, flexion), to the nine
+    joint targets (rad), per finger (top, middle, bottom)."""
+    per_finger = np.asarray(action, dtype=np.float64).reshape(3, 2)
+    low, high = JOINT_RANGES[:JOINTS_PER_FINGER, 0], JOINT_RANGES[:JOINTS_PER_FINGER, 1]
+    top = low[0] + per_finger[:, 0] * (high[0] - low[0])
+    middle = low[1] + per_finger[:, 1] * (high[1] - low[1])
+    return np.stack([top, middle, FLEXION_SYNERGY * middle], axis=1).reshape(NUM_CLAW_JOINTS)
+
+
+def paper_action_for_targets(targets: np.ndarray, tolerance: float = 1e-6) -> np.ndarray:
+    """Inverse of :func:`paper_joint_targets` (unclipped); ValueError naming the finger whose
+    bottom target is not ``FLEXION_SYNERGY`` x its middle target."""
+    per_finger = np.asarray(targets, dtype=np.float64).reshape(3, JOINTS_PER_FINGER)
+    off = np.abs(per_finger[:, 2] - FLEXION_SYNERGY * per_finger[:, 1]) > tolerance
+    if off.any():
+        raise ValueError(
+            f"paper mode cannot express these targets: finger(s) {np.flatnonzero(off).tolist()} "
+            f"have bottom != {FLEXION_SYNERGY} x middle"
+        )
+    low, high = JOINT_RANGES[:2, 0], JOINT_RANGES[:2, 1]
+    return ((per_finger[:, :2] - low) / (high - low)).reshape(PAPER_ACTION_DIM)
+
+
 class ValveScrewEnv(gym.Env):
     """Turn ROBEL's 3-spoke valve with the D'Claw so that it follows a target moving at 0.5 rad/s.
 
@@ -119,17 +155,21 @@ class ValveScrewEnv(gym.Env):
 
     ## Action space
 
-    ``action_mode="paper"`` (default): ``Box(0, 1, (6,), float32)``, the target positions of
-    two joints of each finger (``paper_joints``, default ``(0, 1)``: the top/abduction and
-    the middle joint), mapped linearly onto the joint's range; the third joint's target is
-    held at its reset angle. Order: finger 1 (joints a, b), finger 2, finger 3.
+    ``action_mode="paper"`` (default): ``Box(0, 1, (6,), float32)``, the paper's du = 6: per
+    finger an abduction value ``a`` and a flexion value ``f``, in the order finger 1 (a, f),
+    finger 2, finger 3. ``a`` maps linearly onto the top joint's range (0: -0.48, 1: +0.48
+    rad); ``f`` maps linearly onto the middle joint's range (0: -pi/3, 1: +pi/3) and drives
+    the bottom joint by the synergy ``bottom = -1.25 x middle`` (``FLEXION_SYNERGY``), the
+    coupling of the scripted gait, which this mode therefore expresses exactly.
 
     ``action_mode="robel"``: ``Box(-1, 1, (9,), float32)``, ROBEL's action: all nine joint
-    targets, mapped from [-1, 1] onto each position actuator's control range.
+    targets, denormalised from [-1, 1] onto the D'Claw group's ``qpos_range`` as ROBEL's
+    joint-position control does (``target = centre + action x half_range``).
 
     Either way the nine targets are then bounded as ROBEL's ``RobotComponent`` does: clipped to
     the joint ranges ``[(-0.48, 0.48), (-pi/3, pi/3), (-pi/2, pi/2)]`` per finger, then limited
     to move at most ``2 pi/3 rad/s x 0.1 s`` from the current joint positions.
+    ``action_for_targets`` inverts the map (the scripted gait uses it).
 
     Actions outside the space are clipped to it (not an error). An action of the wrong
     shape, or containing NaN or infinity, raises ``ValueError``.
@@ -175,8 +215,7 @@ class ValveScrewEnv(gym.Env):
     - ``object_change``, ``env_dynamics``: dicts of the families' fields
       (:class:`~envserver.visual_changes.ObjectChangeConfig`,
       :class:`~envserver.visual_changes.EnvDynamicsConfig`) for harder or unseen variants.
-    - ``action_mode``: ``"paper"`` | ``"robel"``; ``paper_joints``: the two driven joints of
-      each finger in paper mode, indices in 0-2.
+    - ``action_mode``: ``"paper"`` | ``"robel"``.
     - ``image_size``: an int, or ``(height, width)``; ``camera``: any camera of the model.
     - ``render_quality``: ``"fast"`` (default) | ``"design"`` | ``"full"`` (see
       :mod:`envserver.render`).
@@ -195,7 +234,6 @@ class ValveScrewEnv(gym.Env):
         self,
         scenario: str = "base",
         action_mode: str = "paper",
-        paper_joints: tuple[int, int] = (0, 1),
         image_size: int | tuple[int, int] = 32,
         camera: str = CAMERA,
         render_quality: str = "fast",
@@ -212,12 +250,6 @@ class ValveScrewEnv(gym.Env):
         if action_mode not in ACTION_MODES:
             raise ValueError(f"unknown action_mode {action_mode!r}; expected one of {ACTION_MODES}")
         self.action_mode = action_mode
-        joints = tuple(int(j) for j in paper_joints)
-        if len(joints) != 2 or len(set(joints)) != 2 or not all(0 <= j < 3 for j in joints):
-            raise ValueError(
-                f"paper_joints must be two different joint indices in 0-2, got {paper_joints!r}"
-            )
-        self.paper_joints = joints
         if isinstance(image_size, int | np.integer):
             height = width = int(image_size)
         else:
@@ -255,8 +287,6 @@ class ValveScrewEnv(gym.Env):
             mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, VALVE_JOINT)
         ]
         self._target_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, TARGET_BODY)
-        self._ctrl_centre = self.model.actuator_ctrlrange[:NUM_CLAW_JOINTS].mean(axis=1)
-        self._ctrl_half = np.ptp(self.model.actuator_ctrlrange[:NUM_CLAW_JOINTS], axis=1) / 2
 
         self.renderer = FrameRenderer(self.model, width, height, camera, render_quality)
         self.visuals = VisualChanges(self.model, self.renderer, object_cfg, dynamics_cfg)
@@ -266,7 +296,7 @@ class ValveScrewEnv(gym.Env):
             joints=spaces.Box(-np.pi, np.pi, (NUM_CLAW_JOINTS,), np.float32),
         )
         if action_mode == "paper":
-            self.action_space = spaces.Box(0.0, 1.0, (2 * JOINTS_PER_FINGER,), np.float32)
+            self.action_space = spaces.Box(0.0, 1.0, (PAPER_ACTION_DIM,), np.float32)
         else:
             self.action_space = spaces.Box(-1.0, 1.0, (NUM_CLAW_JOINTS,), np.float32)
         self._steps: int | None = None  # None: not reset yet
@@ -279,15 +309,21 @@ class ValveScrewEnv(gym.Env):
     def joint_targets(self, action: np.ndarray) -> np.ndarray:
         """Maps a (valid) action to the nine joint targets before ROBEL's bounds (rad)."""
         if self.action_mode == "robel":
-            return self._ctrl_centre + action * self._ctrl_half
-        targets = RESET_POSE.copy()
-        per_finger = action.reshape(3, 2)
-        for finger in range(3):
-            for slot, joint in enumerate(self.paper_joints):
-                index = finger * JOINTS_PER_FINGER + joint
-                low, high = JOINT_RANGES[index]
-                targets[index] = low + per_finger[finger, slot] * (high - low)
-        return targets
+            return JOINT_CENTRES + action * JOINT_HALF_RANGES
+        return paper_joint_targets(action)
+
+    def action_for_targets(self, targets: np.ndarray) -> np.ndarray:
+        """The action whose joint targets are ``targets`` (nine, rad), clipped to the action
+        space; ValueError where paper mode cannot express them (a bottom joint off the
+        flexion synergy)."""
+        targets = np.asarray(targets, dtype=np.float64)
+        if targets.shape != (NUM_CLAW_JOINTS,):
+            raise ValueError(f"targets have shape {targets.shape}, expected ({NUM_CLAW_JOINTS},)")
+        if self.action_mode == "robel":
+            action = (targets - JOINT_CENTRES) / JOINT_HALF_RANGES
+        else:
+            action = paper_action_for_targets(targets)
+        return np.clip(action, self.action_space.low, self.action_space.high).astype(np.float32)
 
     def bounded_targets(self, targets: np.ndarray) -> np.ndarray:
         """ROBEL's ``_apply_action_bounds``: joint ranges, then the speed limit."""

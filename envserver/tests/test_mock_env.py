@@ -47,25 +47,32 @@ def test_deterministic_per_seed():
         assert sa[1] == sb[1]
 
 
-def test_only_a_policy_that_reads_the_image_does_well():
+def mean_success(policy, steps=2000, seed=0) -> float:
+    """Mean ``info["success"]`` of ``policy(image, rng)`` over ``steps`` mock steps."""
     env = gym.make(MOCK_ID)
-    observation, _ = env.reset(seed=0)
-    env.action_space.seed(0)
-    seeing, blind, random = [], [], []
-    for _ in range(400):
-        p = square_position(observation["image"])
-        # Same state, three policies: score each (the env steps with the seeing one).
-        blind.append(1 - np.abs(0.5 - p).sum())
-        sample = env.action_space.sample()
-        random.append(1 - np.abs(sample[:2] - p).sum())
-        action = np.concatenate([p, np.full(4, 0.5)])
-        observation, reward, _, truncated, _ = env.step(action)
-        seeing.append(reward)
+    rng = np.random.default_rng(seed)
+    observation, _ = env.reset(seed=seed)
+    successes = []
+    for _ in range(steps):
+        observation, _, _, truncated, info = env.step(policy(observation["image"], rng))
+        successes.append(info["success"])
         if truncated:
             observation, _ = env.reset()
-    assert np.mean(seeing) > 0.97
-    assert np.mean(blind) == pytest.approx(0.5, abs=0.05)
-    assert np.mean(random) == pytest.approx(1 / 3, abs=0.05)
+    return float(np.mean(successes))
+
+
+def test_only_a_policy_that_reads_the_image_does_well():
+    """The documented yardsticks, measured through the env: reading the square scores ~1,
+    the best blind policy BLIND_OPTIMUM, uniform actions RANDOM_SUCCESS."""
+    seeing = mean_success(lambda image, _: np.concatenate([square_position(image), [0.5] * 4]))
+    blind = mean_success(lambda image, _: np.full(6, 0.5))
+    random = mean_success(lambda image, rng: rng.uniform(0, 1, 6))
+    assert seeing > 0.97
+    assert blind == pytest.approx(mock_env.BLIND_OPTIMUM, abs=0.02)
+    assert random == pytest.approx(mock_env.RANDOM_SUCCESS, abs=0.02)
+    # No constant action beats the blind optimum: the centre is the best guess.
+    for corner in (0.25, 0.4, 0.6):
+        assert mean_success(lambda image, _, c=corner: np.full(6, c)) < blind
 
 
 def test_joints_say_nothing_about_the_square():

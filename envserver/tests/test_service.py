@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
-from envserver import protogen
 from envserver.registration import MOCK_ID, VALVE_SCREW_ID
 from envserver.remote import RemoteEnvError, RemoteVectorEnv
 from envserver.service import MAX_MESSAGE_BYTES, EnvService, SpaceError, make_server
@@ -426,6 +425,15 @@ def test_cli_rejects_unknown_env():
 
 
 def test_generated_stubs_match_the_proto():
+    """scripts/protogen.py (a developer tool outside the package) regenerates the stubs
+    into a scratch folder: the checked-in ones must be identical."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "scripts" / "protogen.py"
+    spec = importlib.util.spec_from_file_location("protogen", path)
+    protogen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(protogen)
     assert protogen.stale_files() == []
 
 

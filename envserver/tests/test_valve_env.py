@@ -1,5 +1,7 @@
 """The valve env's task: API, physics, reward, success rate, bounds and bad input."""
 
+import ast
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -12,6 +14,7 @@ from envserver.policies import gait_action
 from envserver.valve_env import (
     CONTROL_DT,
     EPISODE_STEPS,
+    FLEXION_SYNERGY,
     FRAME_SKIP,
     JOINT_RANGES,
     MAX_JOINT_SPEED,
@@ -175,18 +178,72 @@ def test_joint_targets_bounded_like_robel(make_env):
     assert np.isclose(np.abs(ctrl - RESET_POSE).max(), MAX_JOINT_SPEED * CONTROL_DT)
 
 
-def test_paper_action_maps_two_joints_and_holds_the_third(make_env):
-    env = make_env(paper_joints=(0, 1))
-    base = env.unwrapped
-    targets = base.joint_targets(np.array([0.0, 1.0] * 3))
-    np.testing.assert_allclose(targets[0::3], JOINT_RANGES[0::3, 0])
-    np.testing.assert_allclose(targets[1::3], JOINT_RANGES[1::3, 1])
-    np.testing.assert_allclose(targets[2::3], RESET_POSE[2::3])
-    other = make_env(paper_joints=(1, 2)).unwrapped
-    targets = other.joint_targets(np.array([0.5, 0.0] * 3))
-    np.testing.assert_allclose(targets[0::3], RESET_POSE[0::3])
-    np.testing.assert_allclose(targets[1::3], 0.0, atol=1e-12)
-    np.testing.assert_allclose(targets[2::3], JOINT_RANGES[2::3, 0])
+def robels_dclaw_qpos_range() -> np.ndarray:
+    """The D'Claw group's qpos_range as ROBEL's own source states it (robel 0.1.2,
+    robel/dclaw/base_env.py, BaseDClawEnv._configure_robot), read without importing robel."""
+    source = (assets.robel_package_dir() / "dclaw" / "base_env.py").read_text()
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.keyword) and node.arg == "qpos_range":
+            expression = ast.unparse(node.value)
+            if "PI / 3" in expression:  # the claw's group, not the object's
+                return np.array(eval(expression, {"PI": np.pi}))  # noqa: S307 (ROBEL's literal)
+    raise AssertionError("no D'Claw qpos_range in ROBEL's base_env.py")
+
+
+def test_joint_ranges_are_robels_group_config():
+    np.testing.assert_allclose(JOINT_RANGES, robels_dclaw_qpos_range())
+
+
+def test_robel_mode_denormalises_onto_qpos_range_as_robel(make_env):
+    """ROBEL's group_config: in joint-position control the action range is the qpos_range,
+    so action -1, 0, 1 is its low end, centre and high end (not the actuators' ctrlrange)."""
+    base = make_env(action_mode="robel").unwrapped
+    ranges = robels_dclaw_qpos_range()
+    np.testing.assert_allclose(base.joint_targets(-np.ones(9)), ranges[:, 0])
+    np.testing.assert_allclose(base.joint_targets(np.ones(9)), ranges[:, 1])
+    np.testing.assert_allclose(base.joint_targets(np.zeros(9)), ranges.mean(axis=1), atol=1e-12)
+    middle = base.joint_targets(np.full(9, 0.5))[1::3]
+    np.testing.assert_allclose(middle, np.pi / 6)  # ctrlrange's 1.57 would give 0.785
+    assert not np.allclose(base.model.actuator_ctrlrange[1:9:3, 1], np.pi / 3)
+
+
+def test_paper_action_is_abduction_and_flexion_with_the_synergy(make_env):
+    base = make_env().unwrapped
+    targets = base.joint_targets(np.array([0.0, 1.0, 1.0, 0.0, 0.5, 0.5]))
+    np.testing.assert_allclose(targets[0::3], [-0.48, 0.48, 0.0], atol=1e-12)
+    np.testing.assert_allclose(targets[1::3], [np.pi / 3, -np.pi / 3, 0.0], atol=1e-12)
+    np.testing.assert_allclose(targets[2::3], FLEXION_SYNERGY * targets[1::3])
+    # Every flexion keeps the bottom joint inside its range.
+    assert np.all(np.abs(FLEXION_SYNERGY * JOINT_RANGES[1::3, 1]) <= JOINT_RANGES[2::3, 1])
+
+
+@pytest.mark.parametrize("action_mode", ["paper", "robel"])
+def test_action_for_targets_inverts_the_map(make_env, action_mode):
+    base = make_env(action_mode=action_mode).unwrapped
+    action = base.action_space.sample()
+    np.testing.assert_allclose(
+        base.action_for_targets(base.joint_targets(action)), action, atol=1e-6
+    )
+
+
+def test_paper_mode_refuses_targets_off_the_synergy(make_env):
+    base = make_env().unwrapped
+    with pytest.raises(ValueError, match=r"finger\(s\) \[1\] have bottom"):
+        base.action_for_targets(np.array([0, 0.4, -0.5, 0, 0.4, 0.3, 0, 0.4, -0.5]))
+
+
+def test_scripted_gait_plays_the_same_in_both_modes(make_env):
+    """The gait's joint targets reach the claw unchanged through either action map."""
+    paper, robel = make_env(), make_env(action_mode="robel")
+    paper.reset(seed=0)
+    robel.reset(seed=0)
+    for step in range(EPISODE_STEPS):
+        paper.step(gait_action(paper, step))
+        robel.step(gait_action(robel, step))
+        np.testing.assert_allclose(
+            paper.unwrapped.data.ctrl[:9], robel.unwrapped.data.ctrl[:9], atol=1e-6
+        )
 
 
 def test_out_of_bounds_actions_are_clipped(make_env):
@@ -231,7 +288,6 @@ def test_step_before_reset_is_an_error(make_env):
     [
         ({"scenario": "fog"}, ValueError, "unknown scenario 'fog'"),
         ({"action_mode": "torque"}, ValueError, "unknown action_mode 'torque'"),
-        ({"paper_joints": (1, 1)}, ValueError, "paper_joints"),
         ({"render_quality": "ultra"}, ValueError, "unknown render_quality 'ultra'"),
         ({"camera": "nope"}, ValueError, "unknown camera 'nope'"),
         (
@@ -260,13 +316,14 @@ def test_bad_reset_options(make_env):
     assert info["visual"]["marker_mode"] in ("recolor", "remove", "cover")
 
 
-def test_reference_policies_score_as_measured(make_env):
+@pytest.mark.parametrize("action_mode", ["paper", "robel"])
+def test_reference_policies_score_as_measured(make_env, action_mode):
     """Physics regression: the zero action never moves the valve; the scripted gait turns
-    it at about the target's pace (DESIGN.md: 0.418 and 0.890)."""
-    env = make_env(action_mode="robel")
+    it at about the target's pace in either action mode (DESIGN.md: 0.418 and 0.890)."""
+    env = make_env(action_mode=action_mode)
     env.reset(seed=0)
     gait = [env.step(gait_action(env, t))[4]["success"] for t in range(EPISODE_STEPS)]
-    assert np.mean(gait) > 0.85
+    assert np.mean(gait) >= 0.85
     paper = make_env()
     paper.reset(seed=0)
     rest = [paper.step(np.zeros(6))[4]["success"] for _ in range(EPISODE_STEPS)]

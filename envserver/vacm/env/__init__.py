@@ -1,1 +1,1 @@
-"""Generated from proto/ by python -m envserver.protogen."""
+"""Generated from proto/ by scripts/protogen.py."""

@@ -1,6 +1,8 @@
 """Generates the Python stubs of ``proto/`` into ``envserver/vacm/`` (checked in).
 
-    python -m envserver.protogen [--check]
+    .venv/bin/python scripts/protogen.py [--check]
+
+A developer tool (it needs grpcio-tools), not part of the env-server package.
 
 Decision: the stubs are checked in rather than generated at install time, so that the
 package (and its Docker image) runs with only ``grpcio`` and ``protobuf``, without
@@ -17,8 +19,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-PACKAGE_ROOT = Path(__file__).resolve().parents[1]  # envserver/ (the distribution)
-PROTO_ROOT = PACKAGE_ROOT.parent / "proto"
+REPOSITORY = Path(__file__).resolve().parents[1]
+PACKAGE_ROOT = REPOSITORY / "envserver"  # the distribution the stubs are part of
+PROTO_ROOT = REPOSITORY / "proto"
 PROTO_FILES = ("vacm/env/v1/env_service.proto",)
 GENERATED = (
     "vacm/env/v1/env_service_pb2.py",
@@ -45,7 +48,7 @@ def generate(out: Path) -> list[Path]:
         raise RuntimeError(f"protoc failed on {PROTO_FILES}")
     for init in PACKAGE_INITS:
         (out / init).parent.mkdir(parents=True, exist_ok=True)
-        (out / init).write_text('"""Generated from proto/ by python -m envserver.protogen."""\n')
+        (out / init).write_text('"""Generated from proto/ by scripts/protogen.py."""\n')
     return [out / f for f in (*GENERATED, *PACKAGE_INITS)]
 
 
@@ -63,16 +66,18 @@ def stale_files() -> list[str]:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--check", action="store_true", help="fail if the stubs are stale")
+    parser.add_argument(
+        "--check", action="store_true", help="fail if the stubs are stale"
+    )
     args = parser.parse_args(argv)
     if args.check:
         stale = stale_files()
         if stale:
-            sys.exit(f"stale generated stubs: {stale}; run python -m envserver.protogen")
+            sys.exit(f"stale generated stubs: {stale}; run scripts/protogen.py")
         print("generated stubs are up to date")
         return
     for path in generate(PACKAGE_ROOT):
-        print(f"wrote {path.relative_to(PACKAGE_ROOT.parent)}")
+        print(f"wrote {path.relative_to(REPOSITORY)}")
 
 
 if __name__ == "__main__":

@@ -3,10 +3,10 @@
 import csv
 import json
 
-import cv2
+import matplotlib.image
 import pytest
 
-from envserver import plots
+from vacm_analysis import curves as plots
 
 
 def fake_run(path, successes):
@@ -27,8 +27,8 @@ def test_curves_write_image_and_data(tmp_path):
     ]
     out = tmp_path / "fig" / "curves.png"
     plots.curves(runs, out, window=5)
-    image = cv2.imread(str(out))
-    assert image is not None and image.shape[0] > 100
+    image = matplotlib.image.imread(out)
+    assert image.shape[0] > 100 and image.shape[1] > 100
     with open(out.with_suffix(".csv")) as data:
         rows = list(csv.DictReader(data))
     assert len(rows) == 50 + 30 + 2

@@ -1,6 +1,6 @@
 """Figures of training runs, from their ``metrics.jsonl``.
 
-    python -m envserver.plots curves RUN [RUN ...] --out curves.png
+    python -m vacm_analysis curves RUN [RUN ...] --out curves.png
 
 Learning curves: success rate (eq. 6, mean over each episode) against env steps and against
 wall time, one line per run (training episodes smoothed over 20 episodes; deterministic
