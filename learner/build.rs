@@ -9,7 +9,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("cargo:rerun-if-changed={}", proto.display());
     std::env::set_var("PROTOC", protoc_bin_vendored::protoc_bin_path()?);
     tonic_prost_build::configure()
-        .build_server(true) // the in-process fake env service of the tests
+        .build_server(false) // the learner is only ever a client
         .compile_protos(&[proto], &[proto_root])?;
 
     // The code version every run records.

@@ -48,7 +48,6 @@ pub fn random_shift(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::SplitMix64;
 
     #[test]
     fn a_sequence_moves_as_one_within_the_pad() {
@@ -56,7 +55,7 @@ mod tests {
         // Pixel value encodes (y, x): a shift shows as a constant offset away from edges.
         let frame: Vec<u8> = (0..h * w * c).map(|i| ((i / c) as u8) * 2).collect();
         let mut images = [frame.clone(), frame.clone(), frame.clone(), frame.clone()].concat();
-        let mut rng = SplitMix64::new(7);
+        let mut rng = crate::rng::stream(7, crate::rng::Purpose::Learner, 0);
         let mut moved = 0;
         for _ in 0..20 {
             let mut batch = images.clone();

@@ -16,7 +16,7 @@ use crate::config::{Config, ModelKind};
 use crate::error::Result;
 use crate::nets::VALVE;
 use crate::replay::{Episode, Layout, Replay};
-use crate::rng::SplitMix64;
+use crate::rng::{normals, stream, uniforms, Purpose, Rng};
 use crate::sac::Sac;
 use crate::train::{self, TrainOptions};
 
@@ -38,7 +38,7 @@ pub struct BenchArgs {
     pub env: String,
 }
 
-pub fn filled_replay(layout: Layout, episodes: usize, rng: &mut SplitMix64) -> Replay {
+pub fn filled_replay(layout: Layout, episodes: usize, rng: &mut Rng) -> Replay {
     let mut replay = Replay::new(layout, 100_000);
     for _ in 0..episodes {
         let n = 80;
@@ -47,17 +47,14 @@ pub fn filled_replay(layout: Layout, episodes: usize, rng: &mut SplitMix64) -> R
         rand::RngCore::fill_bytes(rng, &mut images);
         replay.push(&Episode {
             images,
-            joints: rng.normals(frames * layout.joints),
-            privileged: rng.normals(frames * layout.privileged),
-            states: rng
-                .normals(frames * layout.state)
+            joints: normals(rng, frames * layout.joints),
+            privileged: normals(rng, frames * layout.privileged),
+            states: normals(rng, frames * layout.state)
                 .iter()
                 .map(|v| v * 0.1)
                 .collect(),
-            actions: (0..n * layout.action)
-                .map(|_| rng.uniform(-1.0, 1.0))
-                .collect(),
-            rewards: rng.normals(n),
+            actions: uniforms(rng, n * layout.action, -1.0, 1.0),
+            rewards: normals(rng, n),
             terminal: vec![false; n],
         });
     }
@@ -73,7 +70,7 @@ fn time_update(
     iterations: usize,
 ) -> f64 {
     let mut sac = Sac::new(config, &VALVE, &[0.0; 6], &[1.0; 6], tch::Device::Cpu);
-    let mut rng = SplitMix64::new(0);
+    let mut rng = stream(0, Purpose::Learner, 0);
     let replay = filled_replay(sac.nets.replay_layout(), 40, &mut rng);
     let mut times = vec![];
     for i in 0..iterations + 2 {
@@ -91,7 +88,7 @@ fn time_update(
 pub async fn run(args: BenchArgs) -> Result<()> {
     println!(
         "vacm bench ({}), torch threads {}",
-        train::CODE_VERSION,
+        crate::CODE_VERSION,
         tch::get_num_threads()
     );
     println!("1. ms per 256-sample update on 32x32 valve-sized data");
@@ -168,6 +165,7 @@ pub async fn run(args: BenchArgs) -> Result<()> {
                 resume: false,
                 progress: false,
             },
+            std::future::pending(),
         )
         .await?;
         let wall = started.elapsed().as_secs_f64();

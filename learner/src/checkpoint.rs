@@ -14,7 +14,7 @@ use tch::Tensor;
 
 use crate::error::{LearnerError, Result};
 use crate::nets::Networks;
-use crate::rng::SplitMix64;
+use crate::rng::Rng;
 use crate::sac::Sac;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -29,7 +29,9 @@ pub struct Counters {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct State {
     pub counters: Counters,
-    pub rng: SplitMix64,
+    /// The learner's generator (replay sampling, augmentation).
+    #[serde(deserialize_with = "saved_rng")]
+    pub rng: Rng,
     pub code_version: String,
     /// The best deterministic evaluation so far (what `best/` holds); none before the first.
     #[serde(default)]
@@ -46,6 +48,25 @@ pub struct BestEvaluation {
     pub env_steps: u64,
     pub updates: u64,
     pub code_version: String,
+}
+
+/// Reads the learner's generator; a checkpoint written before the generator was Xoshiro256++
+/// held one 64-bit SplitMix state (`{"state": N}`), which seeds a fresh generator so that old
+/// runs still resume.
+fn saved_rng<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<Rng, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Saved {
+        Current(Rng),
+        SplitMix { state: u64 },
+    }
+    Ok(match Saved::deserialize(deserializer)? {
+        Saved::Current(rng) => rng,
+        Saved::SplitMix { state } => {
+            tracing::warn!("checkpoint holds the old SplitMix generator; reseeding from it");
+            rand::SeedableRng::seed_from_u64(state)
+        }
+    })
 }
 
 fn error(path: &Path, message: impl ToString) -> LearnerError {
@@ -214,7 +235,7 @@ mod tests {
                 episodes: 1,
                 resets: vec![3],
             },
-            rng: SplitMix64::new(5),
+            rng: crate::rng::stream(5, crate::rng::Purpose::Learner, 0),
             code_version: "test".into(),
             best: None,
         };
@@ -285,6 +306,18 @@ mod tests {
         let error = load_best(&run, &mut wrong).unwrap_err().to_string();
         assert!(error.contains("shape"), "{error}");
         std::fs::remove_dir_all(run).unwrap();
+    }
+
+    #[test]
+    fn an_old_checkpoint_generator_still_loads() {
+        let old = r#"{"counters": {"env_steps": 1, "updates": 0, "episodes": 0, "resets": []},
+                      "rng": {"state": 12345}, "code_version": "old"}"#;
+        let state: State = serde_json::from_str(old).unwrap();
+        let again: State = serde_json::from_str(old).unwrap();
+        assert_eq!(state.rng, again.rng);
+        let round_trip: State =
+            serde_json::from_str(&serde_json::to_string(&state).unwrap()).unwrap();
+        assert_eq!(round_trip.rng, state.rng);
     }
 
     #[test]

@@ -80,8 +80,6 @@ pub struct WorkerSpec {
     pub action_dim: usize,
     pub action_low: Vec<f32>,
     pub action_high: Vec<f32>,
-    pub max_episode_steps: u32,
-    pub scenarios: Vec<String>,
     pub info_keys: Vec<String>,
 }
 
@@ -141,8 +139,6 @@ impl WorkerSpec {
             action_dim: action.shape[0] as usize,
             action_low: low,
             action_high: high,
-            max_episode_steps: spec.max_episode_steps,
-            scenarios: spec.scenarios,
             info_keys: spec.info_keys,
         })
     }

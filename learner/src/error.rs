@@ -19,6 +19,20 @@ pub enum LearnerError {
     Protocol(String),
     #[error("checkpoint {path}: {message}")]
     Checkpoint { path: String, message: String },
+    #[error("saved tensor {name} is missing")]
+    MissingTensor { name: String },
+    #[error("saved tensor {name} has shape {saved:?}, the model has {model:?}")]
+    TensorShape {
+        name: String,
+        saved: Vec<i64>,
+        model: Vec<i64>,
+    },
+    /// A task of the learner (the update thread, an actor) panicked or was cancelled.
+    #[error("{task} failed: {source}")]
+    Task {
+        task: &'static str,
+        source: tokio::task::JoinError,
+    },
     #[error(transparent)]
     Io(#[from] std::io::Error),
     #[error(transparent)]

@@ -10,7 +10,7 @@ use vacm::config::{Config, ModelKind};
 use vacm::train::{self, TrainOptions};
 
 #[derive(Parser)]
-#[command(name = "vacm", version = vacm::train::CODE_VERSION, about = "SAC with the vision-aware cognition model, from pixels")]
+#[command(name = "vacm", version = vacm::CODE_VERSION, about = "SAC with the vision-aware cognition model, from pixels")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -169,6 +169,12 @@ async fn main() -> anyhow::Result<()> {
             let (config, out, resume) = build_config(&args)?;
             let progress =
                 !args.no_progress && std::io::IsTerminal::is_terminal(&std::io::stderr());
+            // Ctrl-C ends the run early, with a checkpoint.
+            let shutdown = async {
+                if tokio::signal::ctrl_c().await.is_err() {
+                    std::future::pending::<()>().await;
+                }
+            };
             let summary = train::train(
                 config,
                 TrainOptions {
@@ -176,6 +182,7 @@ async fn main() -> anyhow::Result<()> {
                     resume,
                     progress,
                 },
+                shutdown,
             )
             .await?;
             println!("{}", serde_json::to_string_pretty(&summary)?);

@@ -98,24 +98,9 @@ pub struct SummaryValue {
     pub simple_value: Option<f32>,
 }
 
-/// CRC-32C (Castagnoli), as TFRecord frames use it.
-pub fn crc32c(data: &[u8]) -> u32 {
-    let mut crc = !0u32;
-    for &byte in data {
-        crc ^= byte as u32;
-        for _ in 0..8 {
-            crc = if crc & 1 != 0 {
-                (crc >> 1) ^ 0x82F6_3B78
-            } else {
-                crc >> 1
-            };
-        }
-    }
-    !crc
-}
-
 fn masked_crc(data: &[u8]) -> u32 {
-    let crc = crc32c(data);
+    // CRC-32C (Castagnoli), as TFRecord frames use it.
+    let crc = crc32c::crc32c(data);
     (crc.rotate_right(15)).wrapping_add(0xA282_EAD8)
 }
 
@@ -180,12 +165,6 @@ impl EventWriter {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn crc32c_known_answer() {
-        // RFC 3720's check value.
-        assert_eq!(crc32c(b"123456789"), 0xE306_9283);
-    }
 
     #[test]
     fn event_file_frames_read_back() {

@@ -9,6 +9,7 @@ use tch::nn::{self, VarStore};
 use tch::{Device, Kind, Tensor};
 
 use crate::config::{Config, ModelConfig};
+use crate::error::{LearnerError, Result};
 use crate::model::critic::TwinCritic;
 use crate::model::encoder::{Encoder, EncoderConfig};
 use crate::model::memory::{Memory, State, Window};
@@ -53,14 +54,27 @@ pub struct Networks {
     pub model: ModelConfig,
 }
 
-/// Features of a sampled batch: z for the actor, zc for the critics, at T + 1 positions.
+/// Features of a sampled batch at T + 1 positions: z for the actor, [z, privileged] for the
+/// critics, and the attention the models computed on the way (kept for inspection).
 pub struct SequenceFeatures {
     pub z: Tensor,
-    pub zc: Tensor,
-    /// (B, T + 1, W) contextual attention, for the memory models.
-    pub alpha: Option<Tensor>,
+    pub critic_input: Tensor,
+    /// (B L, 1, h, w) spatial attention mask of every frame (the vision models).
+    pub spatial_mask: Option<Tensor>,
+    /// (B, T + 1, W) contextual attention weights (the memory models).
+    pub context_weights: Option<Tensor>,
     /// (B, T + 1, P) privileged state at the same positions (P > 0 only).
     pub privileged: Option<Tensor>,
+}
+
+/// Acting features of K envs' current observations, with the attention behind them.
+pub struct StepFeatures {
+    /// (K, dz).
+    pub z: Tensor,
+    /// (K, 1, h, w) spatial attention mask (the vision models).
+    pub spatial_mask: Option<Tensor>,
+    /// (K, W) contextual attention weights over the window, oldest first (memory models).
+    pub context_weights: Option<Tensor>,
 }
 
 impl Networks {
@@ -78,7 +92,7 @@ impl Networks {
                 spatial_attention: model.kind.spatial_attention(),
             },
         );
-        let dy = model.image_feature + dims.joints;
+        let dy = observation_width(model, dims);
         let memory = model.kind.memory().then(|| {
             Memory::new(
                 &(&root / "memory"),
@@ -88,18 +102,8 @@ impl Networks {
                 model.attention_hidden,
             )
         });
-        let dz = if memory.is_some() {
-            2 * model.lstm_hidden
-        } else {
-            dy
-        };
-        let critic = TwinCritic::new(
-            &(&root / "critic"),
-            dz + dims.privileged,
-            dims.action,
-            model.hidden,
-            model.hidden_layers,
-        );
+        let dz = feature_width(model, dims);
+        let critic = build_critic(&(&root / "critic"), model, dims);
         let auxiliary = (config.sac.auxiliary_weight > 0.0 && dims.privileged > 0)
             .then(|| nn::linear(&root / "auxiliary", dz, dims.privileged, Default::default()));
         let actor = Actor::new(
@@ -170,9 +174,9 @@ impl Networks {
         let joints = Tensor::from_slice(&batch.joints)
             .view([b * l, self.dims.joints])
             .to_device(device);
-        let (y, _) = self.observation_features(&images, &joints);
+        let (y, spatial_mask) = self.observation_features(&images, &joints);
         let y = y.view([b, l, -1]);
-        let (z, alpha) = match &self.memory {
+        let (z, context_weights) = match &self.memory {
             Some(memory) => {
                 let first = bool_tensor(&batch.first, [b, l], device);
                 let valid = bool_tensor(&batch.valid, [b, l], device);
@@ -195,14 +199,15 @@ impl Networks {
                 .to_device(device)
                 .narrow(1, l - t - 1, t + 1)
         });
-        let zc = match &privileged {
+        let critic_input = match &privileged {
             Some(privileged) => Tensor::cat(&[z.shallow_clone(), privileged.shallow_clone()], -1),
             None => z.shallow_clone(),
         };
         SequenceFeatures {
             z,
-            zc,
-            alpha,
+            critic_input,
+            spatial_mask,
+            context_weights,
             privileged,
         }
     }
@@ -213,19 +218,27 @@ impl Networks {
         images: &Tensor,
         joints: &Tensor,
         window: Option<&mut Window>,
-    ) -> Tensor {
-        let (y, _) = self.observation_features(images, joints);
-        match (&self.memory, window) {
-            (Some(memory), Some(window)) => window.advance(memory, &y),
-            (None, _) => y,
+    ) -> StepFeatures {
+        let (y, spatial_mask) = self.observation_features(images, joints);
+        let (z, context_weights) = match (&self.memory, window) {
+            (Some(memory), Some(window)) => {
+                let (z, weights) = window.advance(memory, &y);
+                (z, Some(weights))
+            }
+            (None, _) => (y, None),
             (Some(_), None) => panic!("a memory model acts with a window"),
+        };
+        StepFeatures {
+            z,
+            spatial_mask,
+            context_weights,
         }
     }
 
     /// Copies another instance's weights (the learner's into an actor's).
-    pub fn copy_from(&mut self, other: &Networks) -> Result<(), tch::TchError> {
+    pub fn copy_from(&mut self, other: &Networks) -> Result<()> {
         self.representation.copy(&other.representation)?;
-        self.actor_store.copy(&other.actor_store)
+        Ok(self.actor_store.copy(&other.actor_store)?)
     }
 
     /// Copies saved tensors into every variable, looking each up as `{prefix}{path}`; a
@@ -234,17 +247,19 @@ impl Networks {
         &self,
         saved: &std::collections::HashMap<String, Tensor>,
         prefix: &str,
-    ) -> Result<(), String> {
+    ) -> Result<()> {
         tch::no_grad(|| {
             for (name, mut t) in self.named_variables() {
                 let key = format!("{prefix}{name}");
-                let s = saved.get(&key).ok_or(format!("{key} missing"))?;
+                let s = saved
+                    .get(&key)
+                    .ok_or_else(|| LearnerError::MissingTensor { name: key.clone() })?;
                 if s.size() != t.size() {
-                    return Err(format!(
-                        "{key}: shape {:?}, the model has {:?}",
-                        s.size(),
-                        t.size()
-                    ));
+                    return Err(LearnerError::TensorShape {
+                        name: key,
+                        saved: s.size(),
+                        model: t.size(),
+                    });
                 }
                 t.copy_(s);
             }
@@ -265,10 +280,84 @@ impl Networks {
     }
 }
 
+/// dy: the image feature and the joints.
+pub fn observation_width(model: &ModelConfig, dims: &Dims) -> i64 {
+    model.image_feature + dims.joints
+}
+
+/// dz, what the actor reads: [g, s] (2 x LSTM state) for the memory models, y otherwise.
+pub fn feature_width(model: &ModelConfig, dims: &Dims) -> i64 {
+    if model.kind.memory() {
+        2 * model.lstm_hidden
+    } else {
+        observation_width(model, dims)
+    }
+}
+
+/// The twin critic over [z, privileged state] and the action, at `path` (the online
+/// networks' and the targets' alike).
+pub fn build_critic(path: &nn::Path, model: &ModelConfig, dims: &Dims) -> TwinCritic {
+    TwinCritic::new(
+        path,
+        feature_width(model, dims) + dims.privileged,
+        dims.action,
+        model.hidden,
+        model.hidden_layers,
+    )
+}
+
 pub fn bool_tensor(values: &[bool], shape: [i64; 2], device: Device) -> Tensor {
     let bytes: Vec<u8> = values.iter().map(|&v| v as u8).collect();
     Tensor::from_slice(&bytes)
         .view(shape)
         .to_kind(Kind::Bool)
         .to_device(device)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ModelKind;
+
+    fn networks(kind: ModelKind) -> Networks {
+        let mut config = Config::default();
+        config.model.kind = kind;
+        Networks::new(&config, &VALVE, Device::Cpu)
+    }
+
+    #[test]
+    fn acting_keeps_the_attention_it_computed() {
+        let images = Tensor::randint(255, [3, 32, 32, 3], (Kind::Uint8, Device::Cpu));
+        let joints = Tensor::randn([3, 9], (Kind::Float, Device::Cpu));
+        let vacm = networks(ModelKind::Vacm);
+        let mut window = Window::new(3, vacm.memory.as_ref().unwrap(), Device::Cpu);
+        let step = tch::no_grad(|| vacm.step_features(&images, &joints, Some(&mut window)));
+        assert_eq!(step.z.size(), [3, 2 * vacm.model.lstm_hidden]);
+        let mask = step.spatial_mask.expect("VACM has spatial attention");
+        assert_eq!(mask.size(), [3, 1, 8, 8]);
+        let weights = step.context_weights.expect("VACM has contextual attention");
+        assert_eq!(weights.size(), [3, vacm.model.window]);
+        // One frame seen: all the weight is on it (the window's newest entry).
+        let newest = weights.narrow(1, vacm.model.window - 1, 1);
+        assert!((newest - 1.0).abs().max().double_value(&[]) < 1e-6);
+        let sac = networks(ModelKind::Sac);
+        let step = tch::no_grad(|| sac.step_features(&images, &joints, None));
+        assert!(step.spatial_mask.is_none() && step.context_weights.is_none());
+        assert_eq!(step.z.size(), [3, feature_width(&sac.model, &VALVE)]);
+    }
+
+    #[test]
+    fn the_critic_reads_the_features_and_the_privileged_state() {
+        for kind in [ModelKind::Sac, ModelKind::Cognition] {
+            let nets = networks(kind);
+            let width = feature_width(&nets.model, &VALVE) + VALVE.privileged;
+            let input = nets
+                .named_variables()
+                .into_iter()
+                .find(|(name, _)| name == "critic.q1.fc0.weight")
+                .expect("the first critic layer")
+                .1;
+            assert_eq!(input.size()[1], width + VALVE.action, "{kind:?}");
+        }
+    }
 }

@@ -376,19 +376,38 @@ mod tests {
 
     #[test]
     fn valve_replay_of_1e6_fits_in_4_gb() {
-        let valve = Layout {
-            image: 32 * 32 * 3,
-            joints: 9,
-            privileged: 5,
-            state: 128,
-            action: 6,
+        // The layout the learner really builds for VACM on the valve env (the largest: LSTM
+        // state per frame), and a real replay of 4 chunks filled to capacity: what it
+        // allocates per slot, scaled to 1e6 slots.
+        let mut config = crate::config::Config::default();
+        config.model.kind = crate::config::ModelKind::Vacm;
+        let nets = crate::nets::Networks::new(&config, &crate::nets::VALVE, tch::Device::Cpu);
+        let layout = nets.replay_layout();
+        assert_eq!(layout.state, 2 * config.model.lstm_hidden as usize);
+        let capacity = 4 * CHUNK_SLOTS;
+        let mut replay = Replay::new(layout, capacity);
+        let frames = 81; // a valve episode: 80 steps
+
+        let episode = Episode {
+            images: vec![7; frames * layout.image],
+            joints: vec![0.5; frames * layout.joints],
+            privileged: vec![0.5; frames * layout.privileged],
+            states: vec![0.5; frames * layout.state],
+            actions: vec![0.5; (frames - 1) * layout.action],
+            rewards: vec![1.0; frames - 1],
+            terminal: vec![false; frames - 1],
         };
-        let per_slot = valve.image
-            + 4 * (valve.joints + valve.privileged + valve.state + valve.action + 1)
-            + 1;
+        for _ in 0..capacity / frames {
+            replay.push(&episode);
+        }
+        let per_slot = replay.allocated_bytes() as f64 / capacity as f64;
+        let projected = per_slot * 1e6;
         assert!(
-            per_slot * 1_000_000 <= 4_000_000_000,
-            "{per_slot} bytes a slot"
+            projected <= 4e9,
+            "{per_slot:.0} bytes a slot: 1e6 slots would take {:.2} GB",
+            projected / 1e9
         );
+        // Most of it is the frames themselves.
+        assert!(per_slot >= layout.image as f64, "{per_slot}");
     }
 }

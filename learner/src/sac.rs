@@ -6,8 +6,9 @@ use tch::nn::{Module, VarStore};
 use tch::{Device, Kind, Tensor};
 
 use crate::config::Config;
+use crate::error::{LearnerError, Result};
 use crate::model::critic::TwinCritic;
-use crate::nets::{Dims, Networks};
+use crate::nets::{build_critic, Dims, Networks};
 use crate::replay::Sampled;
 
 /// Adam over a set of named parameters, with its state in plain tensors (checkpointable).
@@ -115,23 +116,25 @@ impl Adam {
         out
     }
 
-    pub fn load_state(
-        &mut self,
-        prefix: &str,
-        get: &dyn Fn(&str) -> Option<Tensor>,
-    ) -> Result<(), String> {
-        let steps = get(&format!("{prefix}.steps")).ok_or(format!("{prefix}.steps missing"))?;
-        self.steps = steps.int64_value(&[0]);
+    pub fn load_state(&mut self, prefix: &str, saved: &SavedTensors) -> Result<()> {
+        self.steps = saved.get(&format!("{prefix}.steps"))?.int64_value(&[0]);
         tch::no_grad(|| {
             for (((name, _), m), v) in self.params.iter().zip(&mut self.m).zip(&mut self.v) {
-                let saved_m = get(&format!("{prefix}.m.{name}"))
-                    .ok_or(format!("{prefix}.m.{name} missing"))?;
-                let saved_v = get(&format!("{prefix}.v.{name}"))
-                    .ok_or(format!("{prefix}.v.{name} missing"))?;
-                m.copy_(&saved_m);
-                v.copy_(&saved_v);
+                m.copy_(saved.get(&format!("{prefix}.m.{name}"))?);
+                v.copy_(saved.get(&format!("{prefix}.v.{name}"))?);
             }
             Ok(())
+        })
+    }
+}
+
+/// Tensors read from a checkpoint, by name.
+pub struct SavedTensors(pub std::collections::HashMap<String, Tensor>);
+
+impl SavedTensors {
+    pub fn get(&self, name: &str) -> Result<&Tensor> {
+        self.0.get(name).ok_or_else(|| LearnerError::MissingTensor {
+            name: name.to_string(),
         })
     }
 }
@@ -244,18 +247,7 @@ impl Sac {
             Target::Representation(Box::new(Networks::new(config, dims, device)))
         } else {
             let store = VarStore::new(device);
-            let dz = if nets.memory.is_some() {
-                2 * config.model.lstm_hidden
-            } else {
-                config.model.image_feature + dims.joints
-            };
-            let critic = TwinCritic::new(
-                &(store.root() / "critic"),
-                dz + dims.privileged,
-                dims.action,
-                config.model.hidden,
-                config.model.hidden_layers,
-            );
+            let critic = build_critic(&(store.root() / "critic"), &config.model, dims);
             Target::Heads { store, critic }
         };
         tch::no_grad(|| {
@@ -305,9 +297,9 @@ impl Sac {
         let (b, t) = (batch.sequences as i64, batch.steps as i64);
         let du = self.nets.dims.action;
         let features = self.nets.sequence_features(batch);
-        let (z, zc) = (&features.z, &features.zc);
+        let (z, critic_input) = (&features.z, &features.critic_input);
         let z_now = z.narrow(1, 0, t);
-        let zc_now = zc.narrow(1, 0, t);
+        let critic_now = critic_input.narrow(1, 0, t);
         let actions = Tensor::from_slice(&batch.actions)
             .view([b, t, du])
             .to_device(device);
@@ -327,17 +319,17 @@ impl Sac {
             let next = self.nets.actor.sample(&z_next, self.log_scale);
             let (q1, q2) = match &self.target {
                 Target::Heads { critic, .. } => {
-                    critic.forward(&zc.narrow(1, 1, t).detach(), &next.squashed)
+                    critic.forward(&critic_input.narrow(1, 1, t).detach(), &next.squashed)
                 }
                 Target::Representation(target) => {
-                    let zc_target = target.sequence_features(batch).zc.narrow(1, 1, t);
-                    target.critic.forward(&zc_target, &next.squashed)
+                    let target_input = target.sequence_features(batch).critic_input.narrow(1, 1, t);
+                    target.critic.forward(&target_input, &next.squashed)
                 }
             };
             let value = q1.minimum(&q2) - &alpha * &next.log_prob;
             n_step_targets(&rewards, &terminal, &value, sac.gamma, sac.n_step)
         });
-        let (q1, q2) = self.nets.critic.forward(&zc_now, &actions);
+        let (q1, q2) = self.nets.critic.forward(&critic_now, &actions);
         let critic_loss =
             (&q1 - &target).square().mean(Kind::Float) + (&q2 - &target).square().mean(Kind::Float);
         let auxiliary_loss = match (&self.nets.auxiliary, &features.privileged) {
@@ -356,7 +348,10 @@ impl Sac {
         self.critic_optimizer.step();
 
         let sample = self.nets.actor.sample(&z_now.detach(), self.log_scale);
-        let (p1, p2) = self.nets.critic.forward(&zc_now.detach(), &sample.squashed);
+        let (p1, p2) = self
+            .nets
+            .critic
+            .forward(&critic_now.detach(), &sample.squashed);
         let actor_loss = (&alpha * &sample.log_prob - p1.minimum(&p2)).mean(Kind::Float);
         self.actor_optimizer.zero_grad();
         actor_loss.backward();
@@ -406,21 +401,19 @@ impl Sac {
         out
     }
 
-    pub fn load_state_tensors(&mut self, saved: Vec<(String, Tensor)>) -> Result<(), String> {
-        let map: std::collections::HashMap<String, Tensor> = saved.into_iter().collect();
-        let get = |name: &str| map.get(name).map(|t| t.shallow_clone());
-        self.nets.load_variables(&map, "online.")?;
-        tch::no_grad(|| -> Result<(), String> {
+    pub fn load_state_tensors(&mut self, saved: Vec<(String, Tensor)>) -> Result<()> {
+        let saved = SavedTensors(saved.into_iter().collect());
+        self.nets.load_variables(&saved.0, "online.")?;
+        tch::no_grad(|| -> Result<()> {
             for (name, mut t) in self.target.store().variables() {
-                t.copy_(&get(&format!("target.{name}")).ok_or(format!("target.{name} missing"))?);
+                t.copy_(saved.get(&format!("target.{name}"))?);
             }
-            self.log_alpha
-                .copy_(&get("alpha.log_alpha").ok_or("alpha.log_alpha missing")?);
+            self.log_alpha.copy_(saved.get("alpha.log_alpha")?);
             Ok(())
         })?;
-        self.critic_optimizer.load_state("optim.critic", &get)?;
-        self.actor_optimizer.load_state("optim.actor", &get)?;
-        self.alpha_optimizer.load_state("optim.alpha", &get)
+        self.critic_optimizer.load_state("optim.critic", &saved)?;
+        self.actor_optimizer.load_state("optim.actor", &saved)?;
+        self.alpha_optimizer.load_state("optim.alpha", &saved)
     }
 }
 
@@ -489,13 +482,12 @@ mod tests {
     fn auxiliary_head_trains_on_the_privileged_state() {
         use crate::config::ModelKind;
         use crate::nets::VALVE as dims;
-        use crate::rng::SplitMix64;
         let mut config = Config::default();
         config.model.kind = ModelKind::Sac;
         config.sac.batch = 32;
         config.sac.critic_lr = 1e-2;
         let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
-        let mut rng = SplitMix64::new(3);
+        let mut rng = crate::rng::stream(3, crate::rng::Purpose::Learner, 0);
         let replay = crate::bench::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
         let batch = replay.sample(&mut rng, 8, 4, 0);
         assert!(sac.nets.auxiliary.is_some());
@@ -524,7 +516,6 @@ mod tests {
     fn a_target_representation_is_polyak_averaged_and_checkpointed() {
         use crate::config::ModelKind;
         use crate::nets::VALVE as dims;
-        use crate::rng::SplitMix64;
         let mut config = Config::default();
         config.model.kind = ModelKind::Vacm;
         config.sac.target_representation = true;
@@ -541,7 +532,7 @@ mod tests {
             (online(&sac) - target(&sac)).abs().max().double_value(&[]),
             0.0
         );
-        let mut rng = SplitMix64::new(5);
+        let mut rng = crate::rng::stream(5, crate::rng::Purpose::Learner, 0);
         let replay = crate::bench::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
         let batch = replay.sample(&mut rng, 4, 8, config.prefix() as usize);
         let before = target(&sac);

@@ -1,51 +1,38 @@
-//! `vacm train`: wires workers, actors, replay and the SAC updates together.
+//! `vacm train`: wires workers, actors and the learner together.
 //!
-//! Acting runs in tokio tasks (one per worker); updates run on their own thread, which owns
-//! the replay and the learner's networks and copies fresh weights to the actors every
-//! `weight_sync_every` updates. Episodes flow to it over a bounded channel.
+//! Acting runs in tokio tasks (one per worker, `actors`); updates run on their own thread
+//! (`learner`), which owns the replay and the learner's networks and copies fresh weights to
+//! the actors every `weight_sync_every` updates. Episodes flow to it over a bounded channel.
+//! The caller decides when to stop early: `train` takes a shutdown future (`main` passes
+//! Ctrl-C), after which the run checkpoints and ends.
 
+use std::future::Future;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
 
-use crossbeam_channel::{bounded, Receiver, RecvTimeoutError};
-use indicatif::{ProgressBar, ProgressStyle};
-use serde_json::{json, Map, Value};
+use crossbeam_channel::bounded;
+use serde_json::json;
 use tracing::{info, warn};
 
+use crate::acting::{privileged_keys, ActionBounds, Feature};
 use crate::actors::{self, ActorContext, ActorMessage, Shared};
-use crate::augment::random_shift;
 use crate::checkpoint::{self, Counters};
 use crate::config::Config;
+use crate::envclient::WorkerSpec;
 use crate::error::{LearnerError, Result};
-use crate::metrics::Metrics;
+use crate::learner::{Learner, LearnerParts};
 use crate::nets::{Dims, Networks};
-use crate::replay::{Layout, Replay};
-use crate::rng::SplitMix64;
+use crate::rng::{stream, Purpose};
 use crate::sac::Sac;
 use crate::workers::{self, LocalWorker, WorkerCommand};
+use crate::CODE_VERSION;
 
-pub const CODE_VERSION: &str = env!("VACM_CODE_VERSION");
-/// Updates between `train` metric records.
-const LOG_EVERY_UPDATES: u64 = 100;
-/// How long the final evaluation may take before the run stops without it.
-const FINAL_EVAL_TIMEOUT: Duration = Duration::from_secs(300);
+pub use crate::learner::Summary;
 
-/// What a finished run reports.
-#[derive(Clone, Debug, Default, serde::Serialize)]
-pub struct Summary {
-    pub env_steps: u64,
-    pub updates: u64,
-    pub episodes: u64,
-    pub wall_s: f64,
-    /// Mean success of the last 20 training episodes.
-    pub train_success: f64,
-    /// Deterministic evaluation at the end (the last weights).
-    pub eval_success: Option<f64>,
-    /// The best deterministic evaluation of the run, whose weights `best/` holds.
-    pub best_eval: Option<checkpoint::BestEvaluation>,
-}
+/// Messages in flight between the actors and the learner.
+const CHANNEL_CAPACITY: usize = 64;
 
 pub struct TrainOptions {
     pub out: PathBuf,
@@ -53,12 +40,11 @@ pub struct TrainOptions {
     pub progress: bool,
 }
 
-fn dims_of(
-    spec: &crate::envclient::WorkerSpec,
-    config: &Config,
-) -> (Dims, Vec<(String, actors::Feature)>) {
+/// The learner's sizes from the first worker's spec, and the privileged entries the
+/// asymmetric critic reads.
+fn dims_of(spec: &WorkerSpec, config: &Config) -> (Dims, Vec<(String, Feature)>) {
     let privileged = if config.sac.asymmetric_critic {
-        actors::privileged_keys(&spec.info_keys)
+        privileged_keys(&spec.info_keys)
     } else {
         vec![]
     };
@@ -71,6 +57,7 @@ fn dims_of(
     (dims, privileged)
 }
 
+/// Writes the run's config and appends its seed, code version and command to `runs.jsonl`.
 fn record_run(out: &Path, config: &Config, resume: bool) -> Result<()> {
     std::fs::create_dir_all(out)?;
     std::fs::write(out.join("config.toml"), config.to_toml())?;
@@ -93,7 +80,13 @@ fn record_run(out: &Path, config: &Config, resume: bool) -> Result<()> {
     Ok(())
 }
 
-pub async fn train(config: Config, options: TrainOptions) -> Result<Summary> {
+/// Trains until the config's steps or wall time, or until `shutdown` completes; either way
+/// the run ends with a checkpoint (and, unless shut down, a final evaluation).
+pub async fn train(
+    config: Config,
+    options: TrainOptions,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<Summary> {
     config.validate()?;
     let out = options.out.clone();
     if !options.resume && checkpoint::dir(&out).exists() {
@@ -109,7 +102,6 @@ pub async fn train(config: Config, options: TrainOptions) -> Result<Summary> {
     }
     tch::manual_seed(config.run.seed as i64);
 
-    // Workers: local processes, or the given addresses.
     let mut locals: Vec<Arc<LocalWorker>> = vec![];
     let addresses = if config.run.env_addr.is_empty() {
         let command = WorkerCommand {
@@ -129,11 +121,45 @@ pub async fn train(config: Config, options: TrainOptions) -> Result<Summary> {
     } else {
         workers::resolve(&config.run.env_addr).await?
     };
-    let result = run_with_workers(&config, &options, &addresses, &locals).await;
+    let result = run_with_workers(&config, &options, &addresses, &locals, shutdown).await;
     for worker in &locals {
         worker.stop().await;
     }
     result
+}
+
+/// The networks to train: fresh, or a resumed run's with its counters and generator.
+fn learner_state(
+    config: &Config,
+    options: &TrainOptions,
+    sac: &mut Sac,
+    workers: usize,
+) -> Result<checkpoint::State> {
+    if !options.resume {
+        return Ok(checkpoint::State {
+            counters: Counters {
+                resets: vec![0; workers],
+                ..Default::default()
+            },
+            rng: stream(config.run.seed, Purpose::Learner, 0),
+            code_version: CODE_VERSION.into(),
+            best: None,
+        });
+    }
+    let mut state = checkpoint::load(&options.out, sac)?;
+    // best/ may be newer than the checkpoint (it is written when an evaluation ends).
+    if let Some(best) = checkpoint::read_best(&options.out)? {
+        state.best = Some(best);
+    }
+    state.counters.resets.resize(workers, 0);
+    // Torch's generator is not saved: reseed it from the run's own (checkpointed) one.
+    tch::manual_seed(rand::RngCore::next_u64(&mut state.rng) as i64);
+    info!(
+        env_steps = state.counters.env_steps,
+        updates = state.counters.updates,
+        "resumed"
+    );
+    Ok(state)
 }
 
 async fn run_with_workers(
@@ -141,6 +167,7 @@ async fn run_with_workers(
     options: &TrainOptions,
     addresses: &[String],
     locals: &[Arc<LocalWorker>],
+    shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<Summary> {
     let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
     // The first worker's spec sets the sizes; the others must match it.
@@ -153,439 +180,75 @@ async fn run_with_workers(
         tch::Device::Cpu
     };
     let mut sac = Sac::new(config, &dims, &spec.action_low, &spec.action_high, device);
-    let mut state = checkpoint::State {
-        counters: Counters {
-            resets: vec![0; addresses.len()],
-            ..Default::default()
-        },
-        rng: SplitMix64::new(config.run.seed),
-        code_version: CODE_VERSION.into(),
-        best: None,
+    let state = learner_state(config, options, &mut sac, addresses.len())?;
+    let copy = || -> Result<Networks> {
+        let mut nets = Networks::new(config, &dims, tch::Device::Cpu);
+        nets.copy_from(&sac.nets)?;
+        Ok(nets)
     };
-    if options.resume {
-        state = checkpoint::load(&options.out, &mut sac)?;
-        // best/ may be newer than the checkpoint (it is written when an evaluation ends).
-        if let Some(best) = checkpoint::read_best(&options.out)? {
-            state.best = Some(best);
-        }
-        state.counters.resets.resize(addresses.len(), 0);
-        // Torch's generator is not saved: reseed it from where the run stands.
-        tch::manual_seed(
-            (config.run.seed ^ state.counters.updates.wrapping_mul(0x9E37_79B9)) as i64,
-        );
-        info!(
-            env_steps = state.counters.env_steps,
-            updates = state.counters.updates,
-            "resumed"
-        );
-    }
-    let mut acting = Networks::new(config, &dims, tch::Device::Cpu);
-    acting.copy_from(&sac.nets)?;
-    let mut evaluated = Networks::new(config, &dims, tch::Device::Cpu);
-    evaluated.copy_from(&sac.nets)?;
-    let shared = Arc::new(Shared {
-        env_steps: AtomicU64::new(state.counters.env_steps),
-        updates: AtomicU64::new(state.counters.updates),
-        stop: AtomicBool::new(false),
-        env_wait_ns: AtomicU64::new(0),
-        actor_ns: AtomicU64::new(0),
-        eval_round: AtomicU64::new(0),
-        learner_ready: AtomicBool::new(false),
-        policy: Mutex::new(acting),
-        eval_policy: Mutex::new(evaluated),
-    });
-    let (sender, receiver) = bounded::<ActorMessage>(64);
+    let shared = Arc::new(Shared::new(
+        state.counters.env_steps,
+        state.counters.updates,
+        copy()?,
+        copy()?,
+    ));
+    let (sender, receiver) = bounded::<ActorMessage>(CHANNEL_CAPACITY);
     let resets: Vec<Arc<AtomicU64>> = state
         .counters
         .resets
         .iter()
         .map(|&r| Arc::new(AtomicU64::new(r)))
         .collect();
-    let mut tasks = vec![];
-    for (worker, address) in addresses.iter().enumerate() {
-        let ctx = ActorContext {
-            worker,
-            workers: addresses.len(),
-            address: address.clone(),
-            local: locals.get(worker).cloned(),
-            shared: shared.clone(),
-            messages: sender.clone(),
-            config: config.clone(),
-            dims: dims.clone(),
-            privileged: privileged.clone(),
-            action_low: spec.action_low.clone(),
-            action_high: spec.action_high.clone(),
-            resets: resets[worker].clone(),
-        };
-        tasks.push(tokio::spawn(actors::run(ctx)));
-    }
+    let bounds = ActionBounds::new(&spec.action_low, &spec.action_high);
+    let tasks: Vec<_> = addresses
+        .iter()
+        .enumerate()
+        .map(|(worker, address)| {
+            tokio::spawn(actors::run(ActorContext {
+                worker,
+                workers: addresses.len(),
+                address: address.clone(),
+                local: locals.get(worker).cloned(),
+                shared: shared.clone(),
+                messages: sender.clone(),
+                config: config.clone(),
+                dims: dims.clone(),
+                privileged: privileged.clone(),
+                bounds: bounds.clone(),
+                resets: resets[worker].clone(),
+            }))
+        })
+        .collect();
     drop(sender);
 
-    // Ctrl-C: stop, checkpoint, stop the workers.
-    let interrupted = Arc::new(AtomicBool::new(false));
-    {
-        let (shared, interrupted) = (shared.clone(), interrupted.clone());
+    let stopper = {
+        let shared = shared.clone();
         tokio::spawn(async move {
-            if tokio::signal::ctrl_c().await.is_ok() {
-                warn!("interrupted: checkpointing and stopping");
-                interrupted.store(true, Ordering::SeqCst);
-                shared.stop.store(true, Ordering::SeqCst);
-            }
-        });
-    }
-    let layout = sac.nets.replay_layout();
-    let learner = {
-        let (config, shared, out) = (config.clone(), shared.clone(), options.out.clone());
-        let progress = options.progress;
-        let workers = addresses.len();
-        let resets = resets.clone();
-        tokio::task::spawn_blocking(move || {
-            learn(
-                config, shared, receiver, sac, state, layout, out, progress, workers, resets,
-            )
+            shutdown.await;
+            warn!("shutting down: checkpointing and stopping");
+            shared.stop.store(true, Ordering::SeqCst);
         })
     };
-    let summary = learner
+    let learner = Learner::new(LearnerParts {
+        config: config.clone(),
+        shared: shared.clone(),
+        messages: receiver,
+        sac,
+        state,
+        out: options.out.clone(),
+        progress: options.progress,
+        resets,
+    })?;
+    let summary = tokio::task::spawn_blocking(move || learner.run())
         .await
-        .map_err(|e| LearnerError::Protocol(format!("learner thread: {e}")))?;
+        .map_err(|source| LearnerError::Task {
+            task: "the update thread",
+            source,
+        })?;
     shared.stop.store(true, Ordering::SeqCst);
+    stopper.abort();
     for task in tasks {
         let _ = tokio::time::timeout(Duration::from_secs(10), task).await;
     }
     summary
-}
-
-struct Evaluation {
-    round: u64,
-    results: Vec<f64>,
-    reported: std::collections::HashSet<usize>,
-    env_steps: u64,
-    updates: u64,
-}
-
-impl Evaluation {
-    /// Freezes the learner's current weights for the round, then asks every actor for one
-    /// more round of deterministic episodes on them.
-    fn request(shared: &Shared, nets: &Networks, env_steps: u64) -> Result<Self> {
-        shared
-            .eval_policy
-            .lock()
-            .expect("eval policy lock")
-            .copy_from(nets)?;
-        let round = shared.eval_round.fetch_add(1, Ordering::SeqCst) + 1;
-        Ok(Self {
-            round,
-            results: vec![],
-            reported: Default::default(),
-            env_steps,
-            updates: shared.updates.load(Ordering::SeqCst),
-        })
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn learn(
-    config: Config,
-    shared: Arc<Shared>,
-    receiver: Receiver<ActorMessage>,
-    mut sac: Sac,
-    mut state: checkpoint::State,
-    layout: Layout,
-    out: PathBuf,
-    progress: bool,
-    workers: usize,
-    resets: Vec<Arc<AtomicU64>>,
-) -> Result<Summary> {
-    let sac_config = config.sac.clone();
-    let run = config.run.clone();
-    let mut metrics = Metrics::open(&out)?;
-    let mut replay = Replay::new(layout, sac_config.replay_capacity);
-    let (sequences, steps) = config.sequence_shape();
-    let prefix = config.prefix() as usize;
-    let image_shape = sac.nets.dims.image.map(|d| d as usize);
-    let started = Instant::now();
-    let start_steps = state.counters.env_steps;
-    let start_updates = state.counters.updates;
-    let bar = if progress {
-        ProgressBar::new(run.steps)
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} env steps ({per_sec}, ETA {eta}) {msg}",
-        )
-        .expect("template")
-        .progress_chars("=> "),
-    );
-    bar.set_position(state.counters.env_steps);
-    let mut next_checkpoint = state.counters.env_steps + run.checkpoint_every;
-    let mut next_eval = if run.eval_every > 0 {
-        state.counters.env_steps + run.eval_every
-    } else {
-        u64::MAX
-    };
-    let mut next_status = Instant::now() + Duration::from_secs(30);
-    let mut book = Book {
-        recent: Default::default(),
-        connected: vec![false; workers],
-        evaluation: None,
-        final_eval: None,
-        out: out.clone(),
-    };
-    let mut learner_wait = Duration::ZERO;
-    let mut last_stats = Default::default();
-    let mut finishing = false;
-    let mut finish_started: Option<Instant> = None;
-
-    loop {
-        while let Ok(message) = receiver.try_recv() {
-            book.handle(message, &mut replay, &mut state, &mut metrics, &shared)?;
-        }
-        let env_steps = shared.env_steps.load(Ordering::SeqCst);
-        bar.set_position(env_steps.min(run.steps));
-        let interrupted = shared.stop.load(Ordering::SeqCst);
-        let out_of_time =
-            run.wall_time_limit_s > 0.0 && started.elapsed().as_secs_f64() >= run.wall_time_limit_s;
-        if (env_steps >= run.steps || interrupted || out_of_time) && !finishing {
-            if out_of_time {
-                info!(env_steps, "wall-time limit reached: finishing");
-            }
-            finishing = true;
-            if !interrupted && run.eval_episodes > 0 {
-                // A final deterministic evaluation before stopping.
-                book.evaluation = Some(Evaluation::request(&shared, &sac.nets, env_steps)?);
-            }
-        }
-        if finishing {
-            let waited_too_long =
-                finish_started.get_or_insert_with(Instant::now).elapsed() > FINAL_EVAL_TIMEOUT;
-            if book.evaluation.is_none() || shared.stop.load(Ordering::SeqCst) || waited_too_long {
-                if waited_too_long {
-                    warn!("the final evaluation did not finish in time; stopping without it");
-                }
-                break;
-            }
-        }
-        if env_steps >= next_eval && book.evaluation.is_none() && !finishing {
-            book.evaluation = Some(Evaluation::request(&shared, &sac.nets, env_steps)?);
-            next_eval += run.eval_every;
-        }
-        let owed =
-            env_steps.saturating_sub(sac_config.warmup_steps) as f64 * sac_config.updates_per_step;
-        let ready = replay.can_sample(steps as usize);
-        shared.learner_ready.store(ready, Ordering::SeqCst);
-        if !finishing && (sac.updates as f64) < owed && ready {
-            let mut batch =
-                replay.sample(&mut state.rng, sequences as usize, steps as usize, prefix);
-            random_shift(
-                &mut batch.images,
-                batch.sequences,
-                batch.length,
-                image_shape,
-                sac_config.random_shift,
-                &mut state.rng,
-            );
-            last_stats = sac.update(&batch);
-            shared.updates.store(sac.updates, Ordering::SeqCst);
-            if sac.updates.is_multiple_of(run.weight_sync_every) {
-                let mut policy = shared.policy.lock().expect("policy lock");
-                policy.copy_from(&sac.nets)?;
-            }
-            if sac.updates.is_multiple_of(LOG_EVERY_UPDATES) {
-                let wall = started.elapsed().as_secs_f64();
-                let actor_ns = shared.actor_ns.load(Ordering::SeqCst).max(1) as f64;
-                let mut fields = as_map(serde_json::to_value(&last_stats).unwrap_or_default());
-                fields.insert("env_steps".into(), env_steps.into());
-                fields.insert("updates".into(), sac.updates.into());
-                fields.insert(
-                    "env_steps_per_s".into(),
-                    ((env_steps - start_steps) as f64 / wall).into(),
-                );
-                fields.insert(
-                    "updates_per_s".into(),
-                    ((sac.updates - start_updates) as f64 / wall).into(),
-                );
-                fields.insert(
-                    "learner_wait_share".into(),
-                    (learner_wait.as_secs_f64() / wall).into(),
-                );
-                fields.insert(
-                    "env_wait_share".into(),
-                    (shared.env_wait_ns.load(Ordering::SeqCst) as f64 / actor_ns).into(),
-                );
-                fields.insert("replay".into(), replay.transitions().into());
-                metrics.write("train", env_steps, fields)?;
-            }
-        } else {
-            let waited = Instant::now();
-            match receiver.recv_timeout(Duration::from_millis(20)) {
-                Ok(message) => {
-                    book.handle(message, &mut replay, &mut state, &mut metrics, &shared)?
-                }
-                Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => break,
-            }
-            learner_wait += waited.elapsed();
-        }
-        let success = actors::mean(book.recent.make_contiguous());
-        bar.set_message(format!(
-            "success {success:.3} | updates {} | alpha {:.3}",
-            sac.updates, last_stats.alpha
-        ));
-        if Instant::now() >= next_status {
-            let wall = started.elapsed().as_secs_f64();
-            let rate = (env_steps - start_steps) as f64 / wall;
-            let eta = (run.steps.saturating_sub(env_steps)) as f64 / rate.max(1e-9);
-            info!(
-                env_steps,
-                updates = sac.updates,
-                success = format!("{success:.3}"),
-                rate = format!("{rate:.1}/s"),
-                eta_s = eta as u64,
-                "status"
-            );
-            next_status = Instant::now() + Duration::from_secs(30);
-        }
-        if env_steps >= next_checkpoint {
-            save(&out, &sac, &mut state, &shared, &resets)?;
-            metrics.flush()?;
-            next_checkpoint += run.checkpoint_every;
-        }
-    }
-    shared.stop.store(true, Ordering::SeqCst);
-    save(&out, &sac, &mut state, &shared, &resets)?;
-    metrics.flush()?;
-    bar.finish_and_clear();
-    let summary = Summary {
-        env_steps: shared.env_steps.load(Ordering::SeqCst),
-        updates: sac.updates,
-        episodes: state.counters.episodes,
-        wall_s: started.elapsed().as_secs_f64(),
-        train_success: actors::mean(book.recent.make_contiguous()),
-        eval_success: book.final_eval,
-        best_eval: state.best.clone(),
-    };
-    std::fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(&summary).unwrap_or_default(),
-    )?;
-    Ok(summary)
-}
-
-/// What the learner keeps track of besides the networks and the replay.
-struct Book {
-    recent: std::collections::VecDeque<f64>,
-    connected: Vec<bool>,
-    evaluation: Option<Evaluation>,
-    final_eval: Option<f64>,
-    /// The run folder (for `best/`).
-    out: PathBuf,
-}
-
-impl Book {
-    fn handle(
-        &mut self,
-        message: ActorMessage,
-        replay: &mut Replay,
-        state: &mut checkpoint::State,
-        metrics: &mut Metrics,
-        shared: &Shared,
-    ) -> Result<()> {
-        match message {
-            ActorMessage::Episode {
-                worker,
-                episode,
-                success,
-                ret,
-            } => {
-                replay.push(&episode);
-                state.counters.episodes += 1;
-                self.recent.push_back(success);
-                if self.recent.len() > 20 {
-                    self.recent.pop_front();
-                }
-                let env_steps = shared.env_steps.load(Ordering::SeqCst);
-                let fields = json!({"env_steps": env_steps, "return": ret, "success": success, "worker": worker});
-                metrics.write("episode", env_steps, as_map(fields))?;
-            }
-            ActorMessage::Eval {
-                worker,
-                round,
-                successes,
-            } => {
-                let expected = self.connected.iter().filter(|&&c| c).count().max(1);
-                if let Some(eval) = self.evaluation.as_mut().filter(|e| e.round == round) {
-                    eval.results.extend(successes);
-                    eval.reported.insert(worker);
-                    if eval.reported.len() >= expected {
-                        let n = eval.results.len() as f64;
-                        let mean = eval.results.iter().sum::<f64>() / n;
-                        let std = (eval.results.iter().map(|s| (s - mean).powi(2)).sum::<f64>()
-                            / n)
-                            .sqrt();
-                        let fields = json!({"env_steps": eval.env_steps, "success_mean": mean, "success_std": std, "episodes": n});
-                        metrics.write("eval", eval.env_steps, as_map(fields))?;
-                        info!(
-                            env_steps = eval.env_steps,
-                            success = mean,
-                            std,
-                            episodes = n,
-                            "evaluation"
-                        );
-                        self.final_eval = Some(mean);
-                        let improved = state.best.as_ref().is_none_or(|b| mean > b.success);
-                        if improved {
-                            let best = checkpoint::BestEvaluation {
-                                success: mean,
-                                episodes: eval.results.len(),
-                                env_steps: eval.env_steps,
-                                updates: eval.updates,
-                                code_version: CODE_VERSION.into(),
-                            };
-                            let nets = shared.eval_policy.lock().expect("eval policy lock");
-                            checkpoint::save_best(&self.out, &nets, &best)?;
-                            info!(
-                                env_steps = eval.env_steps,
-                                success = mean,
-                                "new best evaluation: kept in best/"
-                            );
-                            state.best = Some(best);
-                        }
-                        self.evaluation = None;
-                    }
-                }
-            }
-            ActorMessage::Connected { worker } => self.connected[worker] = true,
-            ActorMessage::Dropped { worker, error } => {
-                let env_steps = shared.env_steps.load(Ordering::SeqCst);
-                metrics.write(
-                    "worker",
-                    env_steps,
-                    as_map(json!({"worker": worker, "dropped": error})),
-                )?;
-            }
-        }
-        Ok(())
-    }
-}
-
-fn save(
-    out: &Path,
-    sac: &Sac,
-    state: &mut checkpoint::State,
-    shared: &Shared,
-    resets: &[Arc<AtomicU64>],
-) -> Result<()> {
-    state.counters.env_steps = shared.env_steps.load(Ordering::SeqCst);
-    state.counters.updates = sac.updates;
-    state.counters.resets = resets.iter().map(|r| r.load(Ordering::SeqCst)).collect();
-    checkpoint::save(out, sac, state)
-}
-
-fn as_map(value: Value) -> Map<String, Value> {
-    match value {
-        Value::Object(map) => map,
-        _ => Map::new(),
-    }
 }

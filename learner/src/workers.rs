@@ -149,11 +149,6 @@ impl LocalWorker {
         }
     }
 
-    /// The worker's pid, while it runs.
-    pub async fn pid(&self) -> Option<u32> {
-        self.child.lock().await.as_ref().and_then(|c| c.id())
-    }
-
     /// SIGTERM, then SIGKILL after 5 s.
     pub async fn stop(&self) {
         let mut guard = self.child.lock().await;

@@ -58,10 +58,16 @@ impl Encoder {
         }
     }
 
+    /// The CNN's feature map (N, C, h, w) of (N, H, W, 3) uint8 images, before attention.
+    pub fn feature_map(&self, images: &Tensor) -> Tensor {
+        // The env sends rows first (H, W, C); convolutions want (C, H, W).
+        let x = images.permute([0, 3, 1, 2]).to_kind(Kind::Float) / 255.0 - 0.5;
+        self.conv2.forward(&self.conv1.forward(&x).relu()).relu()
+    }
+
     /// `images`: (N, H, W, 3) uint8, as the env sends them.
     pub fn forward(&self, images: &Tensor) -> Encoded {
-        let x = images.permute([0, 3, 1, 2]).to_kind(Kind::Float) / 255.0 - 0.5;
-        let map = self.conv2.forward(&self.conv1.forward(&x).relu()).relu();
+        let map = self.feature_map(images);
         let (map, mask) = match &self.attention {
             Some(attention) => {
                 let (masked, mask) = attention.forward(&map);
@@ -97,5 +103,35 @@ mod tests {
         assert_eq!(out.features.size(), [5, 8]);
         assert_eq!(out.mask.unwrap().size(), [5, 1, 8, 8]);
         assert!(vs.variables().contains_key("encoder.attention.conv.weight"));
+    }
+
+    #[test]
+    fn a_non_square_image_keeps_its_orientation() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let config = EncoderConfig {
+            image_hw: [24, 40],
+            channels: [16, 32],
+            feature: 8,
+            spatial_attention: true,
+        };
+        let encoder = Encoder::new(&(vs.root() / "encoder"), &config);
+        assert_eq!(encoder.map_hw, [6, 10]);
+        let dark = Tensor::zeros([1, 24, 40, 3], (Kind::Uint8, Device::Cpu));
+        let out = encoder.forward(&dark);
+        assert_eq!(out.features.size(), [1, 8]);
+        assert_eq!(out.mask.unwrap().size(), [1, 1, 6, 10]);
+        // One bright pixel at row 2, column 37 reaches only the map cells whose receptive
+        // field (two 3x3 stride-2 convolutions: input rows 4i-3..4i+3) covers it: rows 0-1,
+        // column 9. A transposed layout would put the change elsewhere or fail the shapes.
+        let lit = dark.copy();
+        let _ = lit.narrow(1, 2, 1).narrow(2, 37, 1).fill_(255);
+        let change = (encoder.feature_map(&lit) - encoder.feature_map(&dark))
+            .abs()
+            .sum_dim_intlist(1, false, Kind::Float)
+            .get(0);
+        assert!(change.double_value(&[0, 9]) + change.double_value(&[1, 9]) > 0.0);
+        let total = change.sum(Kind::Float).double_value(&[]);
+        let inside = change.narrow(0, 0, 2).narrow(1, 9, 1).sum(Kind::Float);
+        assert!((total - inside.double_value(&[])).abs() < 1e-9, "{change}");
     }
 }

@@ -176,8 +176,9 @@ impl Window {
         let _ = self.valid.get(i).zero_();
     }
 
-    /// Advances every env by one observation feature y (K, dy); returns z = [g, s] (K, 2H).
-    pub fn advance(&mut self, memory: &Memory, y: &Tensor) -> Tensor {
+    /// Advances every env by one observation feature y (K, dy); returns z = [g, s] (K, 2H)
+    /// and the contextual attention weights alpha over the window (K, W), oldest first.
+    pub fn advance(&mut self, memory: &Memory, y: &Tensor) -> (Tensor, Tensor) {
         self.state = memory.step(y, &self.state);
         let s = &self.state.h;
         self.states = Tensor::cat(
@@ -187,8 +188,8 @@ impl Window {
         let ones = Tensor::ones([s.size()[0], 1], (Kind::Bool, s.device()));
         self.valid = Tensor::cat(&[self.valid.narrow(1, 1, memory.window - 1), ones], 1);
         let scores = memory.scores(&self.states);
-        let (g, _) = memory.context(&self.states, &scores, &self.valid);
-        Tensor::cat(&[g, s.shallow_clone()], -1)
+        let (g, alpha) = memory.context(&self.states, &scores, &self.valid);
+        (Tensor::cat(&[g, s.shallow_clone()], -1), alpha)
     }
 }
 
@@ -255,7 +256,7 @@ mod tests {
             let b = b as i64;
             let mut window = Window::new(1, &m, Device::Cpu);
             for t in *pad..length {
-                let acted = window.advance(&m, &y.get(b).narrow(0, t, 1));
+                let (acted, weights) = window.advance(&m, &y.get(b).narrow(0, t, 1));
                 let j = t - (length - outputs);
                 if j >= 0 {
                     let diff = (z.get(b).get(j) - acted.get(0))
@@ -263,6 +264,12 @@ mod tests {
                         .max()
                         .double_value(&[]);
                     assert!(diff < 1e-5, "sequence {b} position {t}: {diff}");
+                    // The attention acting computes is the one training unrolls.
+                    let diff = (alpha.get(b).get(j) - weights.get(0))
+                        .abs()
+                        .max()
+                        .double_value(&[]);
+                    assert!(diff < 1e-5, "weights of {b} at {t}: {diff}");
                 }
             }
         }

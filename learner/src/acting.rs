@@ -1,0 +1,278 @@
+//! Batched inference for K envs: the policy's actions, the exploration noise, and the
+//! privileged state the asymmetric critic reads from the env's info.
+
+use tch::{Kind, Tensor};
+
+use crate::envclient::Batch;
+use crate::model::memory::Window;
+use crate::model::policy::to_bounds;
+use crate::nets::Networks;
+use crate::rng::{normals, uniforms, Rng};
+
+/// How the policy picks actions.
+pub enum Choice<'a> {
+    /// Uniform in the squashed space (the warm-up).
+    Random(&'a mut Rng),
+    /// The policy's Gaussian with this (K x du) standard-normal noise, squashed.
+    Explore(&'a [f32]),
+    /// The squashed mean.
+    Deterministic,
+}
+
+/// The env's action bounds (plain vectors: the actors share them across threads).
+#[derive(Clone, Debug)]
+pub struct ActionBounds {
+    low: Vec<f32>,
+    high: Vec<f32>,
+}
+
+impl ActionBounds {
+    pub fn new(low: &[f32], high: &[f32]) -> Self {
+        Self {
+            low: low.to_vec(),
+            high: high.to_vec(),
+        }
+    }
+
+    /// Maps squashed actions (K, du) in [-1, 1] onto the bounds, as the actor's
+    /// log-probability assumes (`policy::to_bounds`).
+    pub fn to_env(&self, squashed: &Tensor) -> Tensor {
+        let bound = |values: &[f32]| Tensor::from_slice(values).to_device(squashed.device());
+        to_bounds(squashed, &bound(&self.low), &bound(&self.high))
+    }
+}
+
+/// K envs' actions.
+pub struct Acted {
+    /// K x du in the env's bounds.
+    pub actions: Vec<f32>,
+    /// K x du in [-1, 1] (what the replay stores).
+    pub squashed: Vec<f32>,
+    /// K x state: LSTM (h, c) before this observation (empty without memory).
+    pub states_before: Vec<f32>,
+}
+
+/// The actions of K envs for their current observations (`batch`), advancing their
+/// memory `window` (the memory models).
+pub fn act(
+    nets: &Networks,
+    batch: &Batch,
+    window: Option<&mut Window>,
+    choice: Choice,
+    bounds: &ActionBounds,
+) -> Acted {
+    tch::no_grad(|| {
+        let dims = &nets.dims;
+        let k = (batch.joints.len() / dims.joints as usize) as i64;
+        let [h, w, c] = dims.image;
+        let device = nets.device();
+        let images = Tensor::from_slice(&batch.images)
+            .view([k, h, w, c])
+            .to_device(device);
+        let joints = Tensor::from_slice(&batch.joints)
+            .view([k, dims.joints])
+            .to_device(device);
+        let states_before = match &window {
+            Some(window) => to_vec(&Tensor::cat(&[&window.state.h, &window.state.c], -1)),
+            None => vec![],
+        };
+        let z = nets.step_features(&images, &joints, window).z;
+        let squashed = match choice {
+            Choice::Random(rng) => {
+                Tensor::from_slice(&uniforms(rng, (k * dims.action) as usize, -1.0, 1.0))
+                    .view([k, dims.action])
+                    .to_device(device)
+            }
+            Choice::Deterministic => nets.actor.deterministic(&z),
+            Choice::Explore(noise) => {
+                let (mean, log_std) = nets.actor.distribution(&z);
+                let eps = Tensor::from_slice(noise)
+                    .view([k, dims.action])
+                    .to_device(device);
+                (mean + log_std.exp() * eps).tanh()
+            }
+        };
+        Acted {
+            actions: to_vec(&bounds.to_env(&squashed)),
+            squashed: to_vec(&squashed),
+            states_before,
+        }
+    })
+}
+
+fn to_vec(t: &Tensor) -> Vec<f32> {
+    Vec::<f32>::try_from(t.to(tch::Device::Cpu).to_kind(Kind::Float).flatten(0, -1))
+        .expect("f32 tensor")
+}
+
+/// Exploration noise per env: AR(1) Gaussian, each entry standard normal, with lag-one
+/// correlation `rho` (0: white noise).
+pub struct Noise {
+    rho: f32,
+    pub values: Vec<f32>,
+    action_dim: usize,
+}
+
+impl Noise {
+    pub fn new(envs: usize, action_dim: usize, rho: f32, rng: &mut Rng) -> Self {
+        Self {
+            rho,
+            values: normals(rng, envs * action_dim),
+            action_dim,
+        }
+    }
+
+    pub fn advance(&mut self, rng: &mut Rng) {
+        let fresh = normals(rng, self.values.len());
+        let keep = (1.0 - self.rho * self.rho).sqrt();
+        for (v, n) in self.values.iter_mut().zip(fresh) {
+            *v = self.rho * *v + keep * n;
+        }
+    }
+
+    /// A fresh draw for env `env` (a new episode).
+    pub fn reset(&mut self, env: usize, rng: &mut Rng) {
+        let fresh = normals(rng, self.action_dim);
+        self.values[env * self.action_dim..(env + 1) * self.action_dim].copy_from_slice(&fresh);
+    }
+}
+
+/// How a privileged entry is derived from an info scalar.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Feature {
+    Raw,
+    Cos,
+    Sin,
+    /// cos(3 x) and sin(3 x).
+    Cos3,
+    Sin3,
+}
+
+/// Privileged entries derived from the env's info scalars, for the asymmetric critic.
+pub fn privileged_keys(info_keys: &[String]) -> Vec<(String, Feature)> {
+    let has = |key: &str| info_keys.iter().any(|k| k == key);
+    let mut out = vec![];
+    if has("target_error") {
+        out.push(("target_error".into(), Feature::Raw));
+    }
+    for key in ["valve_angle", "target_angle"] {
+        if has(key) {
+            out.push((key.into(), Feature::Cos));
+            out.push((key.into(), Feature::Sin));
+        }
+    }
+    if has("valve_angle") {
+        // The 3-spoke valve looks the same every 2 pi / 3: what an image can tell.
+        out.push(("valve_angle".into(), Feature::Cos3));
+        out.push(("valve_angle".into(), Feature::Sin3));
+    }
+    out
+}
+
+/// Env `env`'s privileged entries in `batch` (0 for an absent or NaN value).
+pub fn privileged_of(batch: &Batch, keys: &[(String, Feature)], env: usize) -> Vec<f32> {
+    keys.iter()
+        .map(|(key, feature)| {
+            let value = batch.info(key).map_or(0.0, |v| v[env]);
+            let value = if value.is_nan() { 0.0 } else { value };
+            (match feature {
+                Feature::Raw => value,
+                Feature::Cos => value.cos(),
+                Feature::Sin => value.sin(),
+                Feature::Cos3 => (3.0 * value).cos(),
+                Feature::Sin3 => (3.0 * value).sin(),
+            }) as f32
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{Config, ModelKind};
+    use crate::nets::VALVE;
+    use crate::rng::{stream, Purpose};
+
+    fn batch(k: usize) -> Batch {
+        Batch {
+            images: vec![100; k * VALVE.image_bytes()],
+            joints: vec![0.1; k * VALVE.joints as usize],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn actions_lie_in_the_env_bounds_and_match_their_squashed_form() {
+        let mut config = Config::default();
+        config.model.kind = ModelKind::Vacm;
+        let nets = Networks::new(&config, &VALVE, tch::Device::Cpu);
+        let mut window = Window::new(3, nets.memory.as_ref().unwrap(), tch::Device::Cpu);
+        let bounds = ActionBounds::new(&[0.0; 6], &[2.0; 6]);
+        let mut rng = stream(0, Purpose::Acting, 0);
+        let noise = normals(&mut rng, 18);
+        for choice in [
+            Choice::Random(&mut stream(1, Purpose::Acting, 0)),
+            Choice::Explore(&noise),
+            Choice::Deterministic,
+        ] {
+            let acted = act(&nets, &batch(3), Some(&mut window), choice, &bounds);
+            assert_eq!(acted.actions.len(), 18);
+            assert_eq!(
+                acted.states_before.len(),
+                3 * 2 * config.model.lstm_hidden as usize
+            );
+            for (a, u) in acted.actions.iter().zip(&acted.squashed) {
+                assert!((-1.0..=1.0).contains(u));
+                assert!((a - (u + 1.0)).abs() < 1e-6, "{a} from {u}");
+            }
+        }
+        // The window moved on: the LSTM state before the second step is not zero.
+        let acted = act(
+            &nets,
+            &batch(3),
+            Some(&mut window),
+            Choice::Deterministic,
+            &bounds,
+        );
+        assert!(acted.states_before.iter().any(|&s| s != 0.0));
+    }
+
+    #[test]
+    fn noise_is_standard_normal_with_the_configured_correlation() {
+        let mut rng = stream(2, Purpose::Acting, 0);
+        let mut noise = Noise::new(1, 1, 0.8, &mut rng);
+        let mut series = vec![];
+        for _ in 0..20_000 {
+            noise.advance(&mut rng);
+            series.push(noise.values[0] as f64);
+        }
+        let n = series.len() as f64;
+        let mean = series.iter().sum::<f64>() / n;
+        let var = series.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+        let lag: f64 = series
+            .windows(2)
+            .map(|p| (p[0] - mean) * (p[1] - mean))
+            .sum::<f64>()
+            / (n - 1.0)
+            / var;
+        assert!(mean.abs() < 0.1 && (var - 1.0).abs() < 0.1, "{mean} {var}");
+        assert!((lag - 0.8).abs() < 0.03, "lag-one correlation {lag}");
+    }
+
+    #[test]
+    fn privileged_entries_follow_the_info_keys() {
+        let keys = privileged_keys(&["valve_angle".into(), "success".into()]);
+        assert_eq!(keys.len(), 4);
+        let batch = Batch {
+            info: vec![(
+                "valve_angle".into(),
+                vec![std::f64::consts::PI / 3.0, f64::NAN],
+            )],
+            ..Default::default()
+        };
+        let first = privileged_of(&batch, &keys, 0);
+        assert!((first[0] - 0.5).abs() < 1e-6); // cos(pi/3)
+        assert!((first[2] + 1.0).abs() < 1e-6); // cos(3 pi/3)
+        assert_eq!(privileged_of(&batch, &keys, 1), [1.0, 0.0, 1.0, 0.0]); // NaN -> 0
+    }
+}

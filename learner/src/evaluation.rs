@@ -1,0 +1,137 @@
+//! The learner's deterministic evaluation rounds: weights frozen when a round starts, every
+//! connected worker's episodes gathered, and the result compared with the run's best.
+
+use std::collections::HashSet;
+use std::sync::atomic::Ordering;
+
+use crate::actors::Shared;
+use crate::checkpoint::BestEvaluation;
+use crate::error::Result;
+use crate::nets::Networks;
+
+/// One round in progress.
+#[derive(Debug)]
+pub struct EvaluationRound {
+    pub round: u64,
+    /// Env steps and updates when the round started: the weights it plays.
+    pub env_steps: u64,
+    pub updates: u64,
+    successes: Vec<f64>,
+    reported: HashSet<usize>,
+}
+
+/// A finished round.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EvaluationResult {
+    pub env_steps: u64,
+    pub updates: u64,
+    /// Mean and (population) standard deviation of the episodes' success rates.
+    pub mean: f64,
+    pub std: f64,
+    pub episodes: usize,
+}
+
+impl EvaluationRound {
+    /// Freezes `nets` as the round's policy and asks every actor for one more round.
+    pub fn start(shared: &Shared, nets: &Networks, env_steps: u64) -> Result<Self> {
+        shared
+            .eval_policy
+            .lock()
+            .expect("eval policy lock")
+            .copy_from(nets)?;
+        let round = shared.eval_round.fetch_add(1, Ordering::SeqCst) + 1;
+        Ok(Self::new(
+            round,
+            env_steps,
+            shared.updates.load(Ordering::SeqCst),
+        ))
+    }
+
+    pub fn new(round: u64, env_steps: u64, updates: u64) -> Self {
+        Self {
+            round,
+            env_steps,
+            updates,
+            successes: vec![],
+            reported: HashSet::new(),
+        }
+    }
+
+    /// Adds one worker's episodes; returns the round's result once `expected` distinct
+    /// workers have reported (a worker reporting twice counts once).
+    pub fn add(
+        &mut self,
+        worker: usize,
+        successes: &[f64],
+        expected: usize,
+    ) -> Option<EvaluationResult> {
+        if self.reported.insert(worker) {
+            self.successes.extend_from_slice(successes);
+        }
+        if self.reported.len() < expected.max(1) || self.successes.is_empty() {
+            return None;
+        }
+        let n = self.successes.len() as f64;
+        let mean = self.successes.iter().sum::<f64>() / n;
+        let variance = self
+            .successes
+            .iter()
+            .map(|s| (s - mean).powi(2))
+            .sum::<f64>()
+            / n;
+        Some(EvaluationResult {
+            env_steps: self.env_steps,
+            updates: self.updates,
+            mean,
+            std: variance.sqrt(),
+            episodes: self.successes.len(),
+        })
+    }
+}
+
+impl EvaluationResult {
+    /// Whether these weights should replace the run's best (a strictly better mean).
+    pub fn beats(&self, best: Option<&BestEvaluation>) -> bool {
+        best.is_none_or(|b| self.mean > b.success)
+    }
+
+    pub fn as_best(&self, code_version: &str) -> BestEvaluation {
+        BestEvaluation {
+            success: self.mean,
+            episodes: self.episodes,
+            env_steps: self.env_steps,
+            updates: self.updates,
+            code_version: code_version.into(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_round_ends_when_every_expected_worker_reported() {
+        let mut round = EvaluationRound::new(3, 5000, 4000);
+        assert_eq!(round.add(0, &[0.5, 0.7], 2), None);
+        // A repeated report of the same worker neither counts twice nor ends the round.
+        assert_eq!(round.add(0, &[0.0], 2), None);
+        let result = round.add(1, &[0.9, 0.7], 2).expect("both workers reported");
+        assert_eq!(result.episodes, 4);
+        assert!((result.mean - 0.7).abs() < 1e-12);
+        assert!((result.std - 0.02f64.sqrt()).abs() < 1e-12);
+        assert_eq!((result.env_steps, result.updates), (5000, 4000));
+    }
+
+    #[test]
+    fn only_a_strictly_better_round_replaces_the_best() {
+        let mut round = EvaluationRound::new(1, 100, 50);
+        let result = round.add(0, &[0.8], 1).unwrap();
+        assert!(result.beats(None));
+        let best = result.as_best("v");
+        assert!(!result.beats(Some(&best)));
+        let mut better = EvaluationRound::new(2, 200, 150);
+        assert!(better.add(0, &[0.81], 1).unwrap().beats(Some(&best)));
+        assert_eq!((best.env_steps, best.updates, best.episodes), (100, 50, 1));
+    }
+}

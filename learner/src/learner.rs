@@ -1,0 +1,363 @@
+//! The update thread: owns the replay and the learner's networks, takes the actors'
+//! episodes and evaluation results, updates while it owes updates, and keeps the run's
+//! files (metrics, checkpoints, `best/`, `summary.json`) on the run's schedule.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::{Receiver, RecvTimeoutError};
+use serde_json::{json, Map, Value};
+use tracing::{info, warn};
+
+use crate::actors::{ActorMessage, Shared};
+use crate::augment::random_shift;
+use crate::checkpoint;
+use crate::collector::FinishedEpisode;
+use crate::config::Config;
+use crate::error::Result;
+use crate::evaluation::{EvaluationResult, EvaluationRound};
+use crate::metrics::Metrics;
+use crate::replay::Replay;
+use crate::report::Reporter;
+use crate::sac::{Sac, UpdateStats};
+use crate::schedule::{updates_owed, RunSchedule, StopReason};
+use crate::CODE_VERSION;
+
+/// Updates between `train` metric records.
+const LOG_EVERY_UPDATES: u64 = 100;
+/// How long the final evaluation may take before the run stops without it.
+const FINAL_EVAL_TIMEOUT: Duration = Duration::from_secs(300);
+/// How long the learner waits for a message when it owes no update.
+const IDLE_WAIT: Duration = Duration::from_millis(20);
+
+/// What a finished run reports (`summary.json`).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct Summary {
+    pub env_steps: u64,
+    pub updates: u64,
+    pub episodes: u64,
+    pub wall_s: f64,
+    /// Mean success of the last 20 training episodes.
+    pub train_success: f64,
+    /// Deterministic evaluation at the end (the last weights).
+    pub eval_success: Option<f64>,
+    /// The best deterministic evaluation of the run, whose weights `best/` holds.
+    pub best_eval: Option<checkpoint::BestEvaluation>,
+}
+
+/// Everything the update thread starts from.
+pub struct LearnerParts {
+    pub config: Config,
+    pub shared: Arc<Shared>,
+    pub messages: Receiver<ActorMessage>,
+    pub sac: Sac,
+    pub state: checkpoint::State,
+    pub out: PathBuf,
+    pub progress: bool,
+    /// Training resets per worker slot, counted by the actors (checkpointed).
+    pub resets: Vec<Arc<AtomicU64>>,
+}
+
+pub struct Learner {
+    config: Config,
+    shared: Arc<Shared>,
+    messages: Receiver<ActorMessage>,
+    sac: Sac,
+    state: checkpoint::State,
+    replay: Replay,
+    metrics: Metrics,
+    reporter: Reporter,
+    schedule: RunSchedule,
+    out: PathBuf,
+    resets: Vec<Arc<AtomicU64>>,
+    connected: Vec<bool>,
+    evaluation: Option<EvaluationRound>,
+    last_eval: Option<f64>,
+    last_stats: UpdateStats,
+}
+
+impl Learner {
+    pub fn new(parts: LearnerParts) -> Result<Self> {
+        let LearnerParts {
+            config,
+            shared,
+            messages,
+            sac,
+            state,
+            out,
+            progress,
+            resets,
+        } = parts;
+        let replay = Replay::new(sac.nets.replay_layout(), config.sac.replay_capacity);
+        let env_steps = state.counters.env_steps;
+        Ok(Self {
+            metrics: Metrics::open(&out)?,
+            reporter: Reporter::new(progress, config.run.steps, env_steps, sac.updates),
+            schedule: RunSchedule::new(&config.run, env_steps, Instant::now()),
+            connected: vec![false; resets.len()],
+            config,
+            shared,
+            messages,
+            sac,
+            state,
+            replay,
+            out,
+            resets,
+            evaluation: None,
+            last_eval: None,
+            last_stats: UpdateStats::default(),
+        })
+    }
+
+    fn env_steps(&self) -> u64 {
+        self.shared.env_steps.load(Ordering::SeqCst)
+    }
+
+    /// Runs until the schedule stops the run (with a final evaluation unless interrupted),
+    /// then checkpoints and writes `summary.json`.
+    pub fn run(mut self) -> Result<Summary> {
+        let mut finishing: Option<Instant> = None;
+        loop {
+            while let Ok(message) = self.messages.try_recv() {
+                self.on_message(message)?;
+            }
+            let env_steps = self.env_steps();
+            match finishing {
+                None => {
+                    let interrupted = self.shared.stop.load(Ordering::SeqCst);
+                    let elapsed = self.reporter.elapsed();
+                    if let Some(reason) = self.schedule.stop_reason(env_steps, elapsed, interrupted)
+                    {
+                        self.begin_finishing(reason, env_steps)?;
+                        finishing = Some(Instant::now());
+                    } else if self.evaluation.is_none() && self.schedule.evaluation_due(env_steps) {
+                        self.start_evaluation(env_steps)?;
+                    }
+                }
+                Some(since) => {
+                    let timed_out = since.elapsed() > FINAL_EVAL_TIMEOUT;
+                    if timed_out {
+                        warn!("the final evaluation did not finish in time; stopping without it");
+                    }
+                    if self.evaluation.is_none()
+                        || self.shared.stop.load(Ordering::SeqCst)
+                        || timed_out
+                    {
+                        break;
+                    }
+                }
+            }
+            if finishing.is_none() && self.update_due(env_steps) {
+                self.update(env_steps)?;
+            } else if !self.wait_for_message()? {
+                break; // every actor is gone
+            }
+            self.reporter
+                .show(env_steps, self.sac.updates, self.last_stats.alpha);
+            if self.schedule.status_due(Instant::now()) {
+                self.reporter.status(env_steps, self.sac.updates);
+            }
+            if self.schedule.checkpoint_due(env_steps) {
+                self.checkpoint()?;
+            }
+        }
+        self.finish()
+    }
+
+    fn begin_finishing(&mut self, reason: StopReason, env_steps: u64) -> Result<()> {
+        info!(env_steps, ?reason, "finishing");
+        if reason != StopReason::Interrupted && self.config.run.eval_episodes > 0 {
+            // A final evaluation of the last weights (it replaces any round in progress).
+            self.start_evaluation(env_steps)?;
+        }
+        Ok(())
+    }
+
+    fn start_evaluation(&mut self, env_steps: u64) -> Result<()> {
+        self.evaluation = Some(EvaluationRound::start(
+            &self.shared,
+            &self.sac.nets,
+            env_steps,
+        )?);
+        Ok(())
+    }
+
+    /// Whether an update is owed and the replay can serve one.
+    fn update_due(&self, env_steps: u64) -> bool {
+        let (_, steps) = self.config.sequence_shape();
+        let ready = self.replay.can_sample(steps as usize);
+        self.shared.learner_ready.store(ready, Ordering::SeqCst);
+        ready && (self.sac.updates as f64) < updates_owed(env_steps, &self.config.sac)
+    }
+
+    fn update(&mut self, env_steps: u64) -> Result<()> {
+        let (sequences, steps) = self.config.sequence_shape();
+        let prefix = self.config.prefix() as usize;
+        let mut batch = self.replay.sample(
+            &mut self.state.rng,
+            sequences as usize,
+            steps as usize,
+            prefix,
+        );
+        random_shift(
+            &mut batch.images,
+            batch.sequences,
+            batch.length,
+            self.sac.nets.dims.image.map(|d| d as usize),
+            self.config.sac.random_shift,
+            &mut self.state.rng,
+        );
+        self.last_stats = self.sac.update(&batch);
+        let updates = self.sac.updates;
+        self.shared.updates.store(updates, Ordering::SeqCst);
+        if updates.is_multiple_of(self.config.run.weight_sync_every) {
+            let mut policy = self.shared.policy.lock().expect("policy lock");
+            policy.copy_from(&self.sac.nets)?;
+        }
+        if updates.is_multiple_of(LOG_EVERY_UPDATES) {
+            let actor_ns = self.shared.actor_ns.load(Ordering::SeqCst).max(1) as f64;
+            let env_wait_share = self.shared.env_wait_ns.load(Ordering::SeqCst) as f64 / actor_ns;
+            let fields = self.reporter.train_fields(
+                &self.last_stats,
+                env_steps,
+                updates,
+                env_wait_share,
+                self.replay.transitions(),
+            );
+            self.metrics.write("train", env_steps, fields)?;
+        }
+        Ok(())
+    }
+
+    /// Waits briefly for one message; false when every actor has gone.
+    fn wait_for_message(&mut self) -> Result<bool> {
+        let waited = Instant::now();
+        let received = self.messages.recv_timeout(IDLE_WAIT);
+        self.reporter.waited(waited.elapsed());
+        match received {
+            Ok(message) => self.on_message(message)?,
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    fn on_message(&mut self, message: ActorMessage) -> Result<()> {
+        match message {
+            ActorMessage::Episode { worker, finished } => self.on_episode(worker, *finished),
+            ActorMessage::Evaluation {
+                worker,
+                round,
+                successes,
+            } => self.on_evaluation(worker, round, &successes),
+            ActorMessage::Connected { worker } => {
+                self.connected[worker] = true;
+                Ok(())
+            }
+            ActorMessage::Dropped { worker, error } => {
+                let fields = json!({"worker": worker, "dropped": error});
+                self.metrics
+                    .write("worker", self.env_steps(), as_map(fields))
+            }
+        }
+    }
+
+    fn on_episode(&mut self, worker: usize, finished: FinishedEpisode) -> Result<()> {
+        self.replay.push(&finished.episode);
+        self.state.counters.episodes += 1;
+        self.reporter.recent.push(finished.success);
+        let env_steps = self.env_steps();
+        let fields = json!({
+            "env_steps": env_steps,
+            "return": finished.ret,
+            "success": finished.success,
+            "worker": worker,
+        });
+        self.metrics.write("episode", env_steps, as_map(fields))
+    }
+
+    fn on_evaluation(&mut self, worker: usize, round: u64, successes: &[f64]) -> Result<()> {
+        let expected = self.connected.iter().filter(|&&c| c).count();
+        let Some(evaluation) = self.evaluation.as_mut().filter(|e| e.round == round) else {
+            return Ok(()); // a round that was replaced (by the final one)
+        };
+        if let Some(result) = evaluation.add(worker, successes, expected) {
+            self.evaluation = None;
+            self.record_evaluation(&result)?;
+        }
+        Ok(())
+    }
+
+    fn record_evaluation(&mut self, result: &EvaluationResult) -> Result<()> {
+        let fields = json!({
+            "env_steps": result.env_steps,
+            "success_mean": result.mean,
+            "success_std": result.std,
+            "episodes": result.episodes as f64,
+        });
+        self.metrics
+            .write("eval", result.env_steps, as_map(fields))?;
+        info!(
+            env_steps = result.env_steps,
+            success = result.mean,
+            std = result.std,
+            episodes = result.episodes,
+            "evaluation"
+        );
+        self.last_eval = Some(result.mean);
+        if result.beats(self.state.best.as_ref()) {
+            let best = result.as_best(CODE_VERSION);
+            let nets = self.shared.eval_policy.lock().expect("eval policy lock");
+            checkpoint::save_best(&self.out, &nets, &best)?;
+            info!(
+                env_steps = result.env_steps,
+                success = result.mean,
+                "new best evaluation: kept in best/"
+            );
+            self.state.best = Some(best);
+        }
+        Ok(())
+    }
+
+    fn checkpoint(&mut self) -> Result<()> {
+        let counters = &mut self.state.counters;
+        counters.env_steps = self.shared.env_steps.load(Ordering::SeqCst);
+        counters.updates = self.sac.updates;
+        counters.resets = self
+            .resets
+            .iter()
+            .map(|r| r.load(Ordering::SeqCst))
+            .collect();
+        checkpoint::save(&self.out, &self.sac, &self.state)?;
+        self.metrics.flush()
+    }
+
+    fn finish(mut self) -> Result<Summary> {
+        self.shared.stop.store(true, Ordering::SeqCst);
+        self.checkpoint()?;
+        self.reporter.finish();
+        let summary = Summary {
+            env_steps: self.env_steps(),
+            updates: self.sac.updates,
+            episodes: self.state.counters.episodes,
+            wall_s: self.reporter.elapsed().as_secs_f64(),
+            train_success: self.reporter.recent.mean(),
+            eval_success: self.last_eval,
+            best_eval: self.state.best.clone(),
+        };
+        std::fs::write(
+            self.out.join("summary.json"),
+            serde_json::to_string_pretty(&summary).unwrap_or_default(),
+        )?;
+        Ok(summary)
+    }
+}
+
+fn as_map(value: Value) -> Map<String, Value> {
+    match value {
+        Value::Object(map) => map,
+        _ => Map::new(),
+    }
+}

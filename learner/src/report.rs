@@ -1,0 +1,214 @@
+//! What a run shows while it trains: the progress bar (on a terminal), a status line every
+//! 30 s in the log, and the fields of the `train` metric records.
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::{Map, Value};
+use tracing::info;
+
+use crate::sac::UpdateStats;
+
+/// Training episodes the reported success is averaged over.
+pub const RECENT_EPISODES: usize = 20;
+
+/// Mean success of the last `RECENT_EPISODES` training episodes.
+#[derive(Clone, Debug, Default)]
+pub struct RecentSuccess {
+    values: VecDeque<f64>,
+}
+
+impl RecentSuccess {
+    pub fn push(&mut self, success: f64) {
+        self.values.push_back(success);
+        if self.values.len() > RECENT_EPISODES {
+            self.values.pop_front();
+        }
+    }
+
+    /// NaN before the first episode.
+    pub fn mean(&self) -> f64 {
+        if self.values.is_empty() {
+            f64::NAN
+        } else {
+            self.values.iter().sum::<f64>() / self.values.len() as f64
+        }
+    }
+}
+
+/// Rates since this invocation started (a resumed run counts from its resume).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rates {
+    pub env_steps_per_s: f64,
+    pub updates_per_s: f64,
+    /// Seconds until `total` env steps at the current rate.
+    pub eta_s: f64,
+}
+
+impl Rates {
+    pub fn new(env_steps: (u64, u64), updates: (u64, u64), total: u64, wall: Duration) -> Self {
+        let wall = wall.as_secs_f64().max(1e-9);
+        let env_steps_per_s = env_steps.1.saturating_sub(env_steps.0) as f64 / wall;
+        Self {
+            env_steps_per_s,
+            updates_per_s: updates.1.saturating_sub(updates.0) as f64 / wall,
+            eta_s: total.saturating_sub(env_steps.1) as f64 / env_steps_per_s.max(1e-9),
+        }
+    }
+}
+
+/// The learner's reporting: progress bar, status lines, train-record fields.
+pub struct Reporter {
+    bar: ProgressBar,
+    started: Instant,
+    start_env_steps: u64,
+    start_updates: u64,
+    total_steps: u64,
+    /// Time the learner waited for data.
+    waited: Duration,
+    pub recent: RecentSuccess,
+}
+
+impl Reporter {
+    pub fn new(progress: bool, total_steps: u64, env_steps: u64, updates: u64) -> Self {
+        let bar = if progress {
+            ProgressBar::new(total_steps)
+        } else {
+            ProgressBar::hidden()
+        };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} env steps ({per_sec}, ETA {eta}) {msg}",
+            )
+            .expect("template")
+            .progress_chars("=> "),
+        );
+        bar.set_position(env_steps);
+        Self {
+            bar,
+            started: Instant::now(),
+            start_env_steps: env_steps,
+            start_updates: updates,
+            total_steps,
+            waited: Duration::ZERO,
+            recent: RecentSuccess::default(),
+        }
+    }
+
+    pub fn elapsed(&self) -> Duration {
+        self.started.elapsed()
+    }
+
+    pub fn waited(&mut self, time: Duration) {
+        self.waited += time;
+    }
+
+    pub fn rates(&self, env_steps: u64, updates: u64) -> Rates {
+        Rates::new(
+            (self.start_env_steps, env_steps),
+            (self.start_updates, updates),
+            self.total_steps,
+            self.elapsed(),
+        )
+    }
+
+    /// The progress bar's position and message.
+    pub fn show(&self, env_steps: u64, updates: u64, alpha: f64) {
+        self.bar.set_position(env_steps.min(self.total_steps));
+        self.bar.set_message(format!(
+            "success {:.3} | updates {updates} | alpha {alpha:.3}",
+            self.recent.mean()
+        ));
+    }
+
+    /// One status line in the log.
+    pub fn status(&self, env_steps: u64, updates: u64) {
+        let rates = self.rates(env_steps, updates);
+        info!(
+            env_steps,
+            updates,
+            success = format!("{:.3}", self.recent.mean()),
+            rate = format!("{:.1}/s", rates.env_steps_per_s),
+            eta_s = rates.eta_s as u64,
+            "status"
+        );
+    }
+
+    /// The fields of a `train` record (metric names in `metrics.rs`). `env_wait_share`
+    /// comes from the actors: the share of their time they waited for the learner.
+    pub fn train_fields(
+        &self,
+        stats: &UpdateStats,
+        env_steps: u64,
+        updates: u64,
+        env_wait_share: f64,
+        replay: usize,
+    ) -> Map<String, Value> {
+        let rates = self.rates(env_steps, updates);
+        let mut fields = match serde_json::to_value(stats) {
+            Ok(Value::Object(map)) => map,
+            _ => Map::new(),
+        };
+        let wall = self.elapsed().as_secs_f64().max(1e-9);
+        for (key, value) in [
+            ("env_steps", Value::from(env_steps)),
+            ("updates", updates.into()),
+            ("env_steps_per_s", rates.env_steps_per_s.into()),
+            ("updates_per_s", rates.updates_per_s.into()),
+            (
+                "learner_wait_share",
+                (self.waited.as_secs_f64() / wall).into(),
+            ),
+            ("env_wait_share", env_wait_share.into()),
+            ("replay", replay.into()),
+        ] {
+            fields.insert(key.into(), value);
+        }
+        fields
+    }
+
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recent_success_averages_the_last_episodes() {
+        let mut recent = RecentSuccess::default();
+        assert!(recent.mean().is_nan());
+        for i in 0..(RECENT_EPISODES + 5) {
+            recent.push(if i < 5 { 0.0 } else { 1.0 });
+        }
+        assert_eq!(recent.mean(), 1.0);
+        recent.push(0.0);
+        assert!((recent.mean() - 0.95).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rates_count_from_the_start_of_the_invocation() {
+        let rates = Rates::new((1000, 3000), (0, 500), 10_000, Duration::from_secs(100));
+        assert_eq!(rates.env_steps_per_s, 20.0);
+        assert_eq!(rates.updates_per_s, 5.0);
+        assert_eq!(rates.eta_s, 350.0);
+    }
+
+    #[test]
+    fn train_fields_carry_the_update_and_the_rates() {
+        let reporter = Reporter::new(false, 100, 0, 0);
+        let stats = UpdateStats {
+            critic_loss: 1.5,
+            ..Default::default()
+        };
+        let fields = reporter.train_fields(&stats, 40, 10, 0.25, 123);
+        assert_eq!(fields["critic_loss"], 1.5);
+        assert_eq!(fields["env_steps"], 40);
+        assert_eq!(fields["replay"], 123);
+        assert_eq!(fields["env_wait_share"], 0.25);
+        assert!(fields["updates_per_s"].as_f64().unwrap() > 0.0);
+    }
+}

@@ -1,0 +1,195 @@
+//! A run's clock: how many updates it owes, and when it evaluates, checkpoints, reports and
+//! stops. Pure bookkeeping, apart from the work it schedules, so each rule has a test.
+
+use std::time::{Duration, Instant};
+
+use crate::config::{RunConfig, SacConfig};
+
+/// How often the learner logs a status line.
+pub const STATUS_EVERY: Duration = Duration::from_secs(30);
+
+/// Updates owed after `env_steps`: `updates_per_step` per env step past the warm-up. The
+/// learner updates while it owes; the actors wait while they are too far ahead of it.
+pub fn updates_owed(env_steps: u64, sac: &SacConfig) -> f64 {
+    env_steps.saturating_sub(sac.warmup_steps) as f64 * sac.updates_per_step
+}
+
+/// Why a run ends.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopReason {
+    /// `run.steps` env steps done.
+    Steps,
+    /// `run.wall_time_limit_s` reached.
+    WallTime,
+    /// Ctrl-C, or the caller's shutdown signal.
+    Interrupted,
+}
+
+/// When a run evaluates, checkpoints, reports and stops.
+#[derive(Clone, Debug)]
+pub struct RunSchedule {
+    steps: u64,
+    wall_time_limit: Option<Duration>,
+    eval_every: u64,
+    checkpoint_every: u64,
+    next_eval: u64,
+    next_checkpoint: u64,
+    next_status: Instant,
+}
+
+impl RunSchedule {
+    /// The schedule of a run standing at `env_steps` (0, or where a resumed run left off).
+    pub fn new(run: &RunConfig, env_steps: u64, now: Instant) -> Self {
+        Self {
+            steps: run.steps,
+            wall_time_limit: (run.wall_time_limit_s > 0.0)
+                .then(|| Duration::from_secs_f64(run.wall_time_limit_s)),
+            eval_every: run.eval_every,
+            checkpoint_every: run.checkpoint_every,
+            next_eval: if run.eval_every > 0 {
+                env_steps + run.eval_every
+            } else {
+                u64::MAX
+            },
+            next_checkpoint: env_steps + run.checkpoint_every,
+            next_status: now + STATUS_EVERY,
+        }
+    }
+
+    /// Whether the run should end now, and why (an interruption first).
+    pub fn stop_reason(
+        &self,
+        env_steps: u64,
+        elapsed: Duration,
+        interrupted: bool,
+    ) -> Option<StopReason> {
+        if interrupted {
+            Some(StopReason::Interrupted)
+        } else if env_steps >= self.steps {
+            Some(StopReason::Steps)
+        } else if self.wall_time_limit.is_some_and(|limit| elapsed >= limit) {
+            Some(StopReason::WallTime)
+        } else {
+            None
+        }
+    }
+
+    /// True once for every `eval_every` env steps reached (never for 0). Ask only when no
+    /// round is in progress: a round that comes due meanwhile starts after it.
+    pub fn evaluation_due(&mut self, env_steps: u64) -> bool {
+        let due = env_steps >= self.next_eval;
+        if due {
+            self.next_eval += self.eval_every;
+        }
+        due
+    }
+
+    /// True once for every `checkpoint_every` env steps reached.
+    pub fn checkpoint_due(&mut self, env_steps: u64) -> bool {
+        let due = env_steps >= self.next_checkpoint;
+        if due {
+            self.next_checkpoint += self.checkpoint_every;
+        }
+        due
+    }
+
+    /// True every `STATUS_EVERY`.
+    pub fn status_due(&mut self, now: Instant) -> bool {
+        let due = now >= self.next_status;
+        if due {
+            self.next_status = now + STATUS_EVERY;
+        }
+        due
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run() -> RunConfig {
+        RunConfig {
+            steps: 1000,
+            eval_every: 300,
+            checkpoint_every: 400,
+            ..RunConfig::default()
+        }
+    }
+
+    #[test]
+    fn updates_are_owed_past_the_warm_up_at_the_configured_ratio() {
+        let sac = SacConfig {
+            warmup_steps: 100,
+            updates_per_step: 0.5,
+            ..SacConfig::default()
+        };
+        assert_eq!(updates_owed(50, &sac), 0.0);
+        assert_eq!(updates_owed(100, &sac), 0.0);
+        assert_eq!(updates_owed(300, &sac), 100.0);
+    }
+
+    #[test]
+    fn evaluations_and_checkpoints_come_once_per_period() {
+        let mut schedule = RunSchedule::new(&run(), 0, Instant::now());
+        let evaluations: Vec<u64> = (0..=1000)
+            .step_by(50)
+            .filter(|&s| schedule.evaluation_due(s))
+            .collect();
+        assert_eq!(evaluations, [300, 600, 900]);
+        let checkpoints: Vec<u64> = (0..=1000)
+            .step_by(50)
+            .filter(|&s| schedule.checkpoint_due(s))
+            .collect();
+        assert_eq!(checkpoints, [400, 800]);
+        // A resumed run counts from where it stands; eval_every = 0 never evaluates.
+        let mut resumed = RunSchedule::new(&run(), 700, Instant::now());
+        assert!(!resumed.evaluation_due(900) && resumed.evaluation_due(1000));
+        let mut never = RunSchedule::new(
+            &RunConfig {
+                eval_every: 0,
+                ..run()
+            },
+            0,
+            Instant::now(),
+        );
+        assert!(!never.evaluation_due(u64::MAX - 1));
+    }
+
+    #[test]
+    fn a_run_stops_at_its_steps_its_wall_time_or_an_interruption() {
+        let second = Duration::from_secs(1);
+        let unlimited = RunSchedule::new(&run(), 0, Instant::now());
+        assert_eq!(unlimited.stop_reason(999, 1000 * second, false), None);
+        assert_eq!(
+            unlimited.stop_reason(1000, second, false),
+            Some(StopReason::Steps)
+        );
+        assert_eq!(
+            unlimited.stop_reason(10, second, true),
+            Some(StopReason::Interrupted)
+        );
+        let limited = RunSchedule::new(
+            &RunConfig {
+                wall_time_limit_s: 60.0,
+                ..run()
+            },
+            0,
+            Instant::now(),
+        );
+        assert_eq!(limited.stop_reason(10, 59 * second, false), None);
+        assert_eq!(
+            limited.stop_reason(10, 60 * second, false),
+            Some(StopReason::WallTime)
+        );
+    }
+
+    #[test]
+    fn status_lines_come_every_period() {
+        let start = Instant::now();
+        let mut schedule = RunSchedule::new(&run(), 0, start);
+        assert!(!schedule.status_due(start + STATUS_EVERY / 2));
+        assert!(schedule.status_due(start + STATUS_EVERY));
+        assert!(!schedule.status_due(start + STATUS_EVERY + STATUS_EVERY / 2));
+        assert!(schedule.status_due(start + 2 * STATUS_EVERY + STATUS_EVERY / 2));
+    }
+}
