@@ -2,8 +2,9 @@
 //! each model learns, a killed worker is reconnected, a run resumes from its checkpoint.
 //!
 //! The mock's reward is only earned by reading the image: a random policy scores a
-//! success of 0.667 on it, the best policy that ignores the image 0.75, one that reads
-//! the square up to 1.0.
+//! success of 11/30 on it, the best policy that ignores the image 0.5 (`BLIND_OPTIMUM`, in
+//! `envserver/envserver/mock_env.py`), one that reads the square up to 1.0. A model that
+//! clears the blind optimum by a margin has learnt to read pixels.
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -12,7 +13,13 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-const RANDOM_SUCCESS: f64 = 2.0 / 3.0;
+/// The best success of a policy that ignores the image (a = 0.5 everywhere).
+const BLIND_OPTIMUM: f64 = 0.5;
+/// How far above the blind optimum a model must score to count as reading its pixels: the
+/// final evaluation's 8 episodes x 80 steps put a blind policy's mean within about 0.01 of
+/// 0.5 (the per-step success has a standard deviation of about 0.2), so 0.05 is over five
+/// standard errors. (Seed 1 measured 0.63-0.69 for the four models.)
+const SEEING_MARGIN: f64 = 0.05;
 
 fn python() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python")
@@ -94,16 +101,18 @@ fn train_on_mock(model: &str, steps: u64, out: &Path, extra: &[&str]) -> std::pr
     vacm(&[&common[..], FAST, extra].concat())
 }
 
-fn trains_and_beats_random(model: &str) {
+fn trains_and_reads_pixels(model: &str) {
     let out = scratch(model);
     let output = train_on_mock(model, 2500, &out, &["--seed", "1"]);
     let summary = summary(&output);
     let success = summary["eval_success"]
         .as_f64()
         .expect("a final evaluation");
+    eprintln!("{model}: deterministic success {success:.3} on the mock");
     assert!(
-        success > RANDOM_SUCCESS + 0.06,
-        "{model}: deterministic success {success:.3} does not beat random ({RANDOM_SUCCESS:.3})"
+        success > BLIND_OPTIMUM + SEEING_MARGIN,
+        "{model}: deterministic success {success:.3} does not clear the blind optimum \
+         ({BLIND_OPTIMUM}) by {SEEING_MARGIN}: it has not learnt to read the image"
     );
     assert!(summary["updates"].as_u64().unwrap() > 1000);
     // The final evaluation played run.eval_episodes (default 8) episodes: 2 batches of K = 4.
@@ -135,22 +144,22 @@ fn trains_and_beats_random(model: &str) {
 
 #[test]
 fn sac_learns_the_mock() {
-    trains_and_beats_random("sac");
+    trains_and_reads_pixels("sac");
 }
 
 #[test]
 fn vision_model_learns_the_mock() {
-    trains_and_beats_random("vision");
+    trains_and_reads_pixels("vision");
 }
 
 #[test]
 fn cognition_model_learns_the_mock() {
-    trains_and_beats_random("cognition");
+    trains_and_reads_pixels("cognition");
 }
 
 #[test]
 fn vacm_learns_the_mock() {
-    trains_and_beats_random("vacm");
+    trains_and_reads_pixels("vacm");
 }
 
 /// A child process killed and reaped when dropped, so a failing assertion leaves no

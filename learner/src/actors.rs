@@ -515,6 +515,88 @@ async fn evaluation_batch(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nets::VALVE;
+
+    fn context() -> (ActorContext, crossbeam_channel::Receiver<ActorMessage>) {
+        let config = Config::default(); // VACM: with memory, so states are recorded
+        let dims = Dims {
+            privileged: 0,
+            ..VALVE
+        };
+        let nets = || Networks::new(&config, &dims, tch::Device::Cpu);
+        let (messages, received) = crossbeam_channel::bounded(4);
+        let ctx = ActorContext {
+            worker: 0,
+            workers: 1,
+            address: "test".into(),
+            local: None,
+            shared: Arc::new(Shared::new(0, 0, nets(), nets())),
+            messages,
+            config: config.clone(),
+            dims: dims.clone(),
+            privileged: vec![],
+            bounds: ActionBounds::new(&[0.0; 6], &[1.0; 6]),
+            resets: Arc::new(AtomicU64::new(0)),
+        };
+        (ctx, received)
+    }
+
+    fn observations(k: usize, level: u8) -> Batch {
+        Batch {
+            images: vec![level; k * VALVE.image_bytes()],
+            joints: vec![level as f32; k * 9],
+            rewards: vec![0.5; k],
+            terminated: vec![false; k],
+            truncated: vec![false; k],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn an_ended_episode_is_handed_over_whole_and_a_failed_one_dropped() {
+        let (ctx, _received) = context();
+        let mut rng = stream(0, Purpose::Acting, 0);
+        let reset = observations(2, 1);
+        let mut envs = TrainingEnvs::start(&ctx, 2, &reset, &mut rng);
+        let acted = ctx.act(&reset, envs.window.as_mut(), Choice::Deterministic);
+        // Step 1: both go on.
+        let next = observations(2, 2);
+        assert!(envs
+            .after_step(&ctx, &acted, &next, &mut rng)
+            .unwrap()
+            .is_empty());
+        // Step 2: env 0's episode is truncated (its final frame comes aside, `next` shows
+        // the new episode); env 1's env raised.
+        let acted = ctx.act(&next, envs.window.as_mut(), Choice::Deterministic);
+        let mut last = observations(2, 9);
+        last.truncated[0] = true;
+        last.finals = vec![(0, vec![3; VALVE.image_bytes()], vec![3.0; 9])];
+        last.failures = vec![(1, "boom".into())];
+        let finished = envs.after_step(&ctx, &acted, &last, &mut rng).unwrap();
+        assert_eq!(finished.len(), 1);
+        let episode = &finished[0].episode;
+        assert_eq!(episode.transitions(), 2);
+        let frame = VALVE.image_bytes();
+        assert_eq!(episode.images.len(), 3 * frame);
+        // Frames: reset, step 1, then the final observation (not the new episode's).
+        assert_eq!(
+            [
+                episode.images[0],
+                episode.images[frame],
+                episode.images[2 * frame]
+            ],
+            [1, 2, 3]
+        );
+        assert_eq!(episode.states.len(), 3 * ctx.state_size());
+        assert_eq!(finished[0].ret, 1.0);
+        // Both envs start over: no transition yet, first frame from `last`.
+        assert!(envs.collectors.iter().all(|c| c.transitions() == 0));
+        // A protocol error: an episode that ends without its final observation.
+        let acted = ctx.act(&last, envs.window.as_mut(), Choice::Deterministic);
+        let mut broken = observations(2, 4);
+        broken.terminated[1] = true;
+        assert!(envs.after_step(&ctx, &acted, &broken, &mut rng).is_err());
+    }
 
     #[test]
     fn backoff_doubles_up_to_its_cap_and_resets() {

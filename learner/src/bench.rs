@@ -38,25 +38,30 @@ pub struct BenchArgs {
     pub env: String,
 }
 
+/// An 80-step episode of random valve-sized data in `layout`.
+pub fn random_episode(layout: Layout, rng: &mut Rng) -> Episode {
+    let n = 80;
+    let frames = n + 1;
+    let mut images = vec![0u8; frames * layout.image];
+    rand::RngCore::fill_bytes(rng, &mut images);
+    Episode {
+        images,
+        joints: normals(rng, frames * layout.joints),
+        privileged: normals(rng, frames * layout.privileged),
+        states: normals(rng, frames * layout.state)
+            .iter()
+            .map(|v| v * 0.1)
+            .collect(),
+        actions: uniforms(rng, n * layout.action, -1.0, 1.0),
+        rewards: normals(rng, n),
+        terminal: vec![false; n],
+    }
+}
+
 pub fn filled_replay(layout: Layout, episodes: usize, rng: &mut Rng) -> Replay {
     let mut replay = Replay::new(layout, 100_000);
     for _ in 0..episodes {
-        let n = 80;
-        let frames = n + 1;
-        let mut images = vec![0u8; frames * layout.image];
-        rand::RngCore::fill_bytes(rng, &mut images);
-        replay.push(&Episode {
-            images,
-            joints: normals(rng, frames * layout.joints),
-            privileged: normals(rng, frames * layout.privileged),
-            states: normals(rng, frames * layout.state)
-                .iter()
-                .map(|v| v * 0.1)
-                .collect(),
-            actions: uniforms(rng, n * layout.action, -1.0, 1.0),
-            rewards: normals(rng, n),
-            terminal: vec![false; n],
-        });
+        replay.push(&random_episode(layout, rng));
     }
     replay
 }

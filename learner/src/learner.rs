@@ -361,3 +361,127 @@ fn as_map(value: Value) -> Map<String, Value> {
         _ => Map::new(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ModelKind;
+    use crate::nets::{Dims, Networks, VALVE};
+    use crate::rng::{stream, Purpose};
+
+    fn wait_until(what: &str, condition: impl Fn() -> bool) {
+        let started = Instant::now();
+        while !condition() {
+            assert!(started.elapsed() < Duration::from_secs(60), "{what}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// The update thread alone, fed by hand: it updates as many times as it owes, asks for
+    /// a final evaluation when the steps are done, keeps the evaluated weights as the best,
+    /// and leaves a checkpoint, metrics and a summary.
+    #[test]
+    fn the_learner_updates_what_it_owes_and_finishes_with_an_evaluation() {
+        let mut config = Config::default();
+        config.model.kind = ModelKind::Sac;
+        config.sac.batch = 32;
+        config.sac.warmup_steps = 0;
+        config.run.steps = 1000;
+        config.run.eval_every = 0;
+        config.run.eval_episodes = 2;
+        let dims = Dims {
+            privileged: 0,
+            ..VALVE
+        };
+        let out = std::env::temp_dir().join(format!("vacm-learner-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        std::fs::create_dir_all(&out).unwrap();
+        let sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], tch::Device::Cpu);
+        let nets = || Networks::new(&config, &dims, tch::Device::Cpu);
+        let shared = Arc::new(Shared::new(0, 0, nets(), nets()));
+        let (sender, messages) = crossbeam_channel::bounded(16);
+        let learner = Learner::new(LearnerParts {
+            config: config.clone(),
+            shared: shared.clone(),
+            messages,
+            state: checkpoint::State {
+                counters: Default::default(),
+                rng: stream(0, Purpose::Learner, 0),
+                code_version: "test".into(),
+                best: None,
+            },
+            sac,
+            out: out.clone(),
+            progress: false,
+            resets: vec![Arc::new(AtomicU64::new(3))],
+        })
+        .unwrap();
+        let thread = std::thread::spawn(move || learner.run());
+        let mut rng = stream(1, Purpose::Learner, 0);
+        let layout = crate::nets::Networks::new(&config, &dims, tch::Device::Cpu).replay_layout();
+        sender.send(ActorMessage::Connected { worker: 0 }).unwrap();
+        for _ in 0..3 {
+            let finished = FinishedEpisode {
+                episode: crate::bench::random_episode(layout, &mut rng),
+                success: 0.5,
+                ret: 1.0,
+            };
+            sender
+                .send(ActorMessage::Episode {
+                    worker: 0,
+                    finished: Box::new(finished),
+                })
+                .unwrap();
+        }
+        shared.env_steps.store(250, Ordering::SeqCst);
+        wait_until("250 updates", || {
+            shared.updates.load(Ordering::SeqCst) >= 250
+        });
+        std::thread::sleep(Duration::from_millis(100));
+        assert_eq!(
+            shared.updates.load(Ordering::SeqCst),
+            250,
+            "no more than owed"
+        );
+        shared.env_steps.store(1000, Ordering::SeqCst);
+        wait_until("the final evaluation round", || {
+            shared.eval_round.load(Ordering::SeqCst) == 1
+        });
+        sender
+            .send(ActorMessage::Evaluation {
+                worker: 0,
+                round: 1,
+                successes: vec![0.8, 0.6],
+            })
+            .unwrap();
+        let summary = thread.join().unwrap().unwrap();
+        assert_eq!(
+            (summary.env_steps, summary.updates, summary.episodes),
+            (1000, 250, 3)
+        );
+        assert_eq!(summary.eval_success, Some(0.7));
+        assert_eq!(summary.best_eval.as_ref().unwrap().success, 0.7);
+        assert_eq!(summary.best_eval.unwrap().updates, 250);
+        let saved: checkpoint::State = serde_json::from_str(
+            &std::fs::read_to_string(checkpoint::dir(&out).join("state.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(saved.counters.updates, 250);
+        assert_eq!(saved.counters.resets, [3]);
+        let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+        let kinds: Vec<String> = metrics
+            .lines()
+            .map(|l| {
+                serde_json::from_str::<Value>(l).unwrap()["kind"]
+                    .as_str()
+                    .unwrap()
+                    .to_string()
+            })
+            .collect();
+        assert_eq!(kinds.iter().filter(|k| *k == "episode").count(), 3);
+        assert_eq!(kinds.iter().filter(|k| *k == "train").count(), 2); // every 100 updates
+        assert_eq!(kinds.iter().filter(|k| *k == "eval").count(), 1);
+        assert!(out.join("best/model.safetensors").exists() && out.join("summary.json").exists());
+        std::fs::remove_dir_all(out).unwrap();
+    }
+}

@@ -465,17 +465,49 @@ mod tests {
     }
 
     #[test]
-    fn adam_descends_a_quadratic() {
+    fn adam_follows_torchs_adam() {
+        // torch.optim.Adam's trajectory on the same problem, written by
+        // scripts/adam_fixture.py with the .venv's torch.
+        let fixture: serde_json::Value =
+            serde_json::from_str(include_str!("../fixtures/adam_torch.json")).unwrap();
+        let floats = |v: &serde_json::Value| -> Vec<f32> {
+            v.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap() as f32)
+                .collect()
+        };
         let store = VarStore::new(Device::Cpu);
-        let x = store.root().var("x", &[2], tch::nn::Init::Const(3.0));
-        let mut adam = Adam::of_store(&store, 0.1);
-        for _ in 0..300 {
+        let x = store.root().var("x", &[3], tch::nn::Init::Const(0.0));
+        let w = store.root().var("w", &[2, 2], tch::nn::Init::Const(0.0));
+        tch::no_grad(|| {
+            x.shallow_clone()
+                .copy_(&Tensor::from_slice(&floats(&fixture["x0"])));
+            w.shallow_clone()
+                .copy_(&Tensor::from_slice(&floats(&fixture["w0"])).view([2, 2]));
+        });
+        let c = Tensor::from_slice(&floats(&fixture["c"]));
+        let t = Tensor::from_slice(&floats(&fixture["t"])).view([2, 2]);
+        let mut adam = Adam::of_store(&store, fixture["lr"].as_f64().unwrap());
+        for (step, expected) in fixture["trajectory"].as_array().unwrap().iter().enumerate() {
             adam.zero_grad();
-            let loss = x.square().sum(Kind::Float);
+            let loss = (&c * x.square()).sum(Kind::Float)
+                + (&w - &t).pow_tensor_scalar(4).sum(Kind::Float);
             loss.backward();
             adam.step();
+            for (name, ours, theirs) in [
+                ("x", &x, floats(&expected["x"])),
+                ("w", &w, floats(&expected["w"])),
+            ] {
+                let ours: Vec<f32> = ours.flatten(0, -1).try_into().unwrap();
+                for (a, b) in ours.iter().zip(&theirs) {
+                    assert!(
+                        (a - b).abs() < 1e-5,
+                        "step {step}, {name}: ours {ours:?}, torch {theirs:?}"
+                    );
+                }
+            }
         }
-        assert!(x.abs().max().double_value(&[]) < 0.05);
     }
 
     #[test]
