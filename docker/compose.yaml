@@ -7,8 +7,8 @@ services:
       context: ..
       dockerfile: docker/Dockerfile.envserver
     image: vacm/envserver:latest
-    # ROBEL's 9-D action mode, as scripts/main.sh: the paper's 6-D mode cannot turn the valve.
-    command: ["--env", "vacm/ValveScrew-v0", "--num-envs", "8", "--port", "50051", "--bind", "0.0.0.0", "--env-option", "action_mode=robel"]
+    # The paper's 6-D action mode (abduction and flexion per finger), as scripts/main.sh.
+    command: ["--env", "vacm/ValveScrew-v0", "--num-envs", "8", "--port", "50051", "--bind", "0.0.0.0", "--env-option", "action_mode=paper"]
     expose: ["50051"]
     healthcheck:
       test: ["CMD", "python", "-m", "envserver", "health", "127.0.0.1:50051"]

@@ -1,18 +1,19 @@
 #!/usr/bin/env bash
-# Issue 4's learning evidence: SAC and VACM on vacm/ValveScrew-v0 (base), trained side by
+# Learning evidence: SAC and VACM on vacm/ValveScrew-v0 (base), trained side by
 # side on this machine (each run: 1 local worker x 4 envs, 1 torch thread, so the two share
 # the 2 cores without oversubscribing them), each ending after a wall-time limit with a
 # final deterministic evaluation. Resumable: run it again and each run continues from its
 # last checkpoint (the wall-time limit counts per invocation).
-#   scripts/evidence.sh [SECONDS]      # default 7000 s: inside issue 4's 2-hour budget
+#   scripts/evidence.sh [SECONDS]      # default 7000 s: inside a 2-hour budget
 #   RUNS="vacm:0 vacm:1" scripts/evidence.sh   # which MODEL:SEED runs (default "sac:0 vacm:0")
 #   SUFFIX=-target EXTRA="--set sac.target_representation=true" RUNS=vacm:0 scripts/evidence.sh
 #                                      # a variant: options appended to a new run's flags
+#   ACTION_MODE=robel SUFFIX=-robel scripts/evidence.sh   # ROBEL's 9-D action (default: paper)
 # Runs land in runs/evidence-MODEL[-seedN]SUFFIX (seed 0 has no -seedN); each keeps its best
 # evaluated policy in best/ beside the checkpoint.
 # On the base scene reset is deterministic, so a deterministic evaluation plays one
 # episode: 4 (one batch of the K envs) say all that 16 would.
-# Then: python -m envserver.plots curves runs/evidence-sac runs/evidence-vacm --out X.png
+# Then: .venv/bin/python -m vacm_analysis curves runs/evidence-sac runs/evidence-vacm --out X.png
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
@@ -29,10 +30,8 @@ for spec in ${RUNS:-sac:0 vacm:0}; do
   if [ -f "$run/checkpoint/state.json" ]; then
     args=(train --resume "$run" "${common[@]}")
   else
-    # ROBEL's 9-D action mode: with the paper's 6-D mode (third joint held) no gait turns
-    # the valve (README, "Learning evidence").
     args=(train --model "$model" --seed "$seed" --steps 200000 --workers 1 --envs-per-worker 4
-      --out "$run" --env-option action_mode=robel
+      --out "$run" --env-option action_mode="${ACTION_MODE:-paper}"
       --set run.torch_threads=1 --set run.eval_every=5000 --set run.eval_episodes=4
       --set run.checkpoint_every=5000 ${EXTRA:-} "${common[@]}")
   fi

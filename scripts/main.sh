@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The main job: set-up, then a default VACM training on local env workers (no Docker), in
-# ROBEL's 9-D action mode.
+# the paper's 6-D action mode (per finger: abduction and flexion).
 #   scripts/main.sh                 # trains into runs/main, resuming it if it exists
 #   scripts/main.sh --steps 50000   # any `vacm train` flag
 set -euo pipefail
@@ -11,6 +11,5 @@ run=runs/main
 if [ -f "$run/checkpoint/state.json" ]; then
   exec target/release/vacm train --resume "$run" "$@"
 fi
-# ROBEL's 9-D action mode: in the paper's 6-D mode (third joint of each finger held) no gait
-# turns the valve, so nothing can be learnt there (README, "Learning evidence").
-exec target/release/vacm train --model vacm --out "$run" --env-option action_mode=robel "$@"
+# The mode is the env's default; named so the run's config.toml says it.
+exec target/release/vacm train --model vacm --out "$run" --env-option action_mode=paper "$@"

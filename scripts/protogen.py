@@ -66,9 +66,7 @@ def stale_files() -> list[str]:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument(
-        "--check", action="store_true", help="fail if the stubs are stale"
-    )
+    parser.add_argument("--check", action="store_true", help="fail if the stubs are stale")
     args = parser.parse_args(argv)
     if args.check:
         stale = stale_files()

@@ -4,7 +4,7 @@
 #   - .venv/ with the pinned Python packages (envserver/requirements.lock) and libtorch
 #     (torch==2.13.0 from PyPI, learner/requirements-torch.lock);
 #   - ROBEL's assets (robel==0.1.2, without its obsolete dependencies);
-#   - the envserver package itself (editable);
+#   - the envserver and vacm_analysis packages themselves (editable);
 #   - the Rust learner (cargo build --release), linked to the .venv's libtorch.
 # Quick when nothing changed: a stamp keyed by the hash of its inputs skips the installs,
 # and cargo rebuilds nothing.
@@ -17,7 +17,7 @@ python=${PYTHON:-python3}
 
 inputs_hash() {
   cat "$root/scripts/setup.sh" "$root/envserver/requirements.lock" "$root/envserver/pyproject.toml" \
-    "$root/learner/requirements-torch.lock" |
+    "$root/analysis/pyproject.toml" "$root/learner/requirements-torch.lock" |
     sha256sum | cut -d' ' -f1
 }
 
@@ -79,6 +79,7 @@ pip install --no-deps robel==0.1.2
 # compat mode puts envserver/ on sys.path, so the package wins over the folder of the same
 # name when commands run from the repository root.
 pip install --no-deps -e "$root/envserver" --config-settings editable_mode=compat
+pip install --no-deps -e "$root/analysis" --config-settings editable_mode=compat
 echo "$want" >"$stamp"
 echo "setup: building the learner"
 build_learner

@@ -7,11 +7,12 @@ scripts/setup.sh
 # shellcheck source=scripts/env.sh
 source scripts/env.sh
 py=.venv/bin/python
-echo "== ruff check"; $py -m ruff check envserver
-echo "== ruff format --check"; $py -m ruff format --check envserver
-echo "== proto stubs"; $py -m envserver.protogen --check
+python_code=(envserver analysis scripts)
+echo "== ruff check"; $py -m ruff check "${python_code[@]}"
+echo "== ruff format --check"; $py -m ruff format --check "${python_code[@]}"
+echo "== proto stubs"; $py scripts/protogen.py --check
 echo "== cargo fmt --check"; cargo fmt --all --check
 echo "== cargo clippy"; cargo clippy --release --locked --all-targets --quiet -- -D warnings
-echo "== pytest"; $py -m pytest envserver/tests -q
+echo "== pytest"; $py -m pytest envserver/tests analysis/tests -q
 # Two at a time: each integration test trains against its own worker processes.
 echo "== cargo test"; cargo test --release --locked -- --test-threads=2

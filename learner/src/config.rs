@@ -97,7 +97,7 @@ pub struct SacConfig {
     /// Updates per env step (paper: 1).
     pub updates_per_step: f64,
     /// Discount (not in the paper; 0.95, a horizon of about 20 of the 80 steps, beat 0.99
-    /// side by side for both SAC and VACM: README, "Learning evidence").
+    /// side by side for both SAC and VACM: docs/experiments.md).
     pub gamma: f64,
     /// Steps of reward summed before the critic target bootstraps (1: SAC's own one-step
     /// target; not in the paper). Off-policy without correction, as DrQ-v2 and Rainbow use
