@@ -212,6 +212,8 @@ struct ActorState {
     rng: Rng,
     /// Training reset seeds of this worker slot.
     seeds: EnvSeeds,
+    /// Resets a resumed run made before, whose seeds the first reset skips.
+    resets_to_skip: u64,
     evaluations_done: u64,
 }
 
@@ -219,13 +221,12 @@ struct ActorState {
 pub async fn run(ctx: ActorContext) {
     let deadline = Duration::from_secs_f64(ctx.config.run.worker_deadline_s);
     let seed = ctx.config.run.seed;
-    let mut seeds = EnvSeeds::new(seed, Purpose::TrainingResets, ctx.worker);
-    // A resumed run continues the slot's seed sequence after its earlier resets.
-    let k = ctx.config.run.envs_per_worker as u64;
-    seeds.skip(ctx.resets.load(Ordering::SeqCst) * k);
     let mut state = ActorState {
         rng: stream(seed, Purpose::Acting, ctx.worker as u64),
-        seeds,
+        seeds: EnvSeeds::new(seed, Purpose::TrainingResets, ctx.worker),
+        // A resumed run continues the slot's seed sequence after its earlier resets, of K
+        // seeds each (K is the worker's, known once connected).
+        resets_to_skip: ctx.resets.load(Ordering::SeqCst),
         evaluations_done: ctx.shared.eval_round.load(Ordering::SeqCst),
     };
     let mut backoff = Backoff::new();
@@ -288,7 +289,9 @@ struct TrainingEnvs {
     collectors: Vec<EpisodeCollector>,
     window: Option<Window>,
     noise: Noise,
-    /// Each env's privileged state at reset (an env that starts over starts from it).
+    /// Each env's privileged state at reset. An env that starts over (same-step autoreset,
+    /// no new seed) starts from it again: the valve env's reset is deterministic, and
+    /// autoreset responses carry the new episode's frame but the old episode's info.
     reset_privileged: Vec<Vec<f32>>,
 }
 
@@ -395,6 +398,8 @@ fn frame<'a>(ctx: &ActorContext, batch: &'a Batch, env: usize, privileged: &'a [
 /// when the learner has gone.
 async fn train(ctx: &ActorContext, client: &mut EnvClient, state: &mut ActorState) -> Result<bool> {
     let k = client.spec.num_envs;
+    let skipped = std::mem::take(&mut state.resets_to_skip);
+    state.seeds.skip(skipped * k as u64);
     ctx.resets.fetch_add(1, Ordering::SeqCst);
     let seeds = state.seeds.take(k);
     let mut batch = client.reset(&seeds, "").await?;

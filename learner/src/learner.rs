@@ -131,6 +131,9 @@ impl Learner {
                     if let Some(reason) = self.schedule.stop_reason(env_steps, elapsed, interrupted)
                     {
                         self.begin_finishing(reason, env_steps)?;
+                        if self.evaluation.is_none() || self.shared.stop.load(Ordering::SeqCst) {
+                            break; // no final evaluation to wait for
+                        }
                         finishing = Some(Instant::now());
                     } else if self.evaluation.is_none() && self.schedule.evaluation_due(env_steps) {
                         self.start_evaluation(env_steps)?;
@@ -149,7 +152,8 @@ impl Learner {
                     }
                 }
             }
-            if finishing.is_none() && self.update_due(env_steps) {
+            let update_due = self.update_due(env_steps);
+            if finishing.is_none() && update_due {
                 self.update(env_steps)?;
             } else if !self.wait_for_message()? {
                 break; // every actor is gone
@@ -234,14 +238,17 @@ impl Learner {
     /// Waits briefly for one message; false when every actor has gone.
     fn wait_for_message(&mut self) -> Result<bool> {
         let waited = Instant::now();
-        let received = self.messages.recv_timeout(IDLE_WAIT);
+        let going_on = match self.messages.recv_timeout(IDLE_WAIT) {
+            Ok(message) => {
+                self.on_message(message)?;
+                true
+            }
+            Err(RecvTimeoutError::Timeout) => true,
+            Err(RecvTimeoutError::Disconnected) => false,
+        };
+        // Handling what arrived counts as waiting: the learner had nothing to update.
         self.reporter.waited(waited.elapsed());
-        match received {
-            Ok(message) => self.on_message(message)?,
-            Err(RecvTimeoutError::Timeout) => {}
-            Err(RecvTimeoutError::Disconnected) => return Ok(false),
-        }
-        Ok(true)
+        Ok(going_on)
     }
 
     fn on_message(&mut self, message: ActorMessage) -> Result<()> {

@@ -199,6 +199,17 @@ async fn run_with_workers(
         .iter()
         .map(|&r| Arc::new(AtomicU64::new(r)))
         .collect();
+    // Before any actor starts, so that a failure here (the run folder) leaves none behind.
+    let learner = Learner::new(LearnerParts {
+        config: config.clone(),
+        shared: shared.clone(),
+        messages: receiver,
+        sac,
+        state,
+        out: options.out.clone(),
+        progress: options.progress,
+        resets: resets.clone(),
+    })?;
     let bounds = ActionBounds::new(&spec.action_low, &spec.action_high);
     let tasks: Vec<_> = addresses
         .iter()
@@ -229,16 +240,6 @@ async fn run_with_workers(
             shared.stop.store(true, Ordering::SeqCst);
         })
     };
-    let learner = Learner::new(LearnerParts {
-        config: config.clone(),
-        shared: shared.clone(),
-        messages: receiver,
-        sac,
-        state,
-        out: options.out.clone(),
-        progress: options.progress,
-        resets,
-    })?;
     let summary = tokio::task::spawn_blocking(move || learner.run())
         .await
         .map_err(|source| LearnerError::Task {
