@@ -1,16 +1,27 @@
-//! `vacm bench`: prints figures, asserts nothing.
+//! `vacm bench`: prints figures, asserts nothing; `--json FILE` writes them too.
 //!
+//! 0. The machine's own rates: a 2048 x 2048 float32 matmul, and a bfloat16 one where the
+//!    CPU has AMX (`amx_bf16` in /proc/cpuinfo), in GFLOP/s.
 //! 1. ms per 256-sample update of each model on valve-sized data, and, for the memory
 //!    models, the same update with the naive re-encoding of 256 x 20 frames (each sample
-//!    its own window), side by side.
+//!    its own window), side by side; the update's FLOPs (`flops.rs`), the achieved GFLOP/s,
+//!    and its cost in matmul-equivalent GFLOP (update seconds x the fp32 matmul rate: a
+//!    machine-independent size of the work); where the time goes, as shares of the update.
 //! 2. The VACM update with 1 and 2 torch threads.
 //! 3. End to end: a short training run on W local workers x K envs, with env steps/s and
 //!    the shares of wall time the learner waited for envs and the envs for the learner.
+//!
+//! JSON keys (stable): `update_ms.MODEL`, `naive_ms.MODEL` (null without memory),
+//! `gflop.MODEL`, `gflops.MODEL`, `cost_matmul_gflop.MODEL`, `shares.MODEL.PART`,
+//! `matmul_gflops_f32`, `matmul_gflops_bf16` (null without AMX), `threads`, `cpu`,
+//! `env_steps_per_s` and `updates_per_s` (null when the end-to-end run is skipped).
 
+use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
-use serde_json::Value;
+use serde_json::{json, Map, Value};
+use tch::{Kind, Tensor};
 
 use crate::config::{Config, ModelKind};
 use crate::error::Result;
@@ -36,6 +47,142 @@ pub struct BenchArgs {
     /// gymnasium id of the end-to-end run.
     #[arg(long, default_value = "vacm/ValveScrew-v0")]
     pub env: String,
+    /// Also write every figure to this JSON file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// The CPU's model name (/proc/cpuinfo), or "unknown".
+pub fn cpu_name() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|info| {
+            info.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, name)| name.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Whether the CPU has AMX with bfloat16 (read from its flags at run time).
+pub fn has_amx_bf16() -> bool {
+    std::fs::read_to_string("/proc/cpuinfo").is_ok_and(|info| {
+        info.lines()
+            .filter(|l| l.starts_with("flags"))
+            .any(|l| l.split_whitespace().any(|f| f == "amx_bf16"))
+    })
+}
+
+/// GFLOP/s of a 2048 x 2048 matmul in `kind` (median of `iterations`).
+pub fn matmul_gflops(kind: Kind, iterations: usize) -> f64 {
+    let n = 2048;
+    let a = Tensor::randn([n, n], (Kind::Float, tch::Device::Cpu)).to_kind(kind);
+    let b = Tensor::randn([n, n], (Kind::Float, tch::Device::Cpu)).to_kind(kind);
+    let _ = a.matmul(&b); // warm-up
+    let seconds = median(
+        (0..iterations.max(3))
+            .map(|_| {
+                let started = Instant::now();
+                let _ = a.matmul(&b);
+                started.elapsed().as_secs_f64()
+            })
+            .collect(),
+    );
+    2.0 * (n as f64).powi(3) / seconds / 1e9
+}
+
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(|a, b| a.total_cmp(b));
+    values[values.len() / 2]
+}
+
+/// Median ms of `work` over `iterations` runs (after two warm-ups).
+fn time_ms(iterations: usize, mut work: impl FnMut()) -> f64 {
+    work();
+    work();
+    median(
+        (0..iterations.max(1))
+            .map(|_| {
+                let started = Instant::now();
+                work();
+                started.elapsed().as_secs_f64() * 1000.0
+            })
+            .collect(),
+    )
+}
+
+/// Where an update's time goes: each part timed on its own, on the update's shapes (ms).
+/// `other` is the update's time the parts do not account for (dispatch, copies, sampling
+/// into tensors, losses); a part timed alone may run a little faster or slower than inside
+/// the update, so the shares are estimates.
+fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String, Value> {
+    let dims = VALVE;
+    let mut sac = Sac::new(config, &dims, &[0.0; 6], &[1.0; 6], tch::Device::Cpu);
+    let mut rng = stream(1, Purpose::Learner, 0);
+    let replay = filled_replay(sac.nets.replay_layout(), 40, &mut rng);
+    let (sequences, steps) = config.sequence_shape();
+    let batch = replay.sample(
+        &mut rng,
+        sequences as usize,
+        steps as usize,
+        config.prefix() as usize,
+    );
+    let nets = &sac.nets;
+    let frames = (batch.sequences * batch.length) as i64;
+    let [h, w, c] = dims.image;
+    let images = Tensor::from_slice(&batch.images).view([frames, h, w, c]);
+    let joints = Tensor::from_slice(&batch.joints).view([frames, dims.joints]);
+    let mut parts = Map::new();
+    let encoder = time_ms(iterations, || {
+        let (y, _) = nets.observation_features(&images, &joints);
+        y.sum(Kind::Float).backward();
+    });
+    parts.insert("encoder".into(), encoder.into());
+    let features = || nets.sequence_features(&batch);
+    let memory = if nets.memory.is_some() {
+        let both = time_ms(iterations, || features().z.sum(Kind::Float).backward());
+        (both - encoder).max(0.0)
+    } else {
+        0.0
+    };
+    parts.insert("memory".into(), memory.into());
+    let samples = sequences * steps;
+    let width = crate::nets::feature_width(&config.model, &dims) + dims.privileged;
+    let z = Tensor::randn([samples, width], (Kind::Float, tch::Device::Cpu));
+    let actions = Tensor::rand([samples, dims.action], (Kind::Float, tch::Device::Cpu));
+    let critics = time_ms(iterations, || {
+        let (q1, q2) = nets.critic.forward(&z, &actions);
+        (q1 + q2).sum(Kind::Float).backward();
+    });
+    parts.insert("critics".into(), critics.into());
+    let actor_input = z.narrow(1, 0, width - dims.privileged);
+    let actor = time_ms(iterations, || {
+        let sample = nets.actor.sample(&actor_input, 0.0);
+        let (q1, q2) = nets.critic.forward(&z, &sample.squashed);
+        (sample.log_prob - q1.minimum(&q2))
+            .sum(Kind::Float)
+            .backward();
+    });
+    parts.insert("actor".into(), actor.into());
+    let targets = time_ms(iterations, || {
+        tch::no_grad(|| {
+            let next = nets.actor.sample(&actor_input, 0.0);
+            let _ = nets.critic.forward(&z, &next.squashed);
+        })
+    });
+    parts.insert("targets".into(), targets.into());
+    let optimizer = time_ms(iterations, || {
+        for adam in [&mut sac.critic_optimizer, &mut sac.actor_optimizer] {
+            adam.clip(10.0);
+            adam.step();
+        }
+        crate::sac::polyak(sac.target_store(), &sac.nets.representation, 0.005);
+    });
+    parts.insert("optimizer".into(), optimizer.into());
+    let accounted = encoder + memory + critics + actor + targets + optimizer;
+    parts.insert("other".into(), (update_ms - accounted).max(0.0).into());
+    parts
 }
 
 /// An 80-step episode of random valve-sized data in `layout`.
@@ -91,15 +238,30 @@ fn time_update(
 }
 
 pub async fn run(args: BenchArgs) -> Result<()> {
+    let threads = tch::get_num_threads();
+    let cpu = cpu_name();
     println!(
-        "vacm bench ({}), torch threads {}",
-        crate::CODE_VERSION,
-        tch::get_num_threads()
+        "vacm bench ({}), torch threads {threads}, {cpu}",
+        crate::CODE_VERSION
     );
+    let mut figures = Map::new();
+    figures.insert("code_version".into(), crate::CODE_VERSION.into());
+    figures.insert("threads".into(), threads.into());
+    figures.insert("cpu".into(), cpu.into());
+    let f32_rate = matmul_gflops(Kind::Float, args.iterations);
+    let bf16_rate = has_amx_bf16().then(|| matmul_gflops(Kind::BFloat16, args.iterations));
+    println!(
+        "0. 2048x2048 matmul: {f32_rate:.0} GFLOP/s float32, {}",
+        bf16_rate.map_or("no AMX: bfloat16 not measured".into(), |r| format!(
+            "{r:.0} GFLOP/s bfloat16 (AMX)"
+        ))
+    );
+    figures.insert("matmul_gflops_f32".into(), f32_rate.into());
+    figures.insert("matmul_gflops_bf16".into(), json!(bf16_rate));
     println!("1. ms per 256-sample update on 32x32 valve-sized data");
     println!(
-        "{:<10} {:>12} {:>16} {:>8}",
-        "model", "update ms", "naive 256x20 ms", "speedup"
+        "{:<10} {:>10} {:>12} {:>8} {:>7} {:>8} {:>10}   time shares",
+        "model", "update ms", "naive ms", "speedup", "GFLOP", "GFLOP/s", "cost GFLOP"
     );
     for kind in [
         ModelKind::Sac,
@@ -107,6 +269,7 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         ModelKind::Cognition,
         ModelKind::Vacm,
     ] {
+        let name = kind.name();
         let mut config = Config::default();
         config.model.kind = kind;
         let (sequences, steps) = config.sequence_shape();
@@ -118,18 +281,43 @@ pub async fn run(args: BenchArgs) -> Result<()> {
             prefix,
             args.iterations,
         );
-        if kind.memory() {
-            // Naive: every one of the 256 samples encodes its own 20-frame window.
-            let naive = time_update(&config, 256, 1, prefix, args.iterations.min(5));
-            println!(
-                "{:<10} {:>12.1} {:>16.1} {:>7.1}x",
-                kind.name(),
-                ms,
-                naive,
-                naive / ms
-            );
-        } else {
-            println!("{:<10} {:>12.1} {:>16} {:>8}", kind.name(), ms, "-", "-");
+        // Naive: every one of the 256 samples encodes its own 20-frame window.
+        let naive = kind
+            .memory()
+            .then(|| time_update(&config, 256, 1, prefix, args.iterations.min(5)));
+        let gflop = crate::flops::update(&config, &VALVE).total / 1e9;
+        let achieved = gflop / (ms / 1000.0);
+        let cost = ms / 1000.0 * f32_rate;
+        let parts = time_parts(&config, ms, args.iterations);
+        let shares: Map<String, Value> = parts
+            .iter()
+            .map(|(part, t)| (part.clone(), (t.as_f64().unwrap_or(0.0) / ms).into()))
+            .collect();
+        let shown: Vec<String> = shares
+            .iter()
+            .map(|(part, share)| format!("{part} {:.0}%", 100.0 * share.as_f64().unwrap_or(0.0)))
+            .collect();
+        println!(
+            "{name:<10} {ms:>10.1} {:>12} {:>8} {gflop:>7.2} {achieved:>8.1} {cost:>10.1}   {}",
+            naive.map_or("-".into(), |n| format!("{n:.1}")),
+            naive.map_or("-".into(), |n| format!("{:.1}x", n / ms)),
+            shown.join(", ")
+        );
+        for (key, value) in [
+            ("update_ms", json!(ms)),
+            ("naive_ms", json!(naive)),
+            ("gflop", json!(gflop)),
+            ("gflops", json!(achieved)),
+            ("cost_matmul_gflop", json!(cost)),
+            ("shares", Value::Object(shares)),
+        ] {
+            // Each figure is an object keyed by model: `update_ms.vacm`, ...
+            let by_model = figures
+                .entry(key)
+                .or_insert_with(|| Value::Object(Map::new()));
+            if let Value::Object(by_model) = by_model {
+                by_model.insert(name.into(), value);
+            }
         }
     }
     println!("2. VACM update by torch threads");
@@ -178,11 +366,15 @@ pub async fn run(args: BenchArgs) -> Result<()> {
             .lines()
             .filter_map(|l| serde_json::from_str::<Value>(l).ok())
             .rfind(|v| v["kind"] == "train");
-        println!(
-            "   {:.1} env steps/s, {:.1} updates/s over {wall:.0} s (start-up included)",
+        let (env_rate, update_rate) = (
             summary.env_steps as f64 / wall,
-            summary.updates as f64 / wall
+            summary.updates as f64 / wall,
         );
+        println!(
+            "   {env_rate:.1} env steps/s, {update_rate:.1} updates/s over {wall:.0} s (start-up included)"
+        );
+        figures.insert("env_steps_per_s".into(), env_rate.into());
+        figures.insert("updates_per_s".into(), update_rate.into());
         if let Some(t) = last_train {
             println!(
                 "   learner waited for envs {:.0}% of wall time; envs waited for the learner {:.0}% of acting time",
@@ -191,6 +383,16 @@ pub async fn run(args: BenchArgs) -> Result<()> {
             );
         }
         let _ = std::fs::remove_dir_all(out);
+    }
+    for key in ["env_steps_per_s", "updates_per_s"] {
+        figures.entry(key).or_insert(Value::Null);
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(
+            path,
+            serde_json::to_string_pretty(&Value::Object(figures)).unwrap_or_default(),
+        )?;
+        println!("figures written to {}", path.display());
     }
     Ok(())
 }

@@ -11,6 +11,7 @@ pub mod config;
 pub mod envclient;
 pub mod error;
 pub mod evaluation;
+pub mod flops;
 pub mod learner;
 pub mod metrics;
 pub mod model;
