@@ -139,7 +139,70 @@ fn trains_and_reads_pixels(model: &str) {
     assert!(run["code_version"].as_str().unwrap().starts_with("0.1.0"));
     assert!(!records(&out, "train").is_empty() && !records(&out, "episode").is_empty());
     assert!(std::fs::read_dir(out.join("tensorboard")).unwrap().count() == 1);
+    evaluates_on_held_out_seeds(model, &out);
     let _ = std::fs::remove_dir_all(out);
+}
+
+/// `vacm eval` of the kept policy: every scenario, the same numbers twice, still reading
+/// pixels on seeds training never used, and an unknown scenario refused by name.
+fn evaluates_on_held_out_seeds(model: &str, out: &Path) {
+    let run = out.to_str().unwrap();
+    let eval = |extra: &[&str]| {
+        let mut args = vec!["eval", "--run", run, "--episodes", "8"];
+        args.extend_from_slice(extra);
+        vacm(&args)
+    };
+    let output = eval(&[]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let read = || -> Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval/best.json")).unwrap()).unwrap()
+    };
+    let first = read();
+    let scenarios = first["scenarios"].as_object().unwrap();
+    assert_eq!(scenarios.len(), 3, "{first}");
+    for (scenario, result) in scenarios {
+        let success = result["success_mean"].as_f64().unwrap();
+        assert_eq!(result["episodes"], 8);
+        assert!(
+            (0.0..=1.0).contains(&success),
+            "{model} on {scenario}: {success}"
+        );
+    }
+    // On the scene it was trained on, the policy still reads the square on new seeds (the
+    // visual changes may well break it: training never saw them).
+    let base = scenarios["base"]["success_mean"].as_f64().unwrap();
+    assert!(
+        base > BLIND_OPTIMUM,
+        "{model} on held-out base seeds: {base:.3}"
+    );
+    let csv = std::fs::read_to_string(out.join("eval/best.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 3 * 8);
+    let seed: i64 = csv
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .nth(2)
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(
+        seed >= 1 << 62,
+        "held-out seeds lie in [2^62, 2^62 + 2^61): {seed}"
+    );
+    assert!(eval(&[]).status.success());
+    assert_eq!(
+        read()["scenarios"],
+        first["scenarios"],
+        "same run, same seed: same numbers"
+    );
+    let refused = eval(&["--scenarios", "fog"]);
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("unknown scenario \"fog\""));
 }
 
 #[test]

@@ -3,7 +3,8 @@
 
 use tch::{Kind, Tensor};
 
-use crate::envclient::Batch;
+use crate::envclient::{Batch, EnvClient};
+use crate::error::Result;
 use crate::model::memory::Window;
 use crate::model::policy::to_bounds;
 use crate::nets::Networks;
@@ -98,6 +99,40 @@ pub fn act(
             states_before,
         }
     })
+}
+
+/// One deterministic episode on each of a worker's K envs, reset with `seeds` (K of them)
+/// in `scenario` ("" for the worker's own): their success rates (eqs. 6-8; NaN for an env
+/// that reports none). `act` picks the K actions, advancing `window` (the memory models).
+pub async fn deterministic_episodes(
+    client: &mut EnvClient,
+    seeds: &[i64],
+    scenario: &str,
+    mut window: Option<Window>,
+    mut act: impl FnMut(&Batch, Option<&mut Window>) -> Acted,
+) -> Result<Vec<f64>> {
+    let k = seeds.len();
+    let mut batch = client.reset(seeds, scenario).await?;
+    let mut successes: Vec<Vec<f64>> = vec![vec![]; k];
+    let mut ended = vec![false; k];
+    while !ended.iter().all(|&e| e) {
+        let acted = act(&batch, window.as_mut());
+        let next = client.step(&acted.actions).await?;
+        for i in 0..k {
+            if ended[i] {
+                continue;
+            }
+            if let Some(s) = next.info("success") {
+                successes[i].push(s[i]);
+            }
+            ended[i] = next.terminated[i] || next.truncated[i];
+        }
+        batch = next;
+    }
+    Ok(successes
+        .iter()
+        .map(|s| s.iter().sum::<f64>() / s.len() as f64)
+        .collect())
 }
 
 fn to_vec(t: &Tensor) -> Vec<f32> {

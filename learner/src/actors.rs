@@ -474,7 +474,11 @@ async fn evaluate(ctx: &ActorContext, client: &mut EnvClient, round: u64) -> Res
     let mut seeds = EnvSeeds::new(ctx.config.run.seed, Purpose::EvaluationResets, ctx.worker);
     let mut scores = Vec::with_capacity(batches * k);
     for _ in 0..batches {
-        scores.extend(evaluation_batch(ctx, client, &seeds.take(k)).await?);
+        let (batch_seeds, window) = (seeds.take(k), ctx.window(k));
+        let played = acting::deterministic_episodes(client, &batch_seeds, "", window, |b, w| {
+            ctx.act(b, w, Choice::Deterministic)
+        });
+        scores.extend(played.await?);
     }
     info!(
         worker = ctx.worker,
@@ -483,38 +487,6 @@ async fn evaluate(ctx: &ActorContext, client: &mut EnvClient, round: u64) -> Res
         "evaluation episodes done"
     );
     Ok(scores)
-}
-
-/// One deterministic episode on each of the K envs, reset with `seeds`: their success rates.
-async fn evaluation_batch(
-    ctx: &ActorContext,
-    client: &mut EnvClient,
-    seeds: &[i64],
-) -> Result<Vec<f64>> {
-    let k = seeds.len();
-    let mut batch = client.reset(seeds, "").await?;
-    let mut window = ctx.window(k);
-    let mut successes: Vec<Vec<f64>> = vec![vec![]; k];
-    let mut ended = vec![false; k];
-    while !ended.iter().all(|&e| e) {
-        let acted = ctx.act(&batch, window.as_mut(), Choice::Deterministic);
-        let next = client.step(&acted.actions).await?;
-        for i in 0..k {
-            if ended[i] {
-                continue;
-            }
-            if let Some(s) = next.info("success") {
-                successes[i].push(s[i]);
-            }
-            ended[i] = next.terminated[i] || next.truncated[i];
-        }
-        batch = next;
-    }
-    // NaN for an env that reports no success rate.
-    Ok(successes
-        .iter()
-        .map(|s| s.iter().sum::<f64>() / s.len() as f64)
-        .collect())
 }
 
 #[cfg(test)]

@@ -80,6 +80,8 @@ pub struct WorkerSpec {
     pub action_dim: usize,
     pub action_low: Vec<f32>,
     pub action_high: Vec<f32>,
+    /// The scenarios a reset may ask for.
+    pub scenarios: Vec<String>,
     pub info_keys: Vec<String>,
 }
 
@@ -139,6 +141,7 @@ impl WorkerSpec {
             action_dim: action.shape[0] as usize,
             action_low: low,
             action_high: high,
+            scenarios: spec.scenarios,
             info_keys: spec.info_keys,
         })
     }

@@ -12,6 +12,7 @@ pub mod envclient;
 pub mod error;
 pub mod evaluation;
 pub mod flops;
+pub mod heldout;
 pub mod learner;
 pub mod metrics;
 pub mod model;

@@ -20,6 +20,8 @@ struct Cli {
 enum Command {
     /// Train a model. By default on W local env workers it starts and stops itself.
     Train(Box<TrainArgs>),
+    /// Evaluate a trained run's policy on each scenario, on held-out seeds.
+    Eval(vacm::heldout::EvalArgs),
     /// Time updates (per model, and against naive re-encoding) and end-to-end env steps.
     Bench(vacm::bench::BenchArgs),
     /// Print the default config (every hyperparameter) as TOML.
@@ -165,6 +167,9 @@ async fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Config => print!("{}", Config::default().to_toml()),
         Command::Bench(args) => vacm::bench::run(args).await?,
+        Command::Eval(args) => {
+            vacm::heldout::run(args).await?;
+        }
         Command::Train(args) => {
             let (config, out, resume) = build_config(&args)?;
             let progress =

@@ -42,7 +42,7 @@ pub struct TrainOptions {
 
 /// The learner's sizes from the first worker's spec, and the privileged entries the
 /// asymmetric critic reads.
-fn dims_of(spec: &WorkerSpec, config: &Config) -> (Dims, Vec<(String, Feature)>) {
+pub fn dims_of(spec: &WorkerSpec, config: &Config) -> (Dims, Vec<(String, Feature)>) {
     let privileged = if config.sac.asymmetric_critic {
         privileged_keys(&spec.info_keys)
     } else {

@@ -1,0 +1,278 @@
+//! `vacm eval`: a trained policy's deterministic success rate on each scenario, on seeds no
+//! training run or in-run evaluation uses (`rng::Purpose::HeldOutResets`, the range
+//! `[2^62, 2^62 + 2^61)`; training draws from `[0, 2^61)` and in-run evaluations from
+//! `[2^61, 2^62)`).
+//!
+//! Every scenario plays the same seeds, so the scenarios differ only in what is drawn
+//! (the visual changes never alter the valve's trajectory). The same run, policy, seed and
+//! options give the same numbers. Results go to `RUN/eval/POLICY.json` and `.csv`.
+//!
+//! Table I uses `--policy best`: the weights a run kept for its best in-run evaluation on
+//! the base scene. That choice used the base scene's in-run seeds only, so the held-out
+//! numbers here are not selected on.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use clap::{Args, ValueEnum};
+use serde_json::json;
+use tracing::info;
+
+use crate::acting::{self, ActionBounds, Choice};
+use crate::checkpoint;
+use crate::config::Config;
+use crate::envclient::EnvClient;
+use crate::error::{LearnerError, Result};
+use crate::model::memory::Window;
+use crate::nets::Networks;
+use crate::rng::{EnvSeeds, Purpose};
+use crate::sac::Sac;
+use crate::train::dims_of;
+use crate::workers::{LocalWorker, WorkerCommand};
+
+/// Which weights of a run to evaluate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Policy {
+    /// `best/`: the best in-run evaluation's weights (Table I's choice).
+    Best,
+    /// The last checkpoint's weights.
+    Last,
+}
+
+impl Policy {
+    fn name(self) -> &'static str {
+        match self {
+            Policy::Best => "best",
+            Policy::Last => "last",
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// The run folder (its config.toml, best/ and checkpoint/).
+    #[arg(long)]
+    pub run: PathBuf,
+    #[arg(long, value_enum, default_value_t = Policy::Best)]
+    pub policy: Policy,
+    /// Scenarios, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "base,object_change,env_dynamics"
+    )]
+    pub scenarios: Vec<String>,
+    /// Episodes per scenario (rounded up to whole batches of the worker's K envs).
+    #[arg(long, default_value_t = 20)]
+    pub episodes: usize,
+    /// gymnasium.make option for the local worker, KEY=VALUE (repeatable), after the run's
+    /// own: e.g. held-out visual changes such as env_dynamics={"light_intensity":[3,5]}.
+    #[arg(long = "env-option")]
+    pub env_option: Vec<String>,
+    /// Envs of the local worker (default: the run's envs per worker).
+    #[arg(long)]
+    pub envs: Option<usize>,
+    /// A running worker to evaluate on instead of a local one (HOST:PORT).
+    #[arg(long = "env-addr")]
+    pub env_addr: Option<String>,
+    /// Where the JSON and CSV go (default RUN/eval/POLICY.{json,csv}).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// One scenario's result.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ScenarioResult {
+    pub scenario: String,
+    pub success_mean: f64,
+    pub success_std: f64,
+    pub episodes: usize,
+    /// (reset seed, success rate) of each episode.
+    pub per_episode: Vec<(i64, f64)>,
+}
+
+/// Runs `vacm eval`; returns each scenario's result (also written to disk).
+pub async fn run(args: EvalArgs) -> Result<Vec<ScenarioResult>> {
+    let text = std::fs::read_to_string(args.run.join("config.toml")).map_err(|e| {
+        LearnerError::Config(format!("{} has no config.toml: {e}", args.run.display()))
+    })?;
+    let config = Config::from_toml(&text)?;
+    if args.episodes == 0 {
+        return Err(LearnerError::Config("--episodes must be at least 1".into()));
+    }
+    let local = match &args.env_addr {
+        Some(_) => None,
+        None => {
+            let mut options = config.run.env_options.clone();
+            options.extend(args.env_option.iter().cloned());
+            let command = WorkerCommand {
+                env: config.run.env.clone(),
+                num_envs: args.envs.unwrap_or(config.run.envs_per_worker),
+                options,
+                log_dir: args.run.join("eval").join("workers"),
+            };
+            Some(LocalWorker::start(command, 0).await?)
+        }
+    };
+    let address = match (&args.env_addr, &local) {
+        (Some(address), _) => address.clone(),
+        (None, Some(worker)) => worker.address.clone(),
+        (None, None) => unreachable!("a local worker was started"),
+    };
+    let result = evaluate(&args, &config, &address).await;
+    if let Some(worker) = local {
+        worker.stop().await;
+    }
+    result
+}
+
+async fn evaluate(args: &EvalArgs, config: &Config, address: &str) -> Result<Vec<ScenarioResult>> {
+    let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
+    let mut client = EnvClient::connect(address, deadline).await?;
+    let spec = client.spec.clone();
+    for scenario in &args.scenarios {
+        if !spec.scenarios.contains(scenario) {
+            return Err(LearnerError::Config(format!(
+                "unknown scenario {scenario:?}; {} offers {:?}",
+                spec.env_id, spec.scenarios
+            )));
+        }
+    }
+    let (dims, _) = dims_of(&spec, config);
+    let nets = load_policy(
+        &args.run,
+        args.policy,
+        config,
+        &spec.action_low,
+        &spec.action_high,
+        &dims,
+    )?;
+    let bounds = ActionBounds::new(&spec.action_low, &spec.action_high);
+    let k = spec.num_envs;
+    let batches = args.episodes.div_ceil(k);
+    let mut results = vec![];
+    for scenario in &args.scenarios {
+        // The same held-out seeds for every scenario.
+        let mut seeds = EnvSeeds::new(config.run.seed, Purpose::HeldOutResets, 0);
+        let mut per_episode = vec![];
+        for _ in 0..batches {
+            let batch_seeds = seeds.take(k);
+            let window = config.model.kind.memory().then(|| {
+                Window::with_sizes(
+                    k as i64,
+                    config.model.lstm_hidden,
+                    config.model.window,
+                    tch::Device::Cpu,
+                )
+            });
+            let successes = acting::deterministic_episodes(
+                &mut client,
+                &batch_seeds,
+                scenario,
+                window,
+                |b, w| acting::act(&nets, b, w, Choice::Deterministic, &bounds),
+            )
+            .await?;
+            per_episode.extend(batch_seeds.into_iter().zip(successes));
+        }
+        let result = summarise(scenario, per_episode);
+        println!(
+            "{:<14} success {:.3} +- {:.3} over {} episodes",
+            result.scenario, result.success_mean, result.success_std, result.episodes
+        );
+        results.push(result);
+    }
+    write(args, config, &spec.env_id, &results)?;
+    Ok(results)
+}
+
+fn load_policy(
+    run: &Path,
+    policy: Policy,
+    config: &Config,
+    low: &[f32],
+    high: &[f32],
+    dims: &crate::nets::Dims,
+) -> Result<Networks> {
+    match policy {
+        Policy::Best => {
+            let mut nets = Networks::new(config, dims, tch::Device::Cpu);
+            let best = checkpoint::load_best(run, &mut nets)?;
+            info!(
+                env_steps = best.env_steps,
+                success = best.success,
+                "evaluating best/"
+            );
+            Ok(nets)
+        }
+        Policy::Last => {
+            let mut sac = Sac::new(config, dims, low, high, tch::Device::Cpu);
+            let state = checkpoint::load(run, &mut sac)?;
+            info!(
+                env_steps = state.counters.env_steps,
+                "evaluating the last checkpoint"
+            );
+            Ok(sac.nets)
+        }
+    }
+}
+
+fn summarise(scenario: &str, per_episode: Vec<(i64, f64)>) -> ScenarioResult {
+    let n = per_episode.len() as f64;
+    let mean = per_episode.iter().map(|(_, s)| s).sum::<f64>() / n;
+    let variance = per_episode
+        .iter()
+        .map(|(_, s)| (s - mean).powi(2))
+        .sum::<f64>()
+        / n;
+    ScenarioResult {
+        scenario: scenario.into(),
+        success_mean: mean,
+        success_std: variance.sqrt(),
+        episodes: per_episode.len(),
+        per_episode,
+    }
+}
+
+fn write(args: &EvalArgs, config: &Config, env: &str, results: &[ScenarioResult]) -> Result<()> {
+    let base = args
+        .out
+        .clone()
+        .unwrap_or_else(|| args.run.join("eval").join(args.policy.name()));
+    if let Some(parent) = base.parent() {
+        std::fs::create_dir_all(parent)?;
+    }
+    let scenarios: serde_json::Map<String, serde_json::Value> = results
+        .iter()
+        .map(|r| {
+            (
+                r.scenario.clone(),
+                json!({"success_mean": r.success_mean, "success_std": r.success_std, "episodes": r.episodes}),
+            )
+        })
+        .collect();
+    let summary = json!({
+        "run": args.run,
+        "policy": args.policy.name(),
+        "model": config.model.kind.name(),
+        "seed": config.run.seed,
+        "env": env,
+        "env_options": config.run.env_options.iter().chain(&args.env_option).collect::<Vec<_>>(),
+        "seed_range": "held-out [2^62, 2^62 + 2^61)",
+        "code_version": crate::CODE_VERSION,
+        "scenarios": scenarios,
+    });
+    std::fs::write(
+        base.with_extension("json"),
+        serde_json::to_string_pretty(&summary).unwrap_or_default(),
+    )?;
+    let mut csv = String::from("scenario,episode,seed,success\n");
+    for result in results {
+        for (episode, (seed, success)) in result.per_episode.iter().enumerate() {
+            csv.push_str(&format!("{},{episode},{seed},{success}\n", result.scenario));
+        }
+    }
+    std::fs::write(base.with_extension("csv"), csv)?;
+    println!("written to {}", base.with_extension("json").display());
+    Ok(())
+}
