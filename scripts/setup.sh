@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Idempotent set-up of everything the project needs, on a fresh machine or an old one:
 #   - system libraries for headless rendering (Mesa EGL, OSMesa as fallback), when missing;
-#   - .venv/ with the pinned Python packages (envserver/requirements.lock) and libtorch
+#   - .venv/ with the pinned Python packages (envserver/ and analysis/requirements.lock) and libtorch
 #     (torch==2.13.0 from PyPI, learner/requirements-torch.lock);
 #   - ROBEL's assets (robel==0.1.2, without its obsolete dependencies);
 #   - the envserver and vacm_analysis packages themselves (editable);
@@ -17,7 +17,8 @@ python=${PYTHON:-python3}
 
 inputs_hash() {
   cat "$root/scripts/setup.sh" "$root/envserver/requirements.lock" "$root/envserver/pyproject.toml" \
-    "$root/analysis/pyproject.toml" "$root/learner/requirements-torch.lock" |
+    "$root/analysis/pyproject.toml" "$root/analysis/requirements.lock" \
+    "$root/learner/requirements-torch.lock" |
     sha256sum | cut -d' ' -f1
 }
 
@@ -73,6 +74,7 @@ pip() {
 # pip 24.1+ refuses robel 0.1.2's malformed metadata ("transforms3d>=0.3.0<0.4"); 24.0 takes it.
 pip install 'pip==24.0'
 pip install -r "$root/envserver/requirements.lock"
+pip install -r "$root/analysis/requirements.lock"
 pip install -r "$root/learner/requirements-torch.lock"
 pip install --no-deps robel==0.1.2
 "$venv/bin/python" -c 'import importlib.metadata as m; assert m.version("robel") == "0.1.2"'

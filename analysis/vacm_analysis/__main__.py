@@ -1,4 +1,5 @@
-"""``python -m vacm_analysis COMMAND ...``; see :mod:`vacm_analysis.curves`."""
+"""``python -m vacm_analysis COMMAND ...``: ``curves`` (:mod:`vacm_analysis.curves`) and
+``table1`` (:mod:`vacm_analysis.table1`)."""
 
 from vacm_analysis.curves import main
 

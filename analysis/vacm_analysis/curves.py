@@ -115,18 +115,36 @@ def curves(runs: list[Path], out: Path, window: int = 20) -> None:
     print(f"wrote {out} and {out.with_suffix('.csv')}")
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    commands = parser.add_subparsers(dest="command", required=True)
-    curve = commands.add_parser("curves", help="success rate against env steps")
+def add_parser(commands) -> None:
+    curve = commands.add_parser("curves", help="success rate against env steps and wall time")
     curve.add_argument("runs", nargs="+", type=Path)
     curve.add_argument("--out", type=Path, required=True)
     curve.add_argument("--window", type=int, default=20)
+
+    def handle(args) -> None:
+        for run in args.runs:
+            if not (run / "metrics.jsonl").is_file():
+                raise ValueError(f"{run} has no metrics.jsonl")
+        curves(args.runs, args.out, args.window)
+
+    curve.set_defaults(handler=handle)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m vacm_analysis``: every command of the package."""
+    from vacm_analysis import table1
+
+    parser = argparse.ArgumentParser(
+        prog="python -m vacm_analysis", description=__doc__.split("\n\n")[0]
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+    add_parser(commands)
+    table1.add_parser(commands)
     args = parser.parse_args(argv)
-    for run in args.runs:
-        if not (run / "metrics.jsonl").is_file():
-            parser.error(f"{run} has no metrics.jsonl")
-    curves(args.runs, args.out, args.window)
+    try:
+        args.handler(args)
+    except ValueError as error:
+        parser.error(str(error))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,75 @@
+"""Table I from evaluated runs: the statistics, the files, and clear errors."""
+
+import csv
+import json
+
+import matplotlib.image
+import numpy as np
+import pytest
+from scipy import stats
+
+from vacm_analysis import curves, table1
+
+REPS = 200  # bootstrap resamples: enough for the tests' checks, and quick
+
+
+def fake_run(root, model, seed, base, object_change, env_dynamics, episodes=20):
+    run = root / f"{model}-seed{seed}"
+    (run / "eval").mkdir(parents=True)
+    (run / "config.toml").write_text(f'[model]\nkind = "{model}"\n\n[run]\nseed = {seed}\n')
+    (run / "summary.json").write_text(json.dumps({"env_steps": 50_000 + seed}))
+    scenarios = {
+        name: {"success_mean": value, "success_std": 0.0, "episodes": episodes}
+        for name, value in zip(table1.SCENARIOS, (base, object_change, env_dynamics), strict=True)
+    }
+    (run / "eval" / "best.json").write_text(
+        json.dumps({"scenarios": scenarios, "code_version": "0.1.0 (test)"})
+    )
+    return run
+
+
+@pytest.fixture
+def runs(tmp_path):
+    made = []
+    for seed in range(3):
+        made.append(fake_run(tmp_path, "sac", seed, 0.98, 0.70 + 0.02 * seed, 0.60 + 0.01 * seed))
+        made.append(fake_run(tmp_path, "vacm", seed, 0.97, 0.85 + 0.02 * seed, 0.84 - 0.01 * seed))
+    return made
+
+
+def test_table_has_the_papers_statistics(runs, tmp_path):
+    rows = table1.table1(runs, tmp_path / "out", reps=REPS)
+    by = {(r["model"], r["scenario"]): r for r in rows}
+    sac, vacm = by[("sac", "object_change")], by[("vacm", "object_change")]
+    assert sac["seeds"] == 3 and sac["mean"] == pytest.approx(0.72)
+    assert sac["std"] == pytest.approx(np.std([0.70, 0.72, 0.74], ddof=1))
+    welch = stats.ttest_ind([0.85, 0.87, 0.89], [0.70, 0.72, 0.74], equal_var=False).pvalue
+    assert sac["welch_p_vacm"] == pytest.approx(welch)
+    assert np.isnan(vacm["welch_p_vacm"])  # VACM is not tested against itself
+    # VACM beats SAC on every seed pair here: the probability of improvement is 1.
+    assert sac["p_vacm_better"] == pytest.approx(1.0)
+    assert sac["iqm_ci_low"] <= sac["iqm"] <= sac["iqm_ci_high"]
+    # Reproducible: the bootstrap is seeded.
+    again = table1.table1(runs, tmp_path / "again", reps=REPS)
+    assert json.dumps(again) == json.dumps(rows)
+
+
+def test_table_files(runs, tmp_path):
+    out = tmp_path / "out"
+    curves.main(["table1", *map(str, runs), "--out", str(out), "--reps", str(REPS)])
+    text = (out / "table1.md").read_text()
+    assert "| SAC | 0.980 +- 0.000" in text and "Environmental dynamics" in text
+    assert "SAC 3 (0, 1, 2)" in text and "20 evaluation episodes" in text
+    assert "0.1.0 (test)" in text and "50000-50002" in text
+    with open(out / "table1.csv") as handle:
+        assert len(list(csv.DictReader(handle))) == 2 * 3
+    assert matplotlib.image.imread(out / "table1.png").shape[0] > 100
+
+
+def test_a_run_without_its_evaluation_is_named(tmp_path):
+    run = fake_run(tmp_path, "sac", 0, 0.9, 0.8, 0.7)
+    (run / "eval" / "best.json").unlink()
+    with pytest.raises(SystemExit):
+        curves.main(["table1", str(run), "--out", str(tmp_path / "out")])
+    with pytest.raises(ValueError, match=r"best.json is missing \(run `vacm eval"):
+        table1.read_run(run)

@@ -1,0 +1,280 @@
+"""Table I of the paper from evaluated runs: success per model and scenario over seeds.
+
+    python -m vacm_analysis table1 RUN [RUN ...] --out results/table1 [--policy best]
+
+Each RUN is a training run folder with its ``config.toml`` (model, seed), ``summary.json``
+(env steps) and ``eval/POLICY.json`` (written by ``vacm eval``: the policy's mean success
+per scenario over held-out episodes). A run's score on a scenario is that mean; a model's
+is the mean and standard deviation (ddof 1) of its runs' scores, as the paper prints them,
+with Welch's t-test of VACM against each baseline (``scipy.stats.ttest_ind``,
+``equal_var=False``). Beside them, what few seeds call for (Agarwal et al. 2021, the
+``rliable`` package): the interquartile mean with a 95% stratified-bootstrap confidence
+interval, and the probability that VACM improves on each baseline, with its interval.
+
+Writes ``table1.md``, ``table1.csv`` (one row per model and scenario) and ``table1.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+MODELS = ("sac", "vision", "cognition", "vacm")
+MODEL_NAMES = {
+    "sac": "SAC",
+    "vision": "Vision Model",
+    "cognition": "Cognition Model",
+    "vacm": "VACM",
+}
+SCENARIOS = ("base", "object_change", "env_dynamics")
+SCENARIO_NAMES = {
+    "base": "Base",
+    "object_change": "Object change",
+    "env_dynamics": "Environmental dynamics",
+}
+BOOTSTRAP_REPS = 2000
+BOOTSTRAP_SEED = 0  # the intervals are reproducible
+
+
+@dataclass
+class EvaluatedRun:
+    path: Path
+    model: str
+    seed: int
+    env_steps: int | None
+    episodes: int
+    code_version: str
+    success: dict[str, float]  # by scenario
+
+
+def read_run(run: Path, policy: str = "best") -> EvaluatedRun:
+    """One run's evaluation; ValueError naming what is missing."""
+    config_path, evaluation_path = run / "config.toml", run / "eval" / f"{policy}.json"
+    for path in (config_path, evaluation_path):
+        if not path.is_file():
+            hint = (
+                f" (run `vacm eval --run {run} --policy {policy}`)"
+                if path.suffix == ".json"
+                else ""
+            )
+            raise ValueError(f"{run}: {path.name} is missing{hint}")
+    config = tomllib.loads(config_path.read_text())
+    evaluation = json.loads(evaluation_path.read_text())
+    summary_path = run / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+    scenarios = evaluation["scenarios"]
+    return EvaluatedRun(
+        path=run,
+        model=config["model"]["kind"],
+        seed=int(config["run"]["seed"]),
+        env_steps=summary.get("env_steps"),
+        episodes=min(int(s["episodes"]) for s in scenarios.values()),
+        code_version=evaluation.get("code_version", "unknown"),
+        success={name: float(s["success_mean"]) for name, s in scenarios.items()},
+    )
+
+
+def scores(runs: list[EvaluatedRun]) -> dict[str, dict[str, np.ndarray]]:
+    """model -> scenario -> the runs' scores (ordered by seed)."""
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for model in MODELS:
+        members = sorted((r for r in runs if r.model == model), key=lambda r: r.seed)
+        if members:
+            out[model] = {
+                s: np.array([r.success[s] for r in members if s in r.success]) for s in SCENARIOS
+            }
+    return out
+
+
+def statistics(table: dict[str, dict[str, np.ndarray]], reps: int = BOOTSTRAP_REPS) -> list[dict]:
+    """One row per model and scenario: mean, std, Welch p against VACM, IQM and its CI,
+    and VACM's probability of improvement over the model with its CI."""
+    from rliable import library as rly
+    from rliable import metrics
+    from scipy import stats
+
+    # rliable's bootstrap draws from numpy's global generator in places, besides the
+    # random_state it is given: seed both, so that the intervals are reproducible.
+    np.random.seed(BOOTSTRAP_SEED)
+    rows = []
+    for scenario in SCENARIOS:
+        present = {m: v[scenario] for m, v in table.items() if len(v[scenario])}
+        as_runs = {m: v.reshape(-1, 1) for m, v in present.items()}
+        iqm, iqm_ci = rly.get_interval_estimates(
+            as_runs,
+            lambda x: np.array([metrics.aggregate_iqm(x)]),
+            reps=reps,
+            random_state=np.random.RandomState(BOOTSTRAP_SEED),
+        )
+        improvement, improvement_ci = {}, {}
+        if "vacm" in as_runs:
+            pairs = {m: (as_runs["vacm"], as_runs[m]) for m in as_runs if m != "vacm"}
+            if pairs:
+                improvement, improvement_ci = rly.get_interval_estimates(
+                    pairs,
+                    lambda x, y: np.array([metrics.probability_of_improvement(x, y)]),
+                    reps=reps,
+                    random_state=np.random.RandomState(BOOTSTRAP_SEED),
+                )
+        for model, values in present.items():
+            welch = float("nan")
+            if (
+                model != "vacm"
+                and "vacm" in present
+                and len(values) > 1
+                and len(present["vacm"]) > 1
+            ):
+                welch = float(stats.ttest_ind(present["vacm"], values, equal_var=False).pvalue)
+            rows.append(
+                {
+                    "model": model,
+                    "scenario": scenario,
+                    "seeds": len(values),
+                    "mean": float(values.mean()),
+                    "std": float(values.std(ddof=1)) if len(values) > 1 else float("nan"),
+                    "welch_p_vacm": welch,
+                    "iqm": float(iqm[model][0]),
+                    "iqm_ci_low": float(iqm_ci[model][0, 0]),
+                    "iqm_ci_high": float(iqm_ci[model][1, 0]),
+                    "p_vacm_better": float(improvement[model][0])
+                    if model in improvement
+                    else float("nan"),
+                    "p_vacm_better_ci_low": float(improvement_ci[model][0, 0])
+                    if model in improvement_ci
+                    else float("nan"),
+                    "p_vacm_better_ci_high": float(improvement_ci[model][1, 0])
+                    if model in improvement_ci
+                    else float("nan"),
+                }
+            )
+    return rows
+
+
+def _number(value: float, digits: int = 3) -> str:
+    return "n/a" if np.isnan(value) else f"{value:.{digits}f}"
+
+
+def markdown(rows: list[dict], runs: list[EvaluatedRun]) -> str:
+    by = {(r["model"], r["scenario"]): r for r in rows}
+    models = [m for m in MODELS if any(r["model"] == m for r in rows)]
+    header = "| | " + " | ".join(SCENARIO_NAMES[s] for s in SCENARIOS) + " |"
+    rule = "| --- |" + " --- |" * len(SCENARIOS)
+    lines = ["Success rate, mean +- std over seeds (Welch's p of VACM against the model):", ""]
+    lines += [header, rule]
+    for model in models:
+        cells = []
+        for scenario in SCENARIOS:
+            row = by.get((model, scenario))
+            if row is None:
+                cells.append("-")
+                continue
+            cell = f"{_number(row['mean'])} +- {_number(row['std'])}"
+            if model != "vacm":
+                cell += f" (p = {_number(row['welch_p_vacm'])})"
+            cells.append(cell)
+        lines.append(f"| {MODEL_NAMES[model]} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Interquartile mean [95% stratified-bootstrap CI]; probability that VACM improves on"
+        " the model [95% CI] (rliable):",
+        "",
+        header,
+        rule,
+    ]
+    for model in models:
+        cells = []
+        for scenario in SCENARIOS:
+            row = by.get((model, scenario))
+            if row is None:
+                cells.append("-")
+                continue
+            cell = (
+                f"{_number(row['iqm'])} [{_number(row['iqm_ci_low'])}, "
+                f"{_number(row['iqm_ci_high'])}]"
+            )
+            if model != "vacm":
+                cell += (
+                    f"; P(VACM > {MODEL_NAMES[model]}) {_number(row['p_vacm_better'], 2)} "
+                    f"[{_number(row['p_vacm_better_ci_low'], 2)}, "
+                    f"{_number(row['p_vacm_better_ci_high'], 2)}]"
+                )
+            cells.append(cell)
+        lines.append(f"| {MODEL_NAMES[model]} | " + " | ".join(cells) + " |")
+    seeds = {m: sorted(r.seed for r in runs if r.model == m) for m in models}
+    steps = sorted({r.env_steps for r in runs if r.env_steps is not None})
+    versions = sorted({r.code_version for r in runs})
+    lines += [
+        "",
+        "Seeds per model: "
+        + ", ".join(
+            f"{MODEL_NAMES[m]} {len(s)} ({', '.join(map(str, s))})" for m, s in seeds.items()
+        )
+        + f"; {min(r.episodes for r in runs)} evaluation episodes per run and scenario"
+        + (f"; training env steps {steps[0]}-{steps[-1]}" if steps else "")
+        + f"; code version {', '.join(versions)}.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def figure(rows: list[dict], out: Path) -> None:
+    """Bars of the mean over seeds per scenario and model, with the std as error bars."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    models = [m for m in MODELS if any(r["model"] == m for r in rows)]
+    by = {(r["model"], r["scenario"]): r for r in rows}
+    figure_, axis = plt.subplots(figsize=(8, 3.6), dpi=120)
+    width = 0.8 / max(len(models), 1)
+    for i, model in enumerate(models):
+        means = [by[(model, s)]["mean"] if (model, s) in by else np.nan for s in SCENARIOS]
+        stds = [by[(model, s)]["std"] if (model, s) in by else np.nan for s in SCENARIOS]
+        positions = np.arange(len(SCENARIOS)) + (i - (len(models) - 1) / 2) * width
+        axis.bar(
+            positions, means, width, yerr=np.nan_to_num(stds), label=MODEL_NAMES[model], capsize=3
+        )
+    axis.set_xticks(np.arange(len(SCENARIOS)), [SCENARIO_NAMES[s] for s in SCENARIOS])
+    axis.set_ylim(0, 1)
+    axis.set_ylabel("success rate (eqs. 6-8)")
+    axis.grid(axis="y", alpha=0.3)
+    axis.legend(fontsize=8, loc="lower left")
+    figure_.tight_layout()
+    figure_.savefig(out)
+    plt.close(figure_)
+
+
+def table1(
+    runs: list[Path], out: Path, policy: str = "best", reps: int = BOOTSTRAP_REPS
+) -> list[dict]:
+    evaluated = [read_run(run, policy) for run in runs]
+    rows = statistics(scores(evaluated), reps)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table1.md").write_text(markdown(rows, evaluated))
+    with open(out / "table1.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    figure(rows, out / "table1.png")
+    print(f"wrote {out / 'table1.md'}, table1.csv and table1.png")
+    return rows
+
+
+def add_parser(commands) -> None:
+    parser = commands.add_parser("table1", help="Table I from evaluated runs")
+    parser.add_argument("runs", nargs="+", type=Path)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--policy", default="best", choices=("best", "last"))
+    parser.add_argument("--reps", type=int, default=BOOTSTRAP_REPS, help="bootstrap resamples")
+    parser.set_defaults(handler=lambda args: table1(args.runs, args.out, args.policy, args.reps))
+
+
+if __name__ == "__main__":
+    from vacm_analysis.curves import main
+
+    main(["table1", *__import__("sys").argv[1:]])
