@@ -410,3 +410,71 @@ fn resume_continues_from_the_saved_step() {
     assert!(steps[resumed_at..].iter().all(|&s| s > saved_steps));
     let _ = std::fs::remove_dir_all(out);
 }
+
+#[test]
+fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
+    let root = scratch("reproduce");
+    let (runs, table) = (root.join("runs"), root.join("table"));
+    let mut train: Vec<String> = [
+        "--env",
+        "vacm/Mock-v0",
+        "--workers",
+        "1",
+        "--envs-per-worker",
+        "4",
+    ]
+    .iter()
+    .chain(FAST)
+    .map(|a| format!("--train-arg={a}"))
+    .collect();
+    train.retain(|a| a != "--train-arg=--no-progress"); // reproduce adds it
+    let reproduce = || {
+        let mut args: Vec<&str> = vec![
+            "reproduce",
+            "--models",
+            "sac,vacm",
+            "--seeds",
+            "0-1",
+            "--steps",
+            "600",
+            "--parallel",
+            "2",
+            "--episodes",
+            "4",
+            "--runs",
+            runs.to_str().unwrap(),
+            "--out",
+            table.to_str().unwrap(),
+        ];
+        args.extend(train.iter().map(String::as_str));
+        let output = vacm(&args);
+        assert!(
+            output.status.success(),
+            "{}\n{}",
+            String::from_utf8_lossy(&output.stdout),
+            String::from_utf8_lossy(&output.stderr)
+        );
+        String::from_utf8_lossy(&output.stdout).into_owned()
+    };
+    let first = reproduce();
+    assert!(first.contains("4 runs, 0 finished, 4 to train"), "{first}");
+    let markdown = std::fs::read_to_string(table.join("table1.md")).unwrap();
+    assert!(
+        markdown.contains("| SAC |") && markdown.contains("| VACM |"),
+        "{markdown}"
+    );
+    assert!(markdown.contains("SAC 2 (0, 1)"), "{markdown}");
+    assert!(table.join("table1.csv").exists() && table.join("table1.png").exists());
+    for run in ["sac-seed0", "sac-seed1", "vacm-seed0", "vacm-seed1"] {
+        assert!(runs.join(run).join("eval/best.json").exists(), "{run}");
+    }
+    // Again: nothing is trained anew (each run started once), everything is evaluated.
+    let second = reproduce();
+    assert!(
+        second.contains("4 runs, 4 finished, 0 to train"),
+        "{second}"
+    );
+    let starts = std::fs::read_to_string(runs.join("vacm-seed1/runs.jsonl")).unwrap();
+    assert_eq!(starts.lines().count(), 1);
+    let _ = std::fs::remove_dir_all(root);
+}

@@ -19,6 +19,7 @@ pub mod model;
 pub mod nets;
 pub mod replay;
 pub mod report;
+pub mod reproduce;
 pub mod rng;
 pub mod sac;
 pub mod schedule;

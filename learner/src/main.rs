@@ -22,6 +22,8 @@ enum Command {
     Train(Box<TrainArgs>),
     /// Evaluate a trained run's policy on each scenario, on held-out seeds.
     Eval(vacm::heldout::EvalArgs),
+    /// Table I: train every (model, seed) not yet trained, evaluate each, write the table.
+    Reproduce(vacm::reproduce::ReproduceArgs),
     /// Time updates (per model, and against naive re-encoding) and end-to-end env steps.
     Bench(vacm::bench::BenchArgs),
     /// Print the default config (every hyperparameter) as TOML.
@@ -170,6 +172,7 @@ async fn main() -> anyhow::Result<()> {
         Command::Eval(args) => {
             vacm::heldout::run(args).await?;
         }
+        Command::Reproduce(args) => vacm::reproduce::run(args).await?,
         Command::Train(args) => {
             let (config, out, resume) = build_config(&args)?;
             let progress =

@@ -1,0 +1,265 @@
+//! `vacm reproduce`: Table I end to end. Trains every (model, seed) that has no finished
+//! run (resuming any that stopped early), `P` at a time, evaluates each on the scenarios
+//! (`vacm eval`), and writes the table (`python -m vacm_analysis table1`).
+//!
+//! Runs live in `--runs` (default `runs/reproduce`) as `MODEL-seedS`; a run is finished when
+//! its `summary.json` reports at least its configured env steps. Rerunning the command
+//! picks up where it stopped: finished runs are only evaluated again.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::Instant;
+
+use clap::Args;
+use tokio::process::Command;
+use tracing::info;
+
+use crate::config::ModelKind;
+use crate::error::{LearnerError, Result};
+
+#[derive(Args, Debug)]
+pub struct ReproduceArgs {
+    /// Seeds: a range `0-9` or a list `0,3,5`.
+    #[arg(long, default_value = "0-9")]
+    pub seeds: String,
+    /// Models, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "sac,vision,cognition,vacm"
+    )]
+    pub models: Vec<ModelKind>,
+    /// Env steps per run (default: the config's).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Runs trained at once (each starts its own env workers).
+    #[arg(long, default_value_t = 1)]
+    pub parallel: usize,
+    /// Where the table goes.
+    #[arg(long, default_value = "results/table1")]
+    pub out: PathBuf,
+    /// Where the runs go.
+    #[arg(long, default_value = "runs/reproduce")]
+    pub runs: PathBuf,
+    /// Evaluation episodes per run and scenario.
+    #[arg(long, default_value_t = 20)]
+    pub episodes: usize,
+    /// Passed to every new run's `vacm train` (repeatable), e.g. --train-arg=--set
+    /// --train-arg=run.torch_threads=1 or --train-arg=--env-option=action_mode=paper.
+    #[arg(long = "train-arg", allow_hyphen_values = true)]
+    pub train_args: Vec<String>,
+}
+
+/// Parses `0-9` or `0,3,5`.
+pub fn parse_seeds(text: &str) -> Result<Vec<u64>> {
+    let bad = || LearnerError::Config(format!("--seeds takes 0-9 or 0,3,5, got {text:?}"));
+    let number = |s: &str| s.trim().parse::<u64>().map_err(|_| bad());
+    let seeds: Vec<u64> = match text.split_once('-') {
+        Some((low, high)) => (number(low)?..=number(high)?).collect(),
+        None => text.split(',').map(number).collect::<Result<_>>()?,
+    };
+    if seeds.is_empty() {
+        return Err(bad());
+    }
+    Ok(seeds)
+}
+
+/// What a run folder holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunState {
+    New,
+    /// A checkpoint, and fewer env steps than the run was configured for.
+    Unfinished,
+    Finished,
+}
+
+pub fn run_state(run: &Path) -> RunState {
+    let steps = |file: &str, pointer: &str| -> Option<u64> {
+        let text = std::fs::read_to_string(run.join(file)).ok()?;
+        if file.ends_with(".json") {
+            serde_json::from_str::<serde_json::Value>(&text)
+                .ok()?
+                .pointer(pointer)?
+                .as_u64()
+        } else {
+            toml::from_str::<toml::Value>(&text)
+                .ok()?
+                .get("run")?
+                .get("steps")?
+                .as_integer()
+                .map(|s| s as u64)
+        }
+    };
+    if !run.join("checkpoint/state.json").exists() {
+        return RunState::New;
+    }
+    match (
+        steps("summary.json", "/env_steps"),
+        steps("config.toml", ""),
+    ) {
+        (Some(done), Some(wanted)) if done >= wanted => RunState::Finished,
+        _ => RunState::Unfinished,
+    }
+}
+
+async fn vacm(args: &[String], log: &Path) -> Result<()> {
+    let exe = std::env::current_exe()?;
+    let file = std::fs::File::create(log)?;
+    let status = Command::new(&exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(file.try_clone()?)
+        .stderr(file)
+        .status()
+        .await?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(LearnerError::Worker {
+            address: format!("vacm {}", args.first().map_or("", |a| a.as_str())),
+            message: format!("exited with {status}; see {}", log.display()),
+        })
+    }
+}
+
+fn train_args(args: &ReproduceArgs, model: ModelKind, seed: u64, run: &Path) -> Vec<String> {
+    let run_text = run.display().to_string();
+    match run_state(run) {
+        RunState::Unfinished => vec![
+            "train".into(),
+            "--resume".into(),
+            run_text,
+            "--no-progress".into(),
+        ],
+        _ => {
+            let mut out: Vec<String> = vec![
+                "train".into(),
+                "--model".into(),
+                model.name().into(),
+                "--seed".into(),
+                seed.to_string(),
+                "--out".into(),
+                run_text,
+                "--no-progress".into(),
+            ];
+            if let Some(steps) = args.steps {
+                out.extend(["--steps".into(), steps.to_string()]);
+            }
+            out.extend(args.train_args.iter().cloned());
+            out
+        }
+    }
+}
+
+pub async fn run(args: ReproduceArgs) -> Result<()> {
+    let seeds = parse_seeds(&args.seeds)?;
+    std::fs::create_dir_all(&args.runs)?;
+    let jobs: Vec<(ModelKind, u64, PathBuf)> = args
+        .models
+        .iter()
+        .flat_map(|&m| seeds.iter().map(move |&s| (m, s)))
+        .map(|(m, s)| (m, s, args.runs.join(format!("{}-seed{s}", m.name()))))
+        .collect();
+    let mut pending: VecDeque<_> = jobs
+        .iter()
+        .filter(|(_, _, run)| run_state(run) != RunState::Finished)
+        .cloned()
+        .collect();
+    let total = pending.len();
+    println!(
+        "reproduce: {} runs, {} finished, {total} to train, {} at a time",
+        jobs.len(),
+        jobs.len() - total,
+        args.parallel.max(1)
+    );
+    let started = Instant::now();
+    let mut running = tokio::task::JoinSet::new();
+    let mut done = 0;
+    while !pending.is_empty() || !running.is_empty() {
+        while running.len() < args.parallel.max(1) {
+            let Some((model, seed, run)) = pending.pop_front() else {
+                break;
+            };
+            let command = train_args(&args, model, seed, &run);
+            let log = args.runs.join(format!("{}-seed{seed}.log", model.name()));
+            info!(model = model.name(), seed, "training");
+            running.spawn(async move { (model, seed, vacm(&command, &log).await) });
+        }
+        if let Some(finished) = running.join_next().await {
+            let (model, seed, outcome) = finished.map_err(|source| LearnerError::Task {
+                task: "a training run",
+                source,
+            })?;
+            outcome?;
+            done += 1;
+            let per_run = started.elapsed().as_secs_f64() / done as f64;
+            let left = (total - done) as f64 * per_run / args.parallel.max(1) as f64;
+            println!(
+                "reproduce: {} seed {seed} trained ({done}/{total}; ETA {:.0} min)",
+                model.name(),
+                left / 60.0
+            );
+        }
+    }
+    for (model, seed, run) in &jobs {
+        let log = args
+            .runs
+            .join(format!("{}-seed{seed}.eval.log", model.name()));
+        let command: Vec<String> = vec![
+            "eval".into(),
+            "--run".into(),
+            run.display().to_string(),
+            "--episodes".into(),
+            args.episodes.to_string(),
+        ];
+        vacm(&command, &log).await?;
+        println!("reproduce: {} seed {seed} evaluated", model.name());
+    }
+    let status = Command::new(crate::workers::python())
+        .args(["-m", "vacm_analysis", "table1"])
+        .args(jobs.iter().map(|(_, _, run)| run.as_os_str()))
+        .arg("--out")
+        .arg(&args.out)
+        .status()
+        .await?;
+    if !status.success() {
+        return Err(LearnerError::Config(format!(
+            "python -m vacm_analysis table1 failed ({status})"
+        )));
+    }
+    println!(
+        "reproduce: Table I in {}",
+        args.out.join("table1.md").display()
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seeds_parse_as_ranges_or_lists() {
+        assert_eq!(parse_seeds("0-3").unwrap(), [0, 1, 2, 3]);
+        assert_eq!(parse_seeds("4,1").unwrap(), [4, 1]);
+        assert_eq!(parse_seeds("7").unwrap(), [7]);
+        assert!(parse_seeds("a-b").is_err() && parse_seeds("3-1").is_err());
+    }
+
+    #[test]
+    fn a_run_is_new_unfinished_or_finished() {
+        let run = std::env::temp_dir().join(format!("vacm-reproduce-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&run);
+        assert_eq!(run_state(&run), RunState::New);
+        std::fs::create_dir_all(run.join("checkpoint")).unwrap();
+        std::fs::write(run.join("checkpoint/state.json"), "{}").unwrap();
+        std::fs::write(run.join("config.toml"), "[run]\nsteps = 1000\n").unwrap();
+        assert_eq!(run_state(&run), RunState::Unfinished);
+        std::fs::write(run.join("summary.json"), r#"{"env_steps": 600}"#).unwrap();
+        assert_eq!(run_state(&run), RunState::Unfinished); // stopped early
+        std::fs::write(run.join("summary.json"), r#"{"env_steps": 1004}"#).unwrap();
+        assert_eq!(run_state(&run), RunState::Finished);
+        std::fs::remove_dir_all(run).unwrap();
+    }
+}
