@@ -146,6 +146,13 @@ fn train_args(args: &ReproduceArgs, model: ModelKind, seed: u64, run: &Path) -> 
             if let Some(steps) = args.steps {
                 out.extend(["--steps".into(), steps.to_string()]);
             }
+            // Runs side by side share the cores: unless told otherwise, each gets its share
+            // of torch threads (oversubscribed OpenMP threads wait for each other).
+            if !args.train_args.iter().any(|a| a.contains("torch_threads")) {
+                let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+                let threads = (cores / args.parallel.max(1)).max(1);
+                out.extend(["--set".into(), format!("run.torch_threads={threads}")]);
+            }
             out.extend(args.train_args.iter().cloned());
             out
         }
