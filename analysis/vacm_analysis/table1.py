@@ -159,52 +159,48 @@ def _number(value: float, digits: int = 3) -> str:
     return "n/a" if np.isnan(value) else f"{value:.{digits}f}"
 
 
-def markdown(rows: list[dict], runs: list[EvaluatedRun]) -> str:
+def _table(rows: list[dict], models: list[str], cell) -> list[str]:
+    """A Markdown table of models by scenarios; ``cell(model, row)`` fills each entry."""
     by = {(r["model"], r["scenario"]): r for r in rows}
-    models = [m for m in MODELS if any(r["model"] == m for r in rows)]
-    header = "| | " + " | ".join(SCENARIO_NAMES[s] for s in SCENARIOS) + " |"
-    rule = "| --- |" + " --- |" * len(SCENARIOS)
-    lines = ["Success rate, mean +- std over seeds (Welch's p of VACM against the model):", ""]
-    lines += [header, rule]
+    lines = [
+        "| | " + " | ".join(SCENARIO_NAMES[s] for s in SCENARIOS) + " |",
+        "| --- |" + " --- |" * len(SCENARIOS),
+    ]
     for model in models:
-        cells = []
-        for scenario in SCENARIOS:
-            row = by.get((model, scenario))
-            if row is None:
-                cells.append("-")
-                continue
-            cell = f"{_number(row['mean'])} +- {_number(row['std'])}"
-            if model != "vacm":
-                cell += f" (p = {_number(row['welch_p_vacm'])})"
-            cells.append(cell)
+        cells = ["-" if (model, s) not in by else cell(model, by[(model, s)]) for s in SCENARIOS]
         lines.append(f"| {MODEL_NAMES[model]} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _mean_cell(model: str, row: dict) -> str:
+    cell = f"{_number(row['mean'])} +- {_number(row['std'])}"
+    if model != "vacm":
+        cell += f" (p = {_number(row['welch_p_vacm'])})"
+    return cell
+
+
+def _interval_cell(model: str, row: dict) -> str:
+    cell = f"{_number(row['iqm'])} [{_number(row['iqm_ci_low'])}, {_number(row['iqm_ci_high'])}]"
+    if model != "vacm":
+        cell += (
+            f"; P(VACM > {MODEL_NAMES[model]}) {_number(row['p_vacm_better'], 2)} "
+            f"[{_number(row['p_vacm_better_ci_low'], 2)}, "
+            f"{_number(row['p_vacm_better_ci_high'], 2)}]"
+        )
+    return cell
+
+
+def markdown(rows: list[dict], runs: list[EvaluatedRun]) -> str:
+    models = [m for m in MODELS if any(r["model"] == m for r in rows)]
+    lines = ["Success rate, mean +- std over seeds (Welch's p of VACM against the model):", ""]
+    lines += _table(rows, models, _mean_cell)
     lines += [
         "",
         "Interquartile mean [95% stratified-bootstrap CI]; probability that VACM improves on"
         " the model [95% CI] (rliable):",
         "",
-        header,
-        rule,
     ]
-    for model in models:
-        cells = []
-        for scenario in SCENARIOS:
-            row = by.get((model, scenario))
-            if row is None:
-                cells.append("-")
-                continue
-            cell = (
-                f"{_number(row['iqm'])} [{_number(row['iqm_ci_low'])}, "
-                f"{_number(row['iqm_ci_high'])}]"
-            )
-            if model != "vacm":
-                cell += (
-                    f"; P(VACM > {MODEL_NAMES[model]}) {_number(row['p_vacm_better'], 2)} "
-                    f"[{_number(row['p_vacm_better_ci_low'], 2)}, "
-                    f"{_number(row['p_vacm_better_ci_high'], 2)}]"
-                )
-            cells.append(cell)
-        lines.append(f"| {MODEL_NAMES[model]} | " + " | ".join(cells) + " |")
+    lines += _table(rows, models, _interval_cell)
     seeds = {m: sorted(r.seed for r in runs if r.model == m) for m in models}
     steps = sorted({r.env_steps for r in runs if r.env_steps is not None})
     versions = sorted({r.code_version for r in runs})
