@@ -3,6 +3,7 @@
 
 use tch::{Kind, Tensor};
 
+use crate::config::ModelConfig;
 use crate::envclient::{Batch, EnvClient};
 use crate::error::Result;
 use crate::model::memory::Window;
@@ -99,6 +100,26 @@ pub fn act(
             states_before,
         }
     })
+}
+
+/// A memory window for `envs` envs, for the memory models (None for the others).
+pub fn memory_window(model: &ModelConfig, envs: usize) -> Option<Window> {
+    model.kind.memory().then(|| {
+        Window::with_sizes(
+            envs as i64,
+            model.lstm_hidden,
+            model.window,
+            tch::Device::Cpu,
+        )
+    })
+}
+
+/// Mean and population standard deviation of episode success rates.
+pub fn mean_and_std(successes: &[f64]) -> (f64, f64) {
+    let n = successes.len() as f64;
+    let mean = successes.iter().sum::<f64>() / n;
+    let variance = successes.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / n;
+    (mean, variance.sqrt())
 }
 
 /// One deterministic episode on each of a worker's K envs, reset with `seeds` (K of them)

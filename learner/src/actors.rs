@@ -172,15 +172,7 @@ impl ActorContext {
 
     /// A memory window for `envs` envs (the memory models).
     fn window(&self, envs: usize) -> Option<Window> {
-        let model = &self.config.model;
-        model.kind.memory().then(|| {
-            Window::with_sizes(
-                envs as i64,
-                model.lstm_hidden,
-                model.window,
-                tch::Device::Cpu,
-            )
-        })
+        acting::memory_window(&self.config.model, envs)
     }
 
     fn evaluation_pending(&self, evaluations_done: u64) -> bool {

@@ -71,19 +71,12 @@ impl EvaluationRound {
         if self.reported.len() < expected.max(1) || self.successes.is_empty() {
             return None;
         }
-        let n = self.successes.len() as f64;
-        let mean = self.successes.iter().sum::<f64>() / n;
-        let variance = self
-            .successes
-            .iter()
-            .map(|s| (s - mean).powi(2))
-            .sum::<f64>()
-            / n;
+        let (mean, std) = crate::acting::mean_and_std(&self.successes);
         Some(EvaluationResult {
             env_steps: self.env_steps,
             updates: self.updates,
             mean,
-            std: variance.sqrt(),
+            std,
             episodes: self.successes.len(),
         })
     }

@@ -23,7 +23,6 @@ use crate::checkpoint;
 use crate::config::Config;
 use crate::envclient::EnvClient;
 use crate::error::{LearnerError, Result};
-use crate::model::memory::Window;
 use crate::nets::Networks;
 use crate::rng::{EnvSeeds, Purpose};
 use crate::sac::Sac;
@@ -157,14 +156,7 @@ async fn evaluate(args: &EvalArgs, config: &Config, address: &str) -> Result<Vec
         let mut per_episode = vec![];
         for _ in 0..batches {
             let batch_seeds = seeds.take(k);
-            let window = config.model.kind.memory().then(|| {
-                Window::with_sizes(
-                    k as i64,
-                    config.model.lstm_hidden,
-                    config.model.window,
-                    tch::Device::Cpu,
-                )
-            });
+            let window = acting::memory_window(&config.model, k);
             let successes = acting::deterministic_episodes(
                 &mut client,
                 &batch_seeds,
@@ -218,17 +210,12 @@ fn load_policy(
 }
 
 fn summarise(scenario: &str, per_episode: Vec<(i64, f64)>) -> ScenarioResult {
-    let n = per_episode.len() as f64;
-    let mean = per_episode.iter().map(|(_, s)| s).sum::<f64>() / n;
-    let variance = per_episode
-        .iter()
-        .map(|(_, s)| (s - mean).powi(2))
-        .sum::<f64>()
-        / n;
+    let successes: Vec<f64> = per_episode.iter().map(|(_, s)| *s).collect();
+    let (mean, std) = acting::mean_and_std(&successes);
     ScenarioResult {
         scenario: scenario.into(),
         success_mean: mean,
-        success_std: variance.sqrt(),
+        success_std: std,
         episodes: per_episode.len(),
         per_episode,
     }
