@@ -140,7 +140,77 @@ fn trains_and_reads_pixels(model: &str) {
     assert!(!records(&out, "train").is_empty() && !records(&out, "episode").is_empty());
     assert!(std::fs::read_dir(out.join("tensorboard")).unwrap().count() == 1);
     evaluates_on_held_out_seeds(model, &out);
+    explains_an_episode(model, &out);
     let _ = std::fs::remove_dir_all(out);
+}
+
+/// `vacm saliency` of the kept policy: a strip, a GIF and the maps of one episode, the
+/// kind of map the model calls for, and the same maps twice.
+fn explains_an_episode(model: &str, out: &Path) {
+    let run = out.to_str().unwrap();
+    let explain = || {
+        let output = vacm(&[
+            "saliency",
+            "--run",
+            run,
+            "--scenario",
+            "object_change",
+            "--episode-seed",
+            "7",
+        ]);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let stem = out.join("saliency/saliency-object_change-seed7");
+        assert!(std::fs::metadata(stem.with_extension("png")).unwrap().len() > 1000);
+        assert!(std::fs::metadata(stem.with_extension("gif")).unwrap().len() > 1000);
+        serde_json::from_str::<Value>(
+            &std::fs::read_to_string(stem.with_extension("json")).unwrap(),
+        )
+        .unwrap()
+    };
+    let first = explain();
+    let episode = &first["runs"][0];
+    assert_eq!(episode["model"], model);
+    let spatial = model == "vision" || model == "vacm";
+    assert_eq!(
+        episode["kind"],
+        if spatial {
+            "spatial_attention"
+        } else {
+            "perturbation"
+        }
+    );
+    let steps = episode["steps"].as_array().unwrap();
+    assert!(!steps.is_empty());
+    // The maps' own resolutions: the 8 x 8 mask, or the 16 x 16 perturbation grid.
+    let side = if spatial { 8 } else { 16 };
+    assert_eq!(steps[0]["map_hw"], serde_json::json!([side, side]));
+    assert_eq!(steps[0]["map"].as_array().unwrap().len(), side * side);
+    let memory = model == "cognition" || model == "vacm";
+    assert_eq!(steps[0]["context"].is_array(), memory);
+    // A policy that reads the square looks at the image: its map is not flat.
+    let values: Vec<f64> = steps
+        .iter()
+        .flat_map(|s| {
+            s["map"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+        })
+        .collect();
+    let (lo, hi) = values
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    assert!(hi > lo, "{model}: a flat map");
+    assert_eq!(
+        explain()["runs"],
+        first["runs"],
+        "same run, same episode: same maps"
+    );
 }
 
 /// `vacm eval` of the kept policy: every scenario, the same numbers twice, still reading

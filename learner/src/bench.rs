@@ -7,14 +7,20 @@
 //!    its own window), side by side; the update's FLOPs (`flops.rs`), the achieved GFLOP/s,
 //!    and its cost in matmul-equivalent GFLOP (update seconds x the fp32 matmul rate: a
 //!    machine-independent size of the work); where the time goes, as shares of the update.
-//! 2. The VACM update with 1 and 2 torch threads.
-//! 3. End to end: a short training run on W local workers x K envs, with env steps/s and
+//! 2. The levers of the update's cost, for SAC and VACM: each update timed with every lever
+//!    off (float32, the encoder's gradient through the context frames, an actor update per
+//!    critic update), then with them turned on one after the other, and with the defaults.
+//! 3. The VACM update with 1 and 2 torch threads.
+//! 4. End to end: a short training run on W local workers x K envs, with env steps/s and
 //!    the shares of wall time the learner waited for envs and the envs for the learner.
 //!
 //! JSON keys (stable): `update_ms.MODEL`, `naive_ms.MODEL` (null without memory),
 //! `gflop.MODEL`, `gflops.MODEL`, `cost_matmul_gflop.MODEL`, `shares.MODEL.PART`,
 //! `matmul_gflops_f32`, `matmul_gflops_bf16` (null without AMX), `threads`, `cpu`,
-//! `env_steps_per_s` and `updates_per_s` (null when the end-to-end run is skipped).
+//! `env_steps_per_s` and `updates_per_s` (null when the end-to-end run is skipped),
+//! `levers.MODEL.LEVER.{update_ms,cost_matmul_gflop}` (LEVER: all_off, burn_in (memory
+//! models), delayed_actor, bfloat16, defaults), `precision` (the defaults' one on
+//! this machine).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -25,6 +31,7 @@ use tch::{Kind, Tensor};
 
 use crate::config::{Config, ModelKind};
 use crate::error::Result;
+use crate::model::Precision;
 use crate::nets::VALVE;
 use crate::replay::{Episode, Layout, Replay};
 use crate::rng::{normals, stream, uniforms, Purpose, Rng};
@@ -320,7 +327,64 @@ pub async fn run(args: BenchArgs) -> Result<()> {
             }
         }
     }
-    println!("2. VACM update by torch threads");
+    println!(
+        "2. levers of the update's cost (cumulative, top to bottom), ms and matmul-equivalent GFLOP"
+    );
+    let mut levers = Map::new();
+    for kind in [ModelKind::Sac, ModelKind::Vacm] {
+        let mut by_lever = Map::new();
+        let mut config = Config::default();
+        config.model.kind = kind;
+        config.run.precision = Precision::Float32;
+        config.sac.context_encoder_gradient = true;
+        config.sac.actor_every = 1;
+        let mut steps: Vec<(&str, &str, Config)> =
+            vec![("all_off", "all off (float32)", config.clone())];
+        if kind.memory() {
+            config.sac.context_encoder_gradient = false;
+            steps.push((
+                "burn_in",
+                "+ burn-in: no encoder gradient in context",
+                config.clone(),
+            ));
+        }
+        config.sac.actor_every = 2;
+        steps.push(("delayed_actor", "+ actor every 2nd update", config.clone()));
+        config.run.precision = Precision::Bfloat16;
+        steps.push(("bfloat16", "+ bfloat16 matmuls", config.clone()));
+        let mut defaults = Config::default();
+        defaults.model.kind = kind;
+        steps.push(("defaults", "the defaults on this machine", defaults));
+        let mut baseline = None;
+        for (key, lever, config) in steps {
+            let (sequences, steps) = config.sequence_shape();
+            let ms = time_update(
+                &config,
+                sequences as usize,
+                steps as usize,
+                config.prefix() as usize,
+                args.iterations,
+            );
+            let base = *baseline.get_or_insert(ms);
+            let cost = ms / 1000.0 * f32_rate;
+            println!(
+                "   {:<10} {lever:<44} {ms:>7.1} ms {cost:>6.2} GFLOP  {:>5.2}x",
+                kind.name(),
+                base / ms
+            );
+            by_lever.insert(
+                key.into(),
+                json!({"update_ms": ms, "cost_matmul_gflop": cost}),
+            );
+        }
+        levers.insert(kind.name().into(), Value::Object(by_lever));
+    }
+    figures.insert("levers".into(), Value::Object(levers));
+    figures.insert(
+        "precision".into(),
+        Precision::Auto.resolve(tch::Device::Cpu).name().into(),
+    );
+    println!("3. VACM update by torch threads");
     let default_threads = tch::get_num_threads();
     for threads in [1, 2] {
         tch::set_num_threads(threads);
@@ -338,7 +402,7 @@ pub async fn run(args: BenchArgs) -> Result<()> {
     tch::set_num_threads(default_threads);
     if args.e2e_steps > 0 {
         println!(
-            "3. end to end: {} x {} envs of {}, {} env steps",
+            "4. end to end: {} x {} envs of {}, {} env steps",
             args.workers, args.envs_per_worker, args.env, args.e2e_steps
         );
         let out = std::env::temp_dir().join(format!("vacm-bench-{}", std::process::id()));

@@ -145,6 +145,14 @@ pub struct SacConfig {
     /// CURL do) at the cost of one more forward pass of it per update. Off: the target
     /// critics read the online features, which move with every update.
     pub target_representation: bool,
+    /// The encoder's gradient also flows through the context frames before each trained
+    /// span of the memory models (not in the paper). Off (R2D2's burn-in): those window - 1
+    /// frames per sequence are encoded without a gradient; they still build the LSTM state
+    /// and the attention windows, whose own weights keep their gradient.
+    pub context_encoder_gradient: bool,
+    /// Critic updates per actor and entropy-coefficient update (1: every update, SAC's
+    /// own; 2: TD3's delayed policy update; not in the paper).
+    pub actor_every: u64,
 }
 
 impl Default for SacConfig {
@@ -171,6 +179,8 @@ impl Default for SacConfig {
             grad_clip: 10.0,
             random_shift: 2,
             target_representation: false,
+            context_encoder_gradient: false,
+            actor_every: 2,
         }
     }
 }
@@ -216,6 +226,10 @@ pub struct RunConfig {
     pub torch_threads: i32,
     /// "cpu" or "cuda".
     pub device: String,
+    /// Number format of the networks' matmuls and convolutions: "auto" (bfloat16 where the
+    /// CPU has AMX, read from its flags at start; float32 elsewhere and on CUDA),
+    /// "float32" or "bfloat16". Weights, gradients and the optimiser are float32 in all.
+    pub precision: crate::model::Precision,
 }
 
 impl Default for RunConfig {
@@ -237,6 +251,7 @@ impl Default for RunConfig {
             worker_deadline_s: 30.0,
             torch_threads: 0,
             device: "cpu".into(),
+            precision: Default::default(),
         }
     }
 }
@@ -316,6 +331,9 @@ impl Config {
                 "sac.gamma must lie in (0, 1], got {}",
                 self.sac.gamma
             ));
+        }
+        if self.sac.actor_every < 1 {
+            return bad("sac.actor_every must be >= 1".into());
         }
         if self.sac.updates_per_step <= 0.0 {
             return bad("sac.updates_per_step must be > 0".into());

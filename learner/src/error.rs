@@ -37,6 +37,8 @@ pub enum LearnerError {
     Io(#[from] std::io::Error),
     #[error(transparent)]
     Torch(#[from] tch::TchError),
+    #[error("picture: {0}")]
+    Image(#[from] image::ImageError),
 }
 
 pub type Result<T, E = LearnerError> = std::result::Result<T, E>;

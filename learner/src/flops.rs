@@ -7,7 +7,9 @@
 //! - a backward pass costs twice its forward (gradients of the inputs and of the
 //!   weights), except where no input gradient is needed: the first convolution (its input is
 //!   the image) pays only its weight gradient, 1x;
-//! - what runs without gradient (the critic target) costs its forward only.
+//! - what runs without gradient (the critic target, and the memory models' context frames
+//!   when `sac.context_encoder_gradient` is off) costs its forward only;
+//! - the actor's loss runs on one update in `sac.actor_every`: its FLOPs are averaged.
 //!
 //! The update (`Sac::update`) per batch of B sequences x L frames, T trained steps:
 //! encoder over the B L frames (forward and backward through the critic loss), the memory
@@ -105,7 +107,13 @@ pub fn update(config: &Config, dims: &Dims) -> UpdateFlops {
     } else {
         0.0
     };
-    let encoder = encoder_forward + frames * (first + 2.0 * rest);
+    // Frames whose encoding the critic loss differentiates.
+    let trained_frames = if config.sac.context_encoder_gradient {
+        frames
+    } else {
+        outputs
+    };
+    let encoder = encoder_forward + trained_frames * (first + 2.0 * rest);
     let memory = 3.0 * memory_forward;
     let critics = 3.0 * samples * critic + 3.0 * auxiliary;
     let mut targets = samples * (actor + critic);
@@ -113,7 +121,7 @@ pub fn update(config: &Config, dims: &Dims) -> UpdateFlops {
         targets += encoder_forward + memory_forward;
     }
     // The actor's loss runs the actor and the critics forward and back.
-    let actor_part = 3.0 * samples * (actor + critic);
+    let actor_part = 3.0 * samples * (actor + critic) / config.sac.actor_every as f64;
     let total = encoder + memory + critics + targets + actor_part;
     UpdateFlops {
         encoder,
@@ -161,5 +169,24 @@ mod tests {
         assert!((1.0e9..3.0e9).contains(&vacm.total), "{}", vacm.total);
         let parts = vacm.encoder + vacm.memory + vacm.critics + vacm.targets + vacm.actor;
         assert!((parts - vacm.total).abs() < 1.0);
+    }
+
+    #[test]
+    fn burn_in_and_delayed_actor_updates_count_less() {
+        let mut config = Config::default();
+        let lean = update(&config, &VALVE);
+        config.sac.context_encoder_gradient = true;
+        let full = update(&config, &VALVE);
+        // 8 sequences of 52 frames, 33 of them trained: the backward of 19 x 8 frames goes.
+        let (first, rest) = encoder_forward(&config, &VALVE);
+        let saved = 8.0 * 19.0 * (first + 2.0 * rest);
+        assert!((full.encoder - lean.encoder - saved).abs() < 1.0);
+        config.sac.actor_every = 1;
+        assert!((update(&config, &VALVE).actor - 2.0 * full.actor).abs() < 1.0);
+        // SAC has no context frames: the option changes nothing there.
+        config.model.kind = ModelKind::Sac;
+        let sac = update(&config, &VALVE).encoder;
+        config.sac.context_encoder_gradient = false;
+        assert_eq!(update(&config, &VALVE).encoder, sac);
     }
 }

@@ -39,7 +39,7 @@ pub enum Policy {
 }
 
 impl Policy {
-    fn name(self) -> &'static str {
+    pub fn name(self) -> &'static str {
         match self {
             Policy::Best => "best",
             Policy::Last => "last",
@@ -178,7 +178,8 @@ async fn evaluate(args: &EvalArgs, config: &Config, address: &str) -> Result<Vec
     Ok(results)
 }
 
-fn load_policy(
+/// The networks of a run's `policy`, on the CPU.
+pub fn load_policy(
     run: &Path,
     policy: Policy,
     config: &Config,

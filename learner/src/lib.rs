@@ -22,6 +22,7 @@ pub mod report;
 pub mod reproduce;
 pub mod rng;
 pub mod sac;
+pub mod saliency;
 pub mod schedule;
 pub mod train;
 pub mod workers;

@@ -24,6 +24,9 @@ enum Command {
     Eval(vacm::heldout::EvalArgs),
     /// Table I: train every (model, seed) not yet trained, evaluate each, write the table.
     Reproduce(vacm::reproduce::ReproduceArgs),
+    /// Saliency maps of one episode: perturbation saliency (SAC, Cognition Model) or the
+    /// model's own spatial attention (Vision Model, VACM), as a strip, a GIF and data.
+    Saliency(vacm::saliency::SaliencyArgs),
     /// Time updates (per model, and against naive re-encoding) and end-to-end env steps.
     Bench(vacm::bench::BenchArgs),
     /// Print the default config (every hyperparameter) as TOML.
@@ -173,6 +176,9 @@ async fn main() -> anyhow::Result<()> {
             vacm::heldout::run(args).await?;
         }
         Command::Reproduce(args) => vacm::reproduce::run(args).await?,
+        Command::Saliency(args) => {
+            vacm::saliency::run(args).await?;
+        }
         Command::Train(args) => {
             let (config, out, resume) = build_config(&args)?;
             let progress =

@@ -14,6 +14,7 @@ use crate::model::critic::TwinCritic;
 use crate::model::encoder::{Encoder, EncoderConfig};
 use crate::model::memory::{Memory, State, Window};
 use crate::model::policy::Actor;
+use crate::model::Precision;
 use crate::replay::{Layout, Sampled};
 
 /// Sizes the env dictates.
@@ -52,6 +53,10 @@ pub struct Networks {
     pub auxiliary: Option<nn::Linear>,
     pub dims: Dims,
     pub model: ModelConfig,
+    /// The matmuls' number format, decided for this machine (`run.precision`).
+    pub precision: Precision,
+    /// `sac.context_encoder_gradient`.
+    context_encoder_gradient: bool,
 }
 
 /// Features of a sampled batch at T + 1 positions: z for the actor, [z, privileged] for the
@@ -83,6 +88,7 @@ impl Networks {
         let representation = VarStore::new(device);
         let actor_store = VarStore::new(device);
         let root = representation.root();
+        let precision = config.run.precision.resolve(device);
         let encoder = Encoder::new(
             &(&root / "encoder"),
             &EncoderConfig {
@@ -90,6 +96,7 @@ impl Networks {
                 channels: model.conv_channels,
                 feature: model.image_feature,
                 spatial_attention: model.kind.spatial_attention(),
+                precision,
             },
         );
         let dy = observation_width(model, dims);
@@ -103,7 +110,7 @@ impl Networks {
             )
         });
         let dz = feature_width(model, dims);
-        let critic = build_critic(&(&root / "critic"), model, dims);
+        let critic = build_critic(&(&root / "critic"), model, dims, precision);
         let auxiliary = (config.sac.auxiliary_weight > 0.0 && dims.privileged > 0)
             .then(|| nn::linear(&root / "auxiliary", dz, dims.privileged, Default::default()));
         let actor = Actor::new(
@@ -112,6 +119,7 @@ impl Networks {
             model.hidden,
             model.hidden_layers,
             dims.action,
+            precision,
         );
         Self {
             representation,
@@ -123,6 +131,8 @@ impl Networks {
             auxiliary,
             dims: dims.clone(),
             model: model.clone(),
+            precision,
+            context_encoder_gradient: config.sac.context_encoder_gradient,
         }
     }
 
@@ -169,13 +179,44 @@ impl Networks {
         );
         let [h, w, c] = self.dims.image;
         let images = Tensor::from_slice(&batch.images)
-            .view([b * l, h, w, c])
+            .view([b, l, h, w, c])
             .to_device(device);
         let joints = Tensor::from_slice(&batch.joints)
-            .view([b * l, self.dims.joints])
+            .view([b, l, self.dims.joints])
             .to_device(device);
-        let (y, spatial_mask) = self.observation_features(&images, &joints);
-        let y = y.view([b, l, -1]);
+        // The context frames before the trained span (the memory models' window - 1) only
+        // build the recurrent state; without `context_encoder_gradient` they are encoded
+        // without a gradient (R2D2's burn-in), which skips their share of the encoder's
+        // backward pass, the update's largest part. Their LSTM states still carry gradient
+        // to the memory's own weights through the attention windows.
+        let context = if self.context_encoder_gradient {
+            0
+        } else {
+            l - t - 1
+        };
+        let encode = |from: i64, frames: i64| {
+            let (y, mask) = self.observation_features(
+                &images
+                    .narrow(1, from, frames)
+                    .reshape([b * frames, h, w, c]),
+                &joints.narrow(1, from, frames).reshape([b * frames, -1]),
+            );
+            (
+                y.view([b, frames, -1]),
+                mask.map(|m| m.view([b, frames, 1, m.size()[2], m.size()[3]])),
+            )
+        };
+        let (y, spatial_mask) = if context > 0 {
+            let (y_context, mask_context) = tch::no_grad(|| encode(0, context));
+            let (y_trained, mask_trained) = encode(context, l - context);
+            let mask = mask_context
+                .zip(mask_trained)
+                .map(|(a, b)| Tensor::cat(&[a, b], 1));
+            (Tensor::cat(&[y_context, y_trained], 1), mask)
+        } else {
+            encode(0, l)
+        };
+        let spatial_mask = spatial_mask.map(|m| m.flatten(0, 1));
         let (z, context_weights) = match &self.memory {
             Some(memory) => {
                 let first = bool_tensor(&batch.first, [b, l], device);
@@ -296,13 +337,19 @@ pub fn feature_width(model: &ModelConfig, dims: &Dims) -> i64 {
 
 /// The twin critic over [z, privileged state] and the action, at `path` (the online
 /// networks' and the targets' alike).
-pub fn build_critic(path: &nn::Path, model: &ModelConfig, dims: &Dims) -> TwinCritic {
+pub fn build_critic(
+    path: &nn::Path,
+    model: &ModelConfig,
+    dims: &Dims,
+    precision: Precision,
+) -> TwinCritic {
     TwinCritic::new(
         path,
         feature_width(model, dims) + dims.privileged,
         dims.action,
         model.hidden,
         model.hidden_layers,
+        precision,
     )
 }
 
@@ -359,5 +406,41 @@ mod tests {
                 .1;
             assert_eq!(input.size()[1], width + VALVE.action, "{kind:?}");
         }
+    }
+
+    #[test]
+    fn burn_in_encodes_the_context_without_its_gradient() {
+        let grads = |context_encoder_gradient: bool| {
+            let mut config = Config::default();
+            config.sac.context_encoder_gradient = context_encoder_gradient;
+            config.run.precision = Precision::Float32;
+            tch::manual_seed(3);
+            let nets = Networks::new(&config, &VALVE, Device::Cpu);
+            let mut rng = crate::rng::stream(4, crate::rng::Purpose::Learner, 0);
+            let replay = crate::bench::filled_replay(nets.replay_layout(), 2, &mut rng);
+            let batch = replay.sample(&mut rng, 2, 8, config.prefix() as usize);
+            let features = nets.sequence_features(&batch);
+            let mask = features.spatial_mask.as_ref().unwrap();
+            assert_eq!(mask.size(), [2 * batch.length as i64, 1, 8, 8]);
+            features.z.square().sum(Kind::Float).backward();
+            let vars = nets.representation.variables();
+            let grad = |name: &str| vars[name].grad().copy();
+            (
+                features.z.detach(),
+                mask.detach(),
+                grad("encoder.conv1.weight"),
+                grad("memory.lstm.weight_ih_l0"),
+            )
+        };
+        let (z_full, mask_full, conv_full, lstm_full) = grads(true);
+        let (z_lean, mask_lean, conv_lean, lstm_lean) = grads(false);
+        // The same features and masks in the same order: only the backward pass differs.
+        assert!(z_full.allclose(&z_lean, 1e-6, 1e-6, false));
+        assert!(mask_full.allclose(&mask_lean, 1e-6, 1e-6, false));
+        assert!(conv_lean.abs().sum(Kind::Float).double_value(&[]) > 0.0);
+        assert!((&conv_full - &conv_lean).abs().max().double_value(&[]) > 1e-6);
+        // The memory still learns from the context states, and the same way: its input is
+        // the same, whatever the encoder's gradient.
+        assert!(lstm_full.allclose(&lstm_lean, 1e-5, 1e-6, false));
     }
 }

@@ -97,11 +97,15 @@ impl Adam {
                 if !g.defined() {
                     continue;
                 }
-                let _ = m.g_mul_scalar_(b1).g_add_(&(&g * (1.0 - b1)));
-                let _ = v.g_mul_scalar_(b2).g_add_(&(g.square() * (1.0 - b2)));
-                let update =
-                    (&*m / correction1) / ((&*v / correction2).sqrt() + self.eps) * self.lr;
-                let _ = p.g_sub_(&update);
+                // torch.optim.Adam's arithmetic in fused in-place ops (fewer dispatches: the
+                // optimiser steps over every small tensor of the networks each update).
+                let _ = m.lerp_(&g, 1.0 - b1);
+                let _ = v.g_mul_scalar_(b2).addcmul_(&(&g * (1.0 - b2)), &g);
+                let denominator = v
+                    .sqrt()
+                    .g_div_scalar_(correction2.sqrt())
+                    .g_add_scalar_(self.eps);
+                let _ = p.addcdiv_(&(&*m * (-self.lr / correction1)), &denominator);
             }
         });
     }
@@ -231,6 +235,9 @@ pub struct Sac {
     pub log_scale: f64,
     target_entropy: f64,
     pub updates: u64,
+    /// The last actor update's (actor loss, alpha loss, entropy), reported by the critic
+    /// updates in between (`sac.actor_every`).
+    last_actor: (f64, f64, f64),
 }
 
 impl Sac {
@@ -247,7 +254,12 @@ impl Sac {
             Target::Representation(Box::new(Networks::new(config, dims, device)))
         } else {
             let store = VarStore::new(device);
-            let critic = build_critic(&(store.root() / "critic"), &config.model, dims);
+            let critic = build_critic(
+                &(store.root() / "critic"),
+                &config.model,
+                dims,
+                nets.precision,
+            );
             Target::Heads { store, critic }
         };
         tch::no_grad(|| {
@@ -279,6 +291,7 @@ impl Sac {
             log_scale,
             target_entropy: config.sac.target_entropy_per_dim * dims.action as f64,
             updates: 0,
+            last_actor: (0.0, 0.0, 0.0),
         }
     }
 
@@ -292,7 +305,7 @@ impl Sac {
     }
 
     pub fn update(&mut self, batch: &Sampled) -> UpdateStats {
-        let sac = &self.config.sac;
+        let sac = self.config.sac.clone();
         let device = self.nets.device();
         let (b, t) = (batch.sequences as i64, batch.steps as i64);
         let du = self.nets.dims.action;
@@ -347,15 +360,40 @@ impl Sac {
         let critic_grad_norm = self.critic_optimizer.clip(sac.grad_clip);
         self.critic_optimizer.step();
 
-        let sample = self.nets.actor.sample(&z_now.detach(), self.log_scale);
-        let (p1, p2) = self
-            .nets
-            .critic
-            .forward(&critic_now.detach(), &sample.squashed);
-        let actor_loss = (&alpha * &sample.log_prob - p1.minimum(&p2)).mean(Kind::Float);
+        if self.updates.is_multiple_of(sac.actor_every) {
+            self.last_actor = self.update_actor(&z_now.detach(), &critic_now.detach(), &alpha);
+        }
+        let (actor_loss, alpha_loss, entropy) = self.last_actor;
+
+        polyak(self.target.store(), &self.nets.representation, sac.tau);
+        self.updates += 1;
+        UpdateStats {
+            critic_loss: critic_loss.double_value(&[]),
+            actor_loss,
+            alpha: self.alpha(),
+            alpha_loss,
+            q_mean: q1.mean(Kind::Float).double_value(&[]),
+            entropy,
+            critic_grad_norm,
+            auxiliary_loss: auxiliary_loss.map_or(0.0, |a| a.double_value(&[])),
+        }
+    }
+
+    /// The actor's and the entropy coefficient's step on detached features; returns (actor
+    /// loss, alpha loss, entropy).
+    fn update_actor(
+        &mut self,
+        z: &Tensor,
+        critic_input: &Tensor,
+        alpha: &Tensor,
+    ) -> (f64, f64, f64) {
+        let grad_clip = self.config.sac.grad_clip;
+        let sample = self.nets.actor.sample(z, self.log_scale);
+        let (p1, p2) = self.nets.critic.forward(critic_input, &sample.squashed);
+        let actor_loss = (alpha * &sample.log_prob - p1.minimum(&p2)).mean(Kind::Float);
         self.actor_optimizer.zero_grad();
         actor_loss.backward();
-        self.actor_optimizer.clip(sac.grad_clip);
+        self.actor_optimizer.clip(grad_clip);
         self.actor_optimizer.step();
 
         let log_prob = sample.log_prob.detach();
@@ -363,19 +401,11 @@ impl Sac {
         self.alpha_optimizer.zero_grad();
         alpha_loss.backward();
         self.alpha_optimizer.step();
-
-        polyak(self.target.store(), &self.nets.representation, sac.tau);
-        self.updates += 1;
-        UpdateStats {
-            critic_loss: critic_loss.double_value(&[]),
-            actor_loss: actor_loss.double_value(&[]),
-            alpha: self.alpha(),
-            alpha_loss: alpha_loss.double_value(&[]),
-            q_mean: q1.mean(Kind::Float).double_value(&[]),
-            entropy: -log_prob.mean(Kind::Float).double_value(&[]),
-            critic_grad_norm,
-            auxiliary_loss: auxiliary_loss.map_or(0.0, |a| a.double_value(&[])),
-        }
+        (
+            actor_loss.double_value(&[]),
+            alpha_loss.double_value(&[]),
+            -log_prob.mean(Kind::Float).double_value(&[]),
+        )
     }
 
     /// Everything a checkpoint needs, by stable name.
@@ -584,5 +614,88 @@ mod tests {
             .variables()
             .keys()
             .all(|k| k.starts_with("critic.")));
+    }
+
+    #[test]
+    fn a_bfloat16_update_moves_the_weights_as_a_float32_one_does() {
+        use crate::model::Precision;
+        use crate::nets::VALVE as dims;
+        let config_in = |precision| {
+            let mut config = Config::default();
+            config.run.precision = precision;
+            config
+        };
+        // Both start from the same weights (tests run in parallel and share torch's global
+        // generator, so seeding it would not be enough).
+        let initial = Sac::new(
+            &config_in(Precision::Float32),
+            &dims,
+            &[0.0; 6],
+            &[1.0; 6],
+            Device::Cpu,
+        )
+        .state_tensors()
+        .into_iter()
+        .map(|(n, t)| (n, t.copy()))
+        .collect::<Vec<_>>();
+        let updated = |precision| {
+            let config = config_in(precision);
+            let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+            assert_eq!(sac.nets.precision, precision);
+            let copied = initial.iter().map(|(n, t)| (n.clone(), t.copy())).collect();
+            sac.load_state_tensors(copied).unwrap();
+            let before: Vec<Tensor> = sac
+                .nets
+                .named_variables()
+                .into_iter()
+                .map(|(_, t)| t.copy())
+                .collect();
+            let mut rng = crate::rng::stream(7, crate::rng::Purpose::Learner, 0);
+            let replay = crate::bench::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+            let (sequences, steps) = config.sequence_shape();
+            for _ in 0..3 {
+                let batch = replay.sample(&mut rng, sequences as usize, steps as usize, 19);
+                tch::manual_seed(12);
+                assert!(sac.update(&batch).critic_loss.is_finite());
+            }
+            sac.nets
+                .named_variables()
+                .into_iter()
+                .zip(before)
+                .map(|((name, a), b)| (name, (a - b).flatten(0, -1)))
+                .collect::<Vec<_>>()
+        };
+        let (full, half) = (updated(Precision::Float32), updated(Precision::Bfloat16));
+        let cosine = |a: &Tensor, b: &Tensor| {
+            (a * b).sum(Kind::Float).double_value(&[])
+                / (a.norm().double_value(&[]) * b.norm().double_value(&[]) + 1e-12)
+        };
+        let mut worst = (String::new(), 1.0);
+        for ((name, a), (_, b)) in full.iter().zip(&half) {
+            assert!(a.norm().double_value(&[]) > 0.0, "{name} did not move");
+            // A tensor of a few entries moves by Adam's sign-like first steps: its direction
+            // is a handful of signs, which rounding may flip where a gradient is near 0.
+            if a.size()[0] >= 64 {
+                let c = cosine(a, b);
+                if c < worst.1 {
+                    worst = (name.clone(), c);
+                }
+            }
+        }
+        // Measured: 0.98 or more for every tensor, 0.99 over all.
+        assert!(
+            worst.1 > 0.9,
+            "least aligned: {} at cosine {:.3}",
+            worst.0,
+            worst.1
+        );
+        let all = |d: &[(String, Tensor)]| {
+            Tensor::cat(
+                &d.iter().map(|(_, t)| t.shallow_clone()).collect::<Vec<_>>(),
+                0,
+            )
+        };
+        let overall = cosine(&all(&full), &all(&half));
+        assert!(overall > 0.97, "{overall}");
     }
 }

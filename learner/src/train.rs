@@ -57,6 +57,19 @@ pub fn dims_of(spec: &WorkerSpec, config: &Config) -> (Dims, Vec<(String, Featur
     (dims, privileged)
 }
 
+/// The learner's device (`run.device`; CUDA when asked for and there).
+fn device_of(config: &Config) -> tch::Device {
+    if config.run.device == "cuda" {
+        tch::Device::cuda_if_available()
+    } else {
+        tch::Device::Cpu
+    }
+}
+
+fn precision_name(config: &Config) -> &'static str {
+    config.run.precision.resolve(device_of(config)).name()
+}
+
 /// Writes the run's config and appends its seed, code version and command to `runs.jsonl`.
 fn record_run(out: &Path, config: &Config, resume: bool) -> Result<()> {
     std::fs::create_dir_all(out)?;
@@ -70,6 +83,9 @@ fn record_run(out: &Path, config: &Config, resume: bool) -> Result<()> {
         "command": std::env::args().collect::<Vec<_>>(),
         "started": std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0),
         "torch_threads": tch::get_num_threads(),
+        // `run.precision = "auto"` decided on this machine.
+        "precision": precision_name(config),
+        "cpu": crate::bench::cpu_name(),
     });
     let mut runs = std::fs::OpenOptions::new()
         .create(true)
@@ -174,11 +190,11 @@ async fn run_with_workers(
     let spec = crate::envclient::spec_of(&addresses[0], deadline).await?;
     let (dims, privileged) = dims_of(&spec, config);
     info!(env = %spec.env_id, workers = addresses.len(), k = spec.num_envs, ?dims, "env workers ready");
-    let device = if config.run.device == "cuda" {
-        tch::Device::cuda_if_available()
-    } else {
-        tch::Device::Cpu
-    };
+    let device = device_of(config);
+    info!(
+        precision = precision_name(config),
+        "networks compute in this format"
+    );
     let mut sac = Sac::new(config, &dims, &spec.action_low, &spec.action_high, device);
     let state = learner_state(config, options, &mut sac, addresses.len())?;
     let copy = || -> Result<Networks> {

@@ -5,6 +5,7 @@ use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
 use super::spatial_attention::SpatialAttention;
+use super::{conv2d, Precision};
 
 #[derive(Clone, Debug)]
 pub struct EncoderConfig {
@@ -12,6 +13,8 @@ pub struct EncoderConfig {
     pub channels: [i64; 2],
     pub feature: i64,
     pub spatial_attention: bool,
+    /// The convolutions' number format (the fully connected layer and its norm stay float32).
+    pub precision: Precision,
 }
 
 #[derive(Debug)]
@@ -22,6 +25,7 @@ pub struct Encoder {
     fc: nn::Linear,
     norm: nn::LayerNorm,
     pub map_hw: [i64; 2],
+    precision: Precision,
 }
 
 /// The encoder's outputs for N images.
@@ -46,7 +50,7 @@ impl Encoder {
             conv2: nn::conv2d(path / "conv2", c1, c2, 3, strided),
             attention: config
                 .spatial_attention
-                .then(|| SpatialAttention::new(&(path / "attention"), c2)),
+                .then(|| SpatialAttention::new(&(path / "attention"), c2, config.precision)),
             fc: nn::linear(
                 path / "fc",
                 c2 * map_hw[0] * map_hw[1],
@@ -55,14 +59,20 @@ impl Encoder {
             ),
             norm: nn::layer_norm(path / "norm", vec![config.feature], Default::default()),
             map_hw,
+            precision: config.precision,
         }
     }
 
-    /// The CNN's feature map (N, C, h, w) of (N, H, W, 3) uint8 images, before attention.
+    /// The CNN's feature map (N, C, h, w) of (N, H, W, 3) uint8 images, before attention,
+    /// in float32.
     pub fn feature_map(&self, images: &Tensor) -> Tensor {
         // The env sends rows first (H, W, C); convolutions want (C, H, W).
         let x = images.permute([0, 3, 1, 2]).to_kind(Kind::Float) / 255.0 - 0.5;
-        self.conv2.forward(&self.conv1.forward(&x).relu()).relu()
+        let p = self.precision;
+        let first = conv2d(&self.conv1, &x, 2, 1, p).relu();
+        conv2d(&self.conv2, &first, 2, 1, p)
+            .relu()
+            .to_kind(Kind::Float)
     }
 
     /// `images`: (N, H, W, 3) uint8, as the env sends them.
@@ -96,6 +106,7 @@ mod tests {
             channels: [16, 32],
             feature: 8,
             spatial_attention: true,
+            precision: Precision::Float32,
         };
         let encoder = Encoder::new(&(vs.root() / "encoder"), &config);
         let images = Tensor::randint(255, [5, 32, 32, 3], (Kind::Uint8, Device::Cpu));
@@ -113,6 +124,7 @@ mod tests {
             channels: [16, 32],
             feature: 8,
             spatial_attention: true,
+            precision: Precision::Float32,
         };
         let encoder = Encoder::new(&(vs.root() / "encoder"), &config);
         assert_eq!(encoder.map_hw, [6, 10]);

@@ -168,6 +168,25 @@ impl Window {
         }
     }
 
+    /// `copies` detached copies of env `i`'s memory, as a window of `copies` envs (to run
+    /// variations of one observation from the same past).
+    pub fn repeat(&self, i: i64, copies: i64) -> Window {
+        let rows = |t: &Tensor| {
+            let row = t.get(i).detach().unsqueeze(0);
+            let mut reps = vec![1i64; row.dim()];
+            reps[0] = copies;
+            row.repeat(reps.as_slice())
+        };
+        Window {
+            state: State {
+                h: rows(&self.state.h),
+                c: rows(&self.state.c),
+            },
+            states: rows(&self.states),
+            valid: rows(&self.valid),
+        }
+    }
+
     /// Forgets env `i`'s past (a new episode).
     pub fn clear(&mut self, i: i64) {
         let _ = self.state.h.get(i).zero_();

@@ -3,7 +3,7 @@
 use tch::nn;
 use tch::{Kind, Tensor};
 
-use super::Mlp;
+use super::{Mlp, Precision};
 
 pub const LOG_STD_MIN: f64 = -5.0;
 pub const LOG_STD_MAX: f64 = 2.0;
@@ -12,6 +12,7 @@ pub const LOG_STD_MAX: f64 = 2.0;
 pub struct Actor {
     net: Mlp,
     pub action_dim: i64,
+    precision: Precision,
 }
 
 /// An action in the squashed space u = tanh(x) in (-1, 1), with its log-probability.
@@ -21,16 +22,24 @@ pub struct Sample {
 }
 
 impl Actor {
-    pub fn new(path: &nn::Path, input: i64, hidden: i64, layers: usize, action_dim: i64) -> Self {
+    pub fn new(
+        path: &nn::Path,
+        input: i64,
+        hidden: i64,
+        layers: usize,
+        action_dim: i64,
+        precision: Precision,
+    ) -> Self {
         Self {
             net: Mlp::new(&(path / "net"), input, hidden, layers, 2 * action_dim),
             action_dim,
+            precision,
         }
     }
 
     /// (mean, log_std) of the pre-squash Gaussian.
     pub fn distribution(&self, z: &Tensor) -> (Tensor, Tensor) {
-        let out = self.net.forward(z);
+        let out = self.net.forward(z, self.precision);
         let parts = out.chunk(2, -1);
         (
             parts[0].shallow_clone(),
@@ -99,7 +108,7 @@ mod tests {
     #[test]
     fn samples_lie_in_bounds_and_shapes() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let actor = Actor::new(&(vs.root() / "actor"), 12, 32, 2, 6);
+        let actor = Actor::new(&(vs.root() / "actor"), 12, 32, 2, 6, Precision::Float32);
         let z = Tensor::randn([7, 12], (Kind::Float, Device::Cpu));
         let s = actor.sample(&z, 0.0);
         assert_eq!(s.squashed.size(), [7, 6]);
