@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Idempotent set-up of everything the project needs, on a fresh machine or an old one:
-#   - system libraries for headless rendering (Mesa EGL, OSMesa as fallback), when missing;
+#   - system libraries for headless rendering (Mesa EGL, OSMesa as fallback), and Chromium
+#     (the report's test opens the page in it headless), when missing;
 #   - .venv/ with the pinned Python packages (envserver/ and analysis/requirements.lock) and libtorch
 #     (torch==2.13.0 from PyPI, learner/requirements-torch.lock);
 #   - ROBEL's assets (robel==0.1.2, without its obsolete dependencies);
@@ -31,6 +32,7 @@ install_system_packages() {
   [ -e /usr/lib/x86_64-linux-gnu/dri/swrast_dri.so ] || ls /usr/lib/*/dri/swrast_dri.so >/dev/null 2>&1 ||
     missing+=(libgl1-mesa-dri)
   have_lib 'libOSMesa.so' || missing+=(libosmesa6)
+  command -v chromium >/dev/null || missing+=(chromium)
   [ ${#missing[@]} -eq 0 ] && return 0
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     echo "setup: installing system packages: ${missing[*]}"

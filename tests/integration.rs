@@ -484,7 +484,7 @@ fn resume_continues_from_the_saved_step() {
 #[test]
 fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
     let root = scratch("reproduce");
-    let (runs, table) = (root.join("runs"), root.join("table"));
+    let (runs, table, kept) = (root.join("runs"), root.join("table"), root.join("kept"));
     let mut train: Vec<String> = [
         "--env",
         "vacm/Mock-v0",
@@ -515,6 +515,8 @@ fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
             runs.to_str().unwrap(),
             "--out",
             table.to_str().unwrap(),
+            "--keep",
+            kept.to_str().unwrap(),
         ];
         args.extend(train.iter().map(String::as_str));
         let output = vacm(&args);
@@ -527,7 +529,8 @@ fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
         String::from_utf8_lossy(&output.stdout).into_owned()
     };
     let first = reproduce();
-    assert!(first.contains("4 runs, 0 finished, 4 to train"), "{first}");
+    assert!(first.contains("4 runs, 0 kept in"), "{first}");
+    assert!(first.contains("0 finished, 4 to train"), "{first}");
     let markdown = std::fs::read_to_string(table.join("table1.md")).unwrap();
     assert!(
         markdown.contains("| SAC |") && markdown.contains("| VACM |"),
@@ -535,15 +538,41 @@ fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
     );
     assert!(markdown.contains("SAC 2 (0, 1)"), "{markdown}");
     assert!(table.join("table1.csv").exists() && table.join("table1.png").exists());
+    assert!(table.join("curves.png").exists() && table.join("curves.csv").exists());
     for run in ["sac-seed0", "sac-seed1", "vacm-seed0", "vacm-seed1"] {
         assert!(runs.join(run).join("eval/best.json").exists(), "{run}");
+        // Kept: the small outputs, the policy's weights, not the checkpoint.
+        assert!(kept.join(run).join("eval/best.json").exists(), "{run}");
+        let weights = std::fs::metadata(kept.join(run).join("best/model.safetensors")).unwrap();
+        assert!(weights.len() < 1_500_000, "{run}: {} bytes", weights.len());
+        assert!(!kept.join(run).join("checkpoint").exists());
     }
-    // Again: nothing is trained anew (each run started once), everything is evaluated.
+    // A kept run is read as a run: `vacm eval` on the copy.
+    let copy = kept.join("sac-seed0");
+    let output = vacm(&[
+        "eval",
+        "--run",
+        copy.to_str().unwrap(),
+        "--episodes",
+        "4",
+        "--out",
+        root.join("copy-eval").to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    // Again, one kept copy lost: nothing is trained anew (each run started once), and only
+    // the run without its copy is evaluated again.
+    std::fs::remove_dir_all(kept.join("vacm-seed1")).unwrap();
     let second = reproduce();
     assert!(
-        second.contains("4 runs, 4 finished, 0 to train"),
+        second.contains("4 runs, 3 kept in") && second.contains("1 finished, 0 to train"),
         "{second}"
     );
+    assert_eq!(second.matches("evaluated, kept in").count(), 1, "{second}");
+    assert!(kept.join("vacm-seed1/eval/best.json").exists());
     let starts = std::fs::read_to_string(runs.join("vacm-seed1/runs.jsonl")).unwrap();
     assert_eq!(starts.lines().count(), 1);
     let _ = std::fs::remove_dir_all(root);

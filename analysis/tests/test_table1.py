@@ -73,3 +73,25 @@ def test_a_run_without_its_evaluation_is_named(tmp_path):
         curves.main(["table1", str(run), "--out", str(tmp_path / "out")])
     with pytest.raises(ValueError, match=r"best.json is missing \(run `vacm eval"):
         table1.read_run(run)
+
+
+def test_model_curves_average_the_seeds(tmp_path):
+    runs = []
+    for seed, values in enumerate([(0.4, 0.6), (0.5, 0.9)]):
+        run = fake_run(tmp_path, "vacm", seed, 0.9, 0.8, 0.7)
+        with open(run / "metrics.jsonl", "w") as out:
+            out.write(json.dumps({"kind": "episode", "env_steps": 80, "success": 0.4, "time": 0.0}))
+            out.write("\n")
+            for i, value in enumerate(values):
+                record = {"kind": "eval", "env_steps": 5000 * (i + 1), "success_mean": value}
+                out.write(json.dumps(record | {"time": 600.0 * (i + 1) * (seed + 1)}) + "\n")
+        runs.append(run)
+    rows = curves.model_curves(runs, tmp_path / "curves.png")
+    assert [(r["env_steps"], r["seeds"]) for r in rows] == [(5000, 2), (10000, 2)]
+    assert rows[1]["mean"] == pytest.approx(0.75)
+    assert (rows[1]["min"], rows[1]["max"]) == (0.6, 0.9)
+    # The seeds' mean wall time to the step, from each run's first record.
+    assert rows[0]["wall_s"] == pytest.approx((600 + 1200) / 2)
+    assert matplotlib.image.imread(tmp_path / "curves.png").shape[0] > 100
+    with open(tmp_path / "curves.csv") as data:
+        assert len(list(csv.DictReader(data))) == 2

@@ -115,6 +115,77 @@ def curves(runs: list[Path], out: Path, window: int = 20) -> None:
     print(f"wrote {out} and {out.with_suffix('.csv')}")
 
 
+def model_curves(runs: list[Path], out: Path) -> list[dict]:
+    """Table I's learning curves: for each model, the deterministic evaluations of its
+    seeds' runs, their mean and their range (min to max) at each evaluated env step,
+    against env steps and against wall time (the seeds' mean wall time to that step).
+
+    Writes ``out`` (PNG) and the plotted data as CSV beside it; returns the rows.
+    """
+    import tomllib
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    by_model: dict[str, dict[int, list[tuple[float, float]]]] = {}
+    for run in runs:
+        model = tomllib.loads((run / "config.toml").read_text())["model"]["kind"]
+        metrics = read_metrics(run)
+        start = min(r["time"] for kind in metrics.values() for r in kind)
+        points = by_model.setdefault(model, {})
+        for evaluation in metrics.get("eval", []):
+            points.setdefault(int(evaluation["env_steps"]), []).append(
+                (float(evaluation["success_mean"]), evaluation["time"] - start)
+            )
+    rows = []
+    figure, (by_steps, by_time) = plt.subplots(1, 2, figsize=(12, 4.2), dpi=120, sharey=True)
+    order = ("sac", "vision", "cognition", "vacm")
+    for model in sorted(by_model, key=lambda m: order.index(m) if m in order else len(order)):
+        steps = sorted(by_model[model])
+        values = [np.array([v for v, _ in by_model[model][s]]) for s in steps]
+        hours = [np.mean([t for _, t in by_model[model][s]]) / 3600 for s in steps]
+        mean = np.array([v.mean() for v in values])
+        low, high = np.array([v.min() for v in values]), np.array([v.max() for v in values])
+        seeds = max(len(v) for v in values)
+        (line,) = by_steps.plot(steps, mean, "o-", ms=3, label=f"{model} ({seeds} seeds)")
+        by_steps.fill_between(steps, low, high, color=line.get_color(), alpha=0.2)
+        by_time.plot(hours, mean, "o-", ms=3, color=line.get_color())
+        by_time.fill_between(hours, low, high, color=line.get_color(), alpha=0.2)
+        rows += [
+            {
+                "model": model,
+                "env_steps": s,
+                "seeds": len(v),
+                "mean": float(v.mean()),
+                "min": float(v.min()),
+                "max": float(v.max()),
+                "wall_s": round(h * 3600, 1),
+            }
+            for s, v, h in zip(steps, values, hours, strict=True)
+        ]
+    for axis in (by_steps, by_time):
+        axis.axhline(0.9, color="black", lw=0.6, ls="--")
+        axis.set_ylim(0, 1)
+        axis.grid(alpha=0.3)
+    by_steps.set_xlabel("env steps")
+    by_time.set_xlabel("wall time (hours, mean over seeds)")
+    by_steps.set_ylabel("deterministic success (base; mean, band: min-max over seeds)")
+    by_steps.legend(fontsize=8, loc="lower right")
+    figure.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(out)
+    plt.close(figure)
+    with open(out.with_suffix(".csv"), "w", newline="") as handle:
+        writer = csv.DictWriter(
+            handle, fieldnames=["model", "env_steps", "seeds", "mean", "min", "max", "wall_s"]
+        )
+        writer.writeheader()
+        writer.writerows(rows)
+    return rows
+
+
 def add_parser(commands) -> None:
     curve = commands.add_parser("curves", help="success rate against env steps and wall time")
     curve.add_argument("runs", nargs="+", type=Path)
@@ -132,7 +203,7 @@ def add_parser(commands) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """``python -m vacm_analysis``: every command of the package."""
-    from vacm_analysis import table1
+    from vacm_analysis import report, table1
 
     parser = argparse.ArgumentParser(
         prog="python -m vacm_analysis", description=__doc__.split("\n\n")[0]
@@ -140,6 +211,7 @@ def main(argv: list[str] | None = None) -> None:
     commands = parser.add_subparsers(dest="command", required=True)
     add_parser(commands)
     table1.add_parser(commands)
+    report.add_parser(commands)
     args = parser.parse_args(argv)
     try:
         args.handler(args)

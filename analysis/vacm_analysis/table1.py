@@ -11,7 +11,9 @@ with Welch's t-test of VACM against each baseline (``scipy.stats.ttest_ind``,
 ``rliable`` package): the interquartile mean with a 95% stratified-bootstrap confidence
 interval, and the probability that VACM improves on each baseline, with its interval.
 
-Writes ``table1.md``, ``table1.csv`` (one row per model and scenario) and ``table1.png``.
+Writes ``table1.md``, ``table1.csv`` (one row per model and scenario), ``table1.png``, and
+the models' learning curves over seeds as ``curves.png`` and ``curves.csv``
+(:func:`vacm_analysis.curves.model_curves`).
 """
 
 from __future__ import annotations
@@ -257,7 +259,12 @@ def table1(
         writer.writeheader()
         writer.writerows(rows)
     figure(rows, out / "table1.png")
-    print(f"wrote {out / 'table1.md'}, table1.csv and table1.png")
+    from vacm_analysis.curves import model_curves
+
+    with_metrics = [run for run in runs if (run / "metrics.jsonl").is_file()]
+    if with_metrics:
+        model_curves(with_metrics, out / "curves.png")
+    print(f"wrote {out / 'table1.md'}, table1.csv, table1.png and curves.png")
     return rows
 
 

@@ -27,10 +27,28 @@ enum Command {
     /// Saliency maps of one episode: perturbation saliency (SAC, Cognition Model) or the
     /// model's own spatial attention (Vision Model, VACM), as a strip, a GIF and data.
     Saliency(vacm::saliency::SaliencyArgs),
+    /// The reproduction as one static HTML page (Table I beside the paper's, statistics,
+    /// curves, saliency, configs): `python -m vacm_analysis report`.
+    Report(ReportArgs),
     /// Time updates (per model, and against naive re-encoding) and end-to-end env steps.
     Bench(vacm::bench::BenchArgs),
     /// Print the default config (every hyperparameter) as TOML.
     Config,
+}
+
+#[derive(Args)]
+struct ReportArgs {
+    /// Table I's folder (`vacm reproduce --out`).
+    #[arg(long, default_value = "results/table1")]
+    results: PathBuf,
+    /// The kept runs (`vacm reproduce --keep`).
+    #[arg(long, default_value = "results/runs")]
+    runs: PathBuf,
+    /// Saliency strips and GIFs (`vacm saliency --out`).
+    #[arg(long, default_value = "results/saliency")]
+    saliency: PathBuf,
+    #[arg(long, default_value = "report")]
+    out: PathBuf,
 }
 
 #[derive(Args)]
@@ -176,6 +194,22 @@ async fn main() -> anyhow::Result<()> {
             vacm::heldout::run(args).await?;
         }
         Command::Reproduce(args) => vacm::reproduce::run(args).await?,
+        Command::Report(args) => {
+            let status = std::process::Command::new(vacm::workers::python())
+                .args(["-m", "vacm_analysis", "report", "--results"])
+                .arg(&args.results)
+                .arg("--runs")
+                .arg(&args.runs)
+                .arg("--saliency")
+                .arg(&args.saliency)
+                .arg("--out")
+                .arg(&args.out)
+                .status()?;
+            anyhow::ensure!(
+                status.success(),
+                "python -m vacm_analysis report failed ({status})"
+            );
+        }
         Command::Saliency(args) => {
             vacm::saliency::run(args).await?;
         }

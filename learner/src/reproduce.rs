@@ -5,6 +5,13 @@
 //! Runs live in `--runs` (default `runs/reproduce`) as `MODEL-seedS`; a run is finished when
 //! its `summary.json` reports at least its configured env steps. Rerunning the command
 //! picks up where it stopped: finished runs are only evaluated again.
+//!
+//! An evaluated run's small outputs are kept in `--keep` (default `results/runs`, in the
+//! repository) as `MODEL-seedS`: `KEPT_FILES`, the evaluated policy's weights among them
+//! (about 1.4 MB for VACM). A (model, seed) kept there, from this machine or another, is
+//! done: it is neither trained nor evaluated again, so a reproduction accumulates across
+//! machines. Table I is computed from the kept copies, which `vacm eval` and
+//! `vacm saliency` read as they read a run.
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -42,6 +49,9 @@ pub struct ReproduceArgs {
     /// Where the runs go.
     #[arg(long, default_value = "runs/reproduce")]
     pub runs: PathBuf,
+    /// Where each evaluated run's small outputs are kept (module docs).
+    #[arg(long, default_value = "results/runs")]
+    pub keep: PathBuf,
     /// Evaluation episodes per run and scenario.
     #[arg(long, default_value_t = 20)]
     pub episodes: usize,
@@ -49,6 +59,45 @@ pub struct ReproduceArgs {
     /// --train-arg=run.torch_threads=1 or --train-arg=--env-option=action_mode=paper.
     #[arg(long = "train-arg", allow_hyphen_values = true)]
     pub train_args: Vec<String>,
+}
+
+/// What is kept of an evaluated run, relative to its folder.
+pub const KEPT_FILES: [&str; 8] = [
+    "config.toml",
+    "summary.json",
+    "runs.jsonl",
+    "metrics.jsonl",
+    "eval/best.json",
+    "eval/best.csv",
+    "best/best.json",
+    "best/model.safetensors",
+];
+
+/// Copies a run's `KEPT_FILES` into `kept` (replacing an older copy whole: a partial copy
+/// never looks done, as `eval/best.json` is written last).
+pub fn keep_run(run: &Path, kept: &Path) -> Result<()> {
+    let staging = kept.with_extension("partial");
+    let _ = std::fs::remove_dir_all(&staging);
+    for file in KEPT_FILES {
+        let from = run.join(file);
+        if !from.is_file() {
+            return Err(LearnerError::Config(format!(
+                "{} has no {file} to keep",
+                run.display()
+            )));
+        }
+        let to = staging.join(file);
+        std::fs::create_dir_all(to.parent().expect("a file in a folder"))?;
+        std::fs::copy(from, to)?;
+    }
+    let _ = std::fs::remove_dir_all(kept);
+    std::fs::rename(staging, kept)?;
+    Ok(())
+}
+
+/// Whether a (model, seed) is kept: trained and evaluated, here or elsewhere.
+pub fn is_kept(kept: &Path) -> bool {
+    kept.join("eval/best.json").is_file() && kept.join("best/model.safetensors").is_file()
 }
 
 /// Parses `0-9` or `0,3,5`.
@@ -168,16 +217,23 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
         .flat_map(|&m| seeds.iter().map(move |&s| (m, s)))
         .map(|(m, s)| (m, s, args.runs.join(format!("{}-seed{s}", m.name()))))
         .collect();
+    let kept_dir =
+        |model: ModelKind, seed: u64| args.keep.join(format!("{}-seed{seed}", model.name()));
+    let kept = jobs
+        .iter()
+        .filter(|(m, s, _)| is_kept(&kept_dir(*m, *s)))
+        .count();
     let mut pending: VecDeque<_> = jobs
         .iter()
-        .filter(|(_, _, run)| run_state(run) != RunState::Finished)
+        .filter(|(m, s, run)| !is_kept(&kept_dir(*m, *s)) && run_state(run) != RunState::Finished)
         .cloned()
         .collect();
     let total = pending.len();
     println!(
-        "reproduce: {} runs, {} finished, {total} to train, {} at a time",
+        "reproduce: {} runs, {kept} kept in {}, {} finished, {total} to train, {} at a time",
         jobs.len(),
-        jobs.len() - total,
+        args.keep.display(),
+        jobs.len() - total - kept,
         args.parallel.max(1)
     );
     let started = Instant::now();
@@ -210,6 +266,10 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
         }
     }
     for (model, seed, run) in &jobs {
+        let kept = kept_dir(*model, *seed);
+        if is_kept(&kept) {
+            continue;
+        }
         let log = args
             .runs
             .join(format!("{}-seed{seed}.eval.log", model.name()));
@@ -221,11 +281,16 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
             args.episodes.to_string(),
         ];
         vacm(&command, &log).await?;
-        println!("reproduce: {} seed {seed} evaluated", model.name());
+        keep_run(run, &kept)?;
+        println!(
+            "reproduce: {} seed {seed} evaluated, kept in {}",
+            model.name(),
+            kept.display()
+        );
     }
     let status = Command::new(crate::workers::python())
         .args(["-m", "vacm_analysis", "table1"])
-        .args(jobs.iter().map(|(_, _, run)| run.as_os_str()))
+        .args(jobs.iter().map(|(m, s, _)| kept_dir(*m, *s)))
         .arg("--out")
         .arg(&args.out)
         .status()
@@ -252,6 +317,37 @@ mod tests {
         assert_eq!(parse_seeds("4,1").unwrap(), [4, 1]);
         assert_eq!(parse_seeds("7").unwrap(), [7]);
         assert!(parse_seeds("a-b").is_err() && parse_seeds("3-1").is_err());
+    }
+
+    #[test]
+    fn keeping_a_run_copies_its_small_outputs_whole() {
+        let root = std::env::temp_dir().join(format!("vacm-keep-{}", std::process::id()));
+        let (run, kept) = (root.join("run"), root.join("kept/vacm-seed0"));
+        let _ = std::fs::remove_dir_all(&root);
+        for file in KEPT_FILES {
+            let path = run.join(file);
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(path, file).unwrap();
+        }
+        std::fs::create_dir_all(run.join("checkpoint")).unwrap();
+        std::fs::write(run.join("checkpoint/model.safetensors"), "big").unwrap();
+        assert!(!is_kept(&kept));
+        keep_run(&run, &kept).unwrap();
+        assert!(is_kept(&kept));
+        assert_eq!(
+            std::fs::read_to_string(kept.join("eval/best.csv")).unwrap(),
+            "eval/best.csv"
+        );
+        assert!(
+            !kept.join("checkpoint").exists(),
+            "the checkpoint is not kept"
+        );
+        // A run missing a file is refused by name, and the earlier copy stays.
+        std::fs::remove_file(run.join("eval/best.json")).unwrap();
+        let err = keep_run(&run, &kept).unwrap_err().to_string();
+        assert!(err.contains("eval/best.json"), "{err}");
+        assert!(is_kept(&kept));
+        std::fs::remove_dir_all(root).unwrap();
     }
 
     #[test]

@@ -1,0 +1,131 @@
+"""The report page: built from a small fake reproduction, then opened in headless Chromium
+(Debian's ``chromium``, which ``scripts/setup.sh`` installs) to check that every picture
+and table loads and that the page's numbers are the CSV's."""
+
+import csv
+import json
+import re
+import shutil
+import subprocess
+from html.parser import HTMLParser
+
+import matplotlib
+import numpy as np
+import pytest
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from test_table1 import REPS, fake_run  # noqa: E402
+
+from vacm_analysis import report, table1  # noqa: E402
+
+
+def picture(path, frames=1):
+    """A small PNG (or, with frames, an animated GIF) like the saliency tool writes."""
+    if path.suffix == ".gif":
+        from PIL import Image
+
+        images = [Image.new("RGB", (16, 8), (40 * i, 0, 0)) for i in range(frames)]
+        images[0].save(path, save_all=True, append_images=images[1:], duration=100)
+    else:
+        plt.imsave(path, np.random.default_rng(0).random((8, 16, 3)))
+
+
+@pytest.fixture
+def reproduction(tmp_path):
+    runs = tmp_path / "results" / "runs"
+    made = []
+    for seed in range(3):
+        made.append(fake_run(runs, "sac", seed, 0.98, 0.70 + 0.02 * seed, 0.60 + 0.01 * seed))
+        made.append(fake_run(runs, "vacm", seed, 0.97, 0.85 + 0.02 * seed, 0.84 - 0.01 * seed))
+    for run in made:
+        with open(run / "metrics.jsonl", "w") as out:
+            for i in range(3):
+                record = {"kind": "eval", "env_steps": 5000 * (i + 1), "success_mean": 0.3 * i}
+                out.write(json.dumps(record | {"time": 100.0 * i}) + "\n")
+    results = tmp_path / "results" / "table1"
+    table1.table1(made, results, reps=REPS)
+    saliency = tmp_path / "results" / "saliency"
+    saliency.mkdir()
+    stem = saliency / "saliency-base-seed7"
+    picture(stem.with_suffix(".png"))
+    picture(stem.with_suffix(".gif"), frames=3)
+    stem.with_suffix(".json").write_text(
+        json.dumps(
+            {
+                "scenario": "base",
+                "episode_seed": 7,
+                "strip_steps": [0, 40, 79],
+                "runs": [
+                    {"model": "sac", "kind": "perturbation"},
+                    {"model": "vacm", "kind": "spatial_attention"},
+                ],
+            }
+        )
+    )
+    out = tmp_path / "report"
+    index = report.report(results, out, runs, saliency)
+    return index, results
+
+
+class Page(HTMLParser):
+    """The dumped DOM's pictures, Table I cells and body attributes."""
+
+    def __init__(self):
+        super().__init__()
+        self.images, self.cells, self.body = [], [], {}
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        if tag == "img":
+            self.images.append(attrs)
+        elif tag == "td" and "data-model" in attrs:
+            self.cells.append(attrs)
+        elif tag == "body":
+            self.body = attrs
+
+
+def test_the_page_stands_alone(reproduction):
+    index, _ = reproduction
+    text = index.read_text()
+    # Nothing from the network: no remote source, link or font.
+    assert not re.search(r"(src|href)=\"(https?:)?//", text), "a remote reference"
+    assert "@import" not in text and "url(" not in text
+    sources = re.findall(r'<img src="([^"]+)"', text)
+    assert len(sources) == 2 + 2  # table1.png, curves.png, the strip and the GIF
+    for source in sources:
+        assert (index.parent / source).is_file(), source
+    assert "0.989 &plusmn; 0.005" in text  # the paper's SAC base cell
+    assert "sac-seed2: config.toml" in text
+
+
+def test_chromium_loads_every_picture_and_the_numbers_are_the_csvs(reproduction, tmp_path):
+    index, results = reproduction
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert browser, "chromium is missing: scripts/setup.sh installs it (apt-get install chromium)"
+    dumped = subprocess.run(
+        [
+            browser,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--allow-file-access-from-files",
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--virtual-time-budget=5000",
+            "--dump-dom",
+            index.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    ).stdout
+    page = Page()
+    page.feed(dumped)
+    assert len(page.images) == 4
+    assert all(image.get("data-loaded") == "1" for image in page.images), page.images
+    assert page.body.get("data-images") == "4 4"
+    with open(results / "table1.csv") as handle:
+        rows = {(r["model"], r["scenario"]): float(r["mean"]) for r in csv.DictReader(handle)}
+    shown = {(c["data-model"], c["data-scenario"]): float(c["data-value"]) for c in page.cells}
+    assert shown == rows

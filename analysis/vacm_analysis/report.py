@@ -1,0 +1,291 @@
+"""The reproduction as one static HTML page: Table I beside the paper's, the statistics,
+the learning curves, the saliency strips and GIFs, and each run's config.
+
+    python -m vacm_analysis report --results results/table1 --out report/
+        [--runs results/runs] [--saliency results/saliency]
+
+The page and its pictures are copied into ``--out`` (``index.html`` and ``figures/``), so
+the folder opens anywhere, offline: no server, no font or script from the network. The
+only script is inline: once the page has loaded it marks each picture with whether it
+loaded (``data-loaded``), for the test that opens the page in a headless browser. Every
+number in the tables carries its unrounded value in ``data-value``.
+"""
+
+from __future__ import annotations
+
+import csv
+import html
+import json
+import shutil
+import tomllib
+from datetime import UTC, datetime
+from pathlib import Path
+
+from vacm_analysis.table1 import MODEL_NAMES, MODELS, SCENARIO_NAMES, SCENARIOS
+
+# The paper's Table I (mean +- std over 10 seeds), as DESIGN.md transcribes it. VACM's base
+# std is printed as 0.14 in the paper, which cannot be right for a mean of 0.980 between
+# stds of 0.004-0.006; it is shown as printed.
+PAPER_TABLE1 = {
+    "sac": {
+        "base": (0.989, 0.005),
+        "object_change": (0.780, 0.124),
+        "env_dynamics": (0.698, 0.126),
+    },
+    "vision": {
+        "base": (0.988, 0.004),
+        "object_change": (0.817, 0.149),
+        "env_dynamics": (0.843, 0.082),
+    },
+    "cognition": {
+        "base": (0.981, 0.006),
+        "object_change": (0.898, 0.141),
+        "env_dynamics": (0.794, 0.128),
+    },
+    "vacm": {
+        "base": (0.980, 0.14),
+        "object_change": (0.855, 0.112),
+        "env_dynamics": (0.851, 0.045),
+    },
+}
+
+STYLE = """
+body { font-family: sans-serif; max-width: 1200px; margin: 2em auto; padding: 0 1em;
+       color: #222; line-height: 1.45; }
+table { border-collapse: collapse; margin: 1em 0; }
+th, td { border: 1px solid #ccc; padding: 0.3em 0.6em; text-align: right; }
+th:first-child, td:first-child { text-align: left; }
+thead th { background: #f3f3f3; }
+td.paper { color: #666; }
+figure { margin: 1.5em 0; }
+figure img { max-width: 100%; border: 1px solid #ddd; }
+figcaption { color: #555; font-size: 0.9em; }
+pre { background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }
+.note { color: #555; font-size: 0.9em; }
+"""
+
+# Marks every picture once the page (and so every picture) has loaded.
+SCRIPT = """
+window.addEventListener('load', function () {
+  var images = document.querySelectorAll('img');
+  var loaded = 0;
+  images.forEach(function (image) {
+    var ok = image.complete && image.naturalWidth > 0;
+    image.setAttribute('data-loaded', ok ? '1' : '0');
+    if (ok) { loaded += 1; }
+  });
+  document.body.setAttribute('data-images', images.length + ' ' + loaded);
+});
+"""
+
+
+def _number(value: float | str, digits: int = 3) -> str:
+    """A table cell: the rounded number shown, the exact one in data-value."""
+    value = float(value)
+    if value != value:  # NaN
+        return '<td data-value="nan">n/a</td>'
+    return f'<td data-value="{value!r}">{value:.{digits}f}</td>'
+
+
+def _read_rows(results: Path) -> list[dict]:
+    path = results / "table1.csv"
+    if not path.is_file():
+        raise ValueError(f"{results} has no table1.csv (run `vacm reproduce` first)")
+    with open(path) as handle:
+        return list(csv.DictReader(handle))
+
+
+def _table_one(rows: list[dict]) -> str:
+    by = {(r["model"], r["scenario"]): r for r in rows}
+    models = [m for m in MODELS if any((m, s) in by for s in SCENARIOS)]
+    head = "".join(f"<th colspan=2>{SCENARIO_NAMES[s]}</th>" for s in SCENARIOS)
+    sub = "".join("<th>ours</th><th>paper</th>" for _ in SCENARIOS)
+    lines = [
+        '<table id="table1"><thead>',
+        f"<tr><th rowspan=2>model</th><th rowspan=2>seeds</th>{head}</tr><tr>{sub}</tr>",
+        "</thead><tbody>",
+    ]
+    for model in models:
+        seeds = max(int(by[(model, s)]["seeds"]) for s in SCENARIOS if (model, s) in by)
+        cells = []
+        for scenario in SCENARIOS:
+            row = by.get((model, scenario))
+            if row is None:
+                cells.append("<td>-</td>")
+            else:
+                mean, std = float(row["mean"]), float(row["std"])
+                spread = "" if std != std else f" &plusmn; {std:.3f}"
+                cells.append(
+                    f'<td data-model="{model}" data-scenario="{scenario}" '
+                    f'data-value="{mean!r}">{mean:.3f}{spread}</td>'
+                )
+            paper_mean, paper_std = PAPER_TABLE1[model][scenario]
+            cells.append(f'<td class="paper">{paper_mean:.3f} &plusmn; {paper_std:.3f}</td>')
+        lines.append(f"<tr><td>{MODEL_NAMES[model]}</td><td>{seeds}</td>{''.join(cells)}</tr>")
+    lines.append("</tbody></table>")
+    return "\n".join(lines)
+
+
+def _statistics(rows: list[dict]) -> str:
+    lines = [
+        '<table id="statistics"><thead><tr><th>model</th><th>scenario</th><th>IQM</th>'
+        "<th>95% CI</th><th>P(VACM &gt; model)</th><th>95% CI</th>"
+        "<th>Welch p (VACM vs model)</th></tr></thead><tbody>"
+    ]
+    for row in rows:
+        lines.append(
+            f"<tr><td>{MODEL_NAMES.get(row['model'], row['model'])}</td>"
+            f"<td>{SCENARIO_NAMES.get(row['scenario'], row['scenario'])}</td>"
+            + _number(row["iqm"])
+            + f"<td>[{float(row['iqm_ci_low']):.3f}, {float(row['iqm_ci_high']):.3f}]</td>"
+            + _number(row["p_vacm_better"], 2)
+            + "<td>"
+            + (
+                "n/a"
+                if row["p_vacm_better_ci_low"] in ("", "nan")
+                else f"[{float(row['p_vacm_better_ci_low']):.2f}, "
+                f"{float(row['p_vacm_better_ci_high']):.2f}]"
+            )
+            + "</td>"
+            + _number(row["welch_p_vacm"], 3)
+            + "</tr>"
+        )
+    lines.append("</tbody></table>")
+    return "\n".join(lines)
+
+
+def _figure(source: Path, figures: Path, caption: str) -> str:
+    figures.mkdir(parents=True, exist_ok=True)
+    target = figures / source.name
+    shutil.copyfile(source, target)
+    return (
+        f'<figure><img src="figures/{html.escape(target.name)}" alt="{html.escape(caption)}">'
+        f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+    )
+
+
+def _saliency(folder: Path, figures: Path) -> list[str]:
+    parts = []
+    for data_path in sorted(folder.glob("*.json")):
+        data = json.loads(data_path.read_text())
+        shows = {"spatial_attention": "attention mask", "perturbation": "perturbation"}
+        rows = ", ".join(
+            f"{run['model']} ({shows.get(run['kind'], run['kind'])})"
+            for run in data.get("runs", [])
+        )
+        what = (
+            f"{data.get('scenario', '?')} scene, episode seed {data.get('episode_seed', '?')}: "
+            f"rows top to bottom {rows}; steps {data.get('strip_steps', [])}"
+        )
+        for suffix, kind in ((".png", "strip"), (".gif", "whole episode")):
+            picture = data_path.with_suffix(suffix)
+            if picture.is_file():
+                parts.append(_figure(picture, figures, f"Saliency, {kind}: {what}"))
+    return parts
+
+
+def _runs(runs: Path) -> str:
+    lines = [
+        '<table id="runs"><thead><tr><th>run</th><th>model</th><th>seed</th>'
+        "<th>env steps</th>"
+        + "".join(f"<th>{SCENARIO_NAMES[s]}</th>" for s in SCENARIOS)
+        + "</tr></thead><tbody>"
+    ]
+    configs = []
+    for run in sorted(p for p in runs.iterdir() if (p / "config.toml").is_file()):
+        config_text = (run / "config.toml").read_text()
+        config = tomllib.loads(config_text)
+        summary_path, evaluation_path = run / "summary.json", run / "eval" / "best.json"
+        summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+        scenarios = (
+            json.loads(evaluation_path.read_text())["scenarios"]
+            if evaluation_path.is_file()
+            else {}
+        )
+        cells = "".join(
+            _number(scenarios[s]["success_mean"]) if s in scenarios else "<td>-</td>"
+            for s in SCENARIOS
+        )
+        lines.append(
+            f"<tr><td>{html.escape(run.name)}</td><td>{config['model']['kind']}</td>"
+            f"<td>{config['run']['seed']}</td><td>{summary.get('env_steps', '-')}</td>{cells}</tr>"
+        )
+        configs.append(
+            f"<details><summary>{html.escape(run.name)}: config.toml</summary>"
+            f"<pre>{html.escape(config_text)}</pre></details>"
+        )
+    lines.append("</tbody></table>")
+    return "\n".join(lines + configs)
+
+
+def report(
+    results: Path, out: Path, runs: Path | None = None, saliency: Path | None = None
+) -> Path:
+    """Writes ``out/index.html`` and ``out/figures/``; returns the page's path."""
+    rows = _read_rows(results)
+    figures = out / "figures"
+    if figures.exists():
+        shutil.rmtree(figures)
+    notes = (results / "table1.md").read_text() if (results / "table1.md").is_file() else ""
+    footer = next((line for line in notes.splitlines() if line.startswith("Seeds per model")), "")
+    body = [
+        "<h1>VACM: the paper's Table I, reproduced</h1>",
+        f'<p class="note">Generated {datetime.now(UTC):%Y-%m-%d %H:%M} UTC from '
+        f"{html.escape(str(results))}. {html.escape(footer)}</p>",
+        "<h2>Table I: success rate (eqs. 6-8), mean &plusmn; std over seeds</h2>",
+        "<p class='note'>Ours on held-out evaluation seeds (<code>vacm eval</code>, the kept "
+        "<code>best/</code> policy), beside the paper's numbers (10 seeds each; VACM's base "
+        "std as printed).</p>",
+        _table_one(rows),
+        "<h2>Statistics for few seeds</h2>",
+        "<p class='note'>Interquartile mean with a 95% stratified-bootstrap interval, the "
+        "probability that VACM improves on each model (Agarwal et al. 2021, rliable), and "
+        "Welch's t-test of VACM against each model, as the paper reports.</p>",
+        _statistics(rows),
+    ]
+    for name, caption in (
+        ("table1.png", "Table I by scenario"),
+        (
+            "curves.png",
+            "Learning curves: deterministic base-scene success, mean and range over seeds",
+        ),
+    ):
+        if (results / name).is_file():
+            body.append(_figure(results / name, figures, caption))
+    if saliency is not None and saliency.is_dir():
+        parts = _saliency(saliency, figures)
+        if parts:
+            body.append("<h2>Saliency (figs. 4 and 6)</h2>")
+            body.append(
+                "<p class='note'>Warm is focus. SAC and the Cognition Model: perturbation "
+                "saliency (Greydanus et al. 2018); the Vision Model and VACM: their own spatial "
+                "attention mask. Each map is drawn normalised to its own range; bars under a "
+                "memory model's frames: its contextual attention over the 20-step window, "
+                "oldest left.</p>"
+            )
+            body.extend(parts)
+    if runs is not None and runs.is_dir():
+        body += ["<h2>Runs</h2>", _runs(runs)]
+    page = (
+        "<!doctype html>\n<html lang=en><head><meta charset=utf-8>"
+        "<title>VACM: Table I reproduced</title>"
+        f"<style>{STYLE}</style></head>\n<body>\n"
+        + "\n".join(body)
+        + f"\n<script>{SCRIPT}</script>\n</body></html>\n"
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    index = out / "index.html"
+    index.write_text(page)
+    print(f"wrote {index}")
+    return index
+
+
+def add_parser(commands) -> None:
+    parser = commands.add_parser("report", help="Table I, figures and runs as one HTML page")
+    parser.add_argument("--results", type=Path, default=Path("results/table1"))
+    parser.add_argument("--runs", type=Path, default=Path("results/runs"))
+    parser.add_argument("--saliency", type=Path, default=Path("results/saliency"))
+    parser.add_argument("--out", type=Path, default=Path("report"))
+    parser.set_defaults(
+        handler=lambda args: report(args.results, args.out, args.runs, args.saliency)
+    )
