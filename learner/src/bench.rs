@@ -141,8 +141,27 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
     let images = Tensor::from_slice(&batch.images).view([frames, h, w, c]);
     let joints = Tensor::from_slice(&batch.joints).view([frames, dims.joints]);
     let mut parts = Map::new();
+    // As the update encodes: the context frames without gradient (burn-in), unless
+    // `sac.context_encoder_gradient`.
+    let context = if config.model.kind.memory() && !config.sac.context_encoder_gradient {
+        sequences * config.prefix()
+    } else {
+        0
+    };
     let encoder = time_ms(iterations, || {
-        let (y, _) = nets.observation_features(&images, &joints);
+        if context > 0 {
+            let _ = tch::no_grad(|| {
+                nets.observation_features(
+                    &images.narrow(0, 0, context),
+                    &joints.narrow(0, 0, context),
+                )
+            });
+        }
+        let trained = frames - context;
+        let (y, _) = nets.observation_features(
+            &images.narrow(0, context, trained),
+            &joints.narrow(0, context, trained),
+        );
         y.sum(Kind::Float).backward();
     });
     parts.insert("encoder".into(), encoder.into());

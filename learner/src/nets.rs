@@ -410,12 +410,14 @@ mod tests {
 
     #[test]
     fn burn_in_encodes_the_context_without_its_gradient() {
-        let grads = |context_encoder_gradient: bool| {
-            let mut config = Config::default();
+        let mut config = Config::default();
+        config.run.precision = Precision::Float32;
+        // One set of weights for both (torch's generator is shared with parallel tests).
+        let weights = Networks::new(&config, &VALVE, Device::Cpu);
+        let mut grads = |context_encoder_gradient: bool| {
             config.sac.context_encoder_gradient = context_encoder_gradient;
-            config.run.precision = Precision::Float32;
-            tch::manual_seed(3);
-            let nets = Networks::new(&config, &VALVE, Device::Cpu);
+            let mut nets = Networks::new(&config, &VALVE, Device::Cpu);
+            nets.copy_from(&weights).unwrap();
             let mut rng = crate::rng::stream(4, crate::rng::Purpose::Learner, 0);
             let replay = crate::bench::filled_replay(nets.replay_layout(), 2, &mut rng);
             let batch = replay.sample(&mut rng, 2, 8, config.prefix() as usize);

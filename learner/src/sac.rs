@@ -305,6 +305,16 @@ impl Sac {
     }
 
     pub fn update(&mut self, batch: &Sampled) -> UpdateStats {
+        self.update_with_noise(batch, None)
+    }
+
+    /// The update with the policy's reparameterisation noise given, (B, T, du) each for the
+    /// target's next actions and the actor's loss (None: drawn from torch's generator).
+    pub fn update_with_noise(
+        &mut self,
+        batch: &Sampled,
+        noise: Option<[&Tensor; 2]>,
+    ) -> UpdateStats {
         let sac = self.config.sac.clone();
         let device = self.nets.device();
         let (b, t) = (batch.sequences as i64, batch.steps as i64);
@@ -329,7 +339,10 @@ impl Sac {
             // The next action comes from the online actor on online features, as in DrQ;
             // only its value is the target's.
             let z_next = z.narrow(1, 1, t).detach();
-            let next = self.nets.actor.sample(&z_next, self.log_scale);
+            let next = match noise {
+                Some([eps, _]) => self.nets.actor.sample_with(&z_next, eps, self.log_scale),
+                None => self.nets.actor.sample(&z_next, self.log_scale),
+            };
             let (q1, q2) = match &self.target {
                 Target::Heads { critic, .. } => {
                     critic.forward(&critic_input.narrow(1, 1, t).detach(), &next.squashed)
@@ -361,7 +374,8 @@ impl Sac {
         self.critic_optimizer.step();
 
         if self.updates.is_multiple_of(sac.actor_every) {
-            self.last_actor = self.update_actor(&z_now.detach(), &critic_now.detach(), &alpha);
+            let eps = noise.map(|[_, eps]| eps);
+            self.last_actor = self.update_actor(&z_now.detach(), &critic_now.detach(), &alpha, eps);
         }
         let (actor_loss, alpha_loss, entropy) = self.last_actor;
 
@@ -386,9 +400,13 @@ impl Sac {
         z: &Tensor,
         critic_input: &Tensor,
         alpha: &Tensor,
+        eps: Option<&Tensor>,
     ) -> (f64, f64, f64) {
         let grad_clip = self.config.sac.grad_clip;
-        let sample = self.nets.actor.sample(z, self.log_scale);
+        let sample = match eps {
+            Some(eps) => self.nets.actor.sample_with(z, eps, self.log_scale),
+            None => self.nets.actor.sample(z, self.log_scale),
+        };
         let (p1, p2) = self.nets.critic.forward(critic_input, &sample.squashed);
         let actor_loss = (alpha * &sample.log_prob - p1.minimum(&p2)).mean(Kind::Float);
         self.actor_optimizer.zero_grad();
@@ -626,7 +644,7 @@ mod tests {
             config
         };
         // Both start from the same weights (tests run in parallel and share torch's global
-        // generator, so seeding it would not be enough).
+        // generator, so seeding it would not be enough) and see the same batches and noise.
         let initial = Sac::new(
             &config_in(Precision::Float32),
             &dims,
@@ -655,8 +673,15 @@ mod tests {
             let (sequences, steps) = config.sequence_shape();
             for _ in 0..3 {
                 let batch = replay.sample(&mut rng, sequences as usize, steps as usize, 19);
-                tch::manual_seed(12);
-                assert!(sac.update(&batch).critic_loss.is_finite());
+                // Our own noise: torch's generator is shared with tests running beside.
+                let shape = [sequences, steps, dims.action];
+                let draw = |rng: &mut crate::rng::Rng| {
+                    let n = (sequences * steps * dims.action) as usize;
+                    Tensor::from_slice(&crate::rng::normals(rng, n)).view(shape)
+                };
+                let noise = [draw(&mut rng), draw(&mut rng)];
+                let stats = sac.update_with_noise(&batch, Some([&noise[0], &noise[1]]));
+                assert!(stats.critic_loss.is_finite());
             }
             sac.nets
                 .named_variables()

@@ -13,12 +13,15 @@ use std::path::Path;
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, Rgb, RgbImage, RgbaImage};
 
+use super::font;
 use super::Explained;
 use crate::error::Result;
 
 /// Screen pixels between cells, and the height of the context-attention bars.
 const GAP: u32 = 4;
 const BARS: u32 = 40;
+/// Screen pixels per font pixel of the labels.
+const LABEL_SCALE: u32 = 3;
 const BACKGROUND: Rgb<u8> = Rgb([255, 255, 255]);
 /// The blend at a map's maximum: 0 shows the frame alone, 1 the heat colour alone.
 const MAX_BLEND: f32 = 0.65;
@@ -110,52 +113,87 @@ fn cell(episode: &Explained, step: usize, scale: u32) -> RgbImage {
     out
 }
 
-/// Cells laid out in rows (one per run) and columns, with gaps.
-fn grid(rows: Vec<Vec<RgbImage>>) -> RgbImage {
-    let width = rows
+/// Cells laid out in rows and columns with gaps, each row led by its label and each
+/// column headed by its own (either list may be empty).
+fn grid(rows: Vec<Vec<RgbImage>>, row_labels: &[String], column_labels: &[String]) -> RgbImage {
+    let label = |t: &String| font::text(t, LABEL_SCALE);
+    let left = row_labels
         .iter()
-        .map(|r| r.iter().map(|c| c.width() + GAP).sum::<u32>())
+        .map(|t| label(t).width() + GAP)
         .max()
         .unwrap_or(0);
+    let top = if column_labels.is_empty() {
+        0
+    } else {
+        7 * LABEL_SCALE + GAP
+    };
+    let widths: Vec<u32> = (0..rows.iter().map(Vec::len).max().unwrap_or(0))
+        .map(|j| {
+            rows.iter()
+                .filter_map(|r| r.get(j))
+                .map(|c| c.width())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
     let heights: Vec<u32> = rows
         .iter()
         .map(|r| r.iter().map(|c| c.height()).max().unwrap_or(0))
         .collect();
-    let height = heights.iter().map(|h| h + GAP).sum::<u32>();
+    let width = left + widths.iter().map(|w| w + GAP).sum::<u32>();
+    let height = top + heights.iter().map(|h| h + GAP).sum::<u32>();
     let mut out = RgbImage::from_pixel(width.max(1), height.max(1), BACKGROUND);
-    let mut y = 0;
-    for (row, h) in rows.iter().zip(&heights) {
-        let mut x = 0;
-        for c in row {
+    let mut x = left;
+    for (j, w) in widths.iter().enumerate() {
+        if let Some(text) = column_labels.get(j) {
+            image::imageops::replace(&mut out, &label(text), x as i64, 0);
+        }
+        x += w + GAP;
+    }
+    let mut y = top;
+    for (i, (row, h)) in rows.iter().zip(&heights).enumerate() {
+        if let Some(text) = row_labels.get(i) {
+            let text = label(text);
+            let middle = y + h.saturating_sub(text.height()) / 2;
+            image::imageops::replace(&mut out, &text, 0, middle as i64);
+        }
+        let mut x = left;
+        for (c, w) in row.iter().zip(&widths) {
             image::imageops::replace(&mut out, c, x as i64, y as i64);
-            x += c.width() + GAP;
+            x += w + GAP;
         }
         y += h + GAP;
     }
     out
 }
 
-/// The strip: one row per explained episode, one column per shown step (fig. 4's layout).
+/// The strip: one row per explained episode, led by its model's name, one column per
+/// shown step, headed by its number (fig. 4's layout).
 pub fn strip(episodes: &[Explained], steps: &[usize], scale: u32) -> RgbImage {
     grid(
         episodes
             .iter()
             .map(|e| steps.iter().map(|&s| cell(e, s, scale)).collect())
             .collect(),
+        &episodes.iter().map(|e| e.model.clone()).collect::<Vec<_>>(),
+        &steps.iter().map(|s| format!("t={s}")).collect::<Vec<_>>(),
     )
 }
 
-/// The whole episode as an animated GIF, the runs side by side, 10 frames a second.
+/// The whole episode as an animated GIF, the runs side by side (each headed by its
+/// model's name, the step's number on the left), 10 frames a second.
 pub fn episode_gif(episodes: &[Explained], scale: u32, path: &Path) -> Result<()> {
     let length = episodes.iter().map(|e| e.steps.len()).min().unwrap_or(0);
     let file = std::fs::File::create(path)?;
     let mut encoder = GifEncoder::new_with_speed(std::io::BufWriter::new(file), 10);
     encoder.set_repeat(Repeat::Infinite)?;
+    let names: Vec<String> = episodes.iter().map(|e| e.model.clone()).collect();
     for step in 0..length {
-        let picture = grid(vec![episodes
-            .iter()
-            .map(|e| cell(e, step, scale))
-            .collect()]);
+        let picture = grid(
+            vec![episodes.iter().map(|e| cell(e, step, scale)).collect()],
+            &[format!("t={step:02}")],
+            &names,
+        );
         let rgba: RgbaImage = image::DynamicImage::ImageRgb8(picture).into_rgba8();
         let frame = Frame::from_parts(rgba, 0, 0, Delay::from_numer_denom_ms(100, 1));
         encoder.encode_frame(frame)?;

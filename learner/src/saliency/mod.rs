@@ -20,6 +20,7 @@
 //! own range (per frame); the JSON keeps the raw values at the map's own resolution.
 
 pub mod draw;
+pub mod font;
 
 use std::path::PathBuf;
 use std::time::Duration;
