@@ -56,6 +56,23 @@ def observation_entries(space: gym.Space) -> list[tuple[str, gym.spaces.Box]]:
     raise SpaceError(f"observation space {space} is neither a Box nor a Dict of Boxes")
 
 
+MAX_ECHO = 60  # characters of a client's string quoted back in an error message
+MAX_OPTIONS_JSON = 64 * 1024  # bytes of one env's reset options
+
+
+def _quoted(text: str) -> str:
+    """``text`` as an error message quotes it, cut to MAX_ECHO characters: a message must
+    stay far below gRPC's metadata limit whatever the client sent."""
+    if len(text) <= MAX_ECHO:
+        return repr(text)
+    return f"{text[:MAX_ECHO]!r}... ({len(text)} characters)"
+
+
+def _short(text: str, limit: int = 200) -> str:
+    """A message of ours that may carry a client's input (an env's refusal), cut short."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
 def _scalar_info(info: dict[str, Any]) -> dict[str, float]:
     return {
         key: float(value)
@@ -180,6 +197,14 @@ class EnvService(pb_grpc.EnvServiceServicer):
                     reason = f"{abort.code.name}: {abort}"
                     log.warning("session error: peer %s: %s", peer, reason)
                     context.abort(abort.code, str(abort))
+                except Exception as error:  # noqa: BLE001 (a bug here must not be UNKNOWN)
+                    reason = f"INTERNAL: {type(error).__name__}: {error}"
+                    log.exception("session error: peer %s", peer)
+                    context.abort(
+                        grpc.StatusCode.INTERNAL,
+                        f"the worker failed on request {request.id}: "
+                        f"{type(error).__name__}: {_short(str(error))}",
+                    )
                 requests += 1
                 yield pb.SessionResponse(id=request.id, result=result)
             if not context.is_active():
@@ -206,13 +231,25 @@ class EnvService(pb_grpc.EnvServiceServicer):
         plans = []
         for index, entry in enumerate(entries or [pb.EnvReset()] * count):
             options: dict[str, Any] = {}
+            if len(entry.options_json) > MAX_OPTIONS_JSON:
+                raise SessionAbort(
+                    grpc.StatusCode.INVALID_ARGUMENT,
+                    f"env {index}: options_json has {len(entry.options_json)} characters; "
+                    f"at most {MAX_OPTIONS_JSON} are accepted",
+                )
             if entry.options_json:
                 try:
                     options = json.loads(entry.options_json)
                 except json.JSONDecodeError as error:
                     raise SessionAbort(
                         grpc.StatusCode.INVALID_ARGUMENT,
-                        f"env {index}: options_json is not JSON: {error}",
+                        f"env {index}: options_json is not JSON: {error.msg} at character "
+                        f"{error.pos}",
+                    ) from None
+                except RecursionError:
+                    raise SessionAbort(
+                        grpc.StatusCode.INVALID_ARGUMENT,
+                        f"env {index}: options_json nests too deeply",
                     ) from None
                 if not isinstance(options, dict):
                     raise SessionAbort(
@@ -224,11 +261,16 @@ class EnvService(pb_grpc.EnvServiceServicer):
                     offered = list(self.scenarios) or "none"
                     raise SessionAbort(
                         grpc.StatusCode.INVALID_ARGUMENT,
-                        f"env {index}: unknown scenario {entry.scenario!r}; {self.env_id} "
+                        f"env {index}: unknown scenario {_quoted(entry.scenario)}; {self.env_id} "
                         f"offers {offered}",
                     )
                 options["scenario"] = entry.scenario
             seed = entry.seed if entry.HasField("seed") else None
+            if seed is not None and seed < 0:
+                raise SessionAbort(
+                    grpc.StatusCode.INVALID_ARGUMENT,
+                    f"env {index}: seed must be a non-negative integer, got {seed}",
+                )
             plans.append((seed, options or None))
         observations, infos = [], []
         for index, (env, (seed, options)) in enumerate(zip(self.envs, plans, strict=True)):
@@ -236,7 +278,8 @@ class EnvService(pb_grpc.EnvServiceServicer):
                 observation, info = env.reset(seed=seed, options=options)
             except (ValueError, TypeError) as error:
                 raise SessionAbort(
-                    grpc.StatusCode.INVALID_ARGUMENT, f"env {index}: reset refused: {error}"
+                    grpc.StatusCode.INVALID_ARGUMENT,
+                    f"env {index}: reset refused: {_short(str(error))}",
                 ) from None
             observations.append(observation)
             infos.append(info)

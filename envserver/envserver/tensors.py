@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from vacm.env.v1 import env_service_pb2 as pb
@@ -19,6 +21,9 @@ _FROM_PROTO = {code: dtype.newbyteorder("<") for dtype, code in _TO_PROTO.items(
 
 class TensorError(ValueError):
     """A Tensor message that does not describe a valid array."""
+
+
+MAX_DIMENSIONS = 8  # the env service's tensors have 1 to 5
 
 
 def proto_dtype(dtype) -> int:
@@ -48,10 +53,15 @@ def to_tensor(array) -> pb.Tensor:
 def from_tensor(tensor: pb.Tensor) -> np.ndarray:
     """The array of ``tensor`` (a read-only view of its bytes)."""
     dtype = numpy_dtype(tensor.dtype)
+    if len(tensor.shape) > MAX_DIMENSIONS:
+        raise TensorError(
+            f"tensor has {len(tensor.shape)} dimensions; at most {MAX_DIMENSIONS} are accepted"
+        )
     shape = tuple(int(d) for d in tensor.shape)
     if any(d < 0 for d in shape):
         raise TensorError(f"tensor shape {shape} has a negative dimension")
-    expected = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    # In Python's integers: numpy's int64 product overflows for huge dimensions.
+    expected = math.prod(shape) * dtype.itemsize
     if len(tensor.data) != expected:
         raise TensorError(
             f"tensor of shape {shape} and dtype {dtype.name} needs {expected} bytes, "

@@ -2,7 +2,9 @@
 
 import json
 import os
+import re
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -473,3 +475,65 @@ def test_remote_vector_env_checks(worker):
             previous = observations
     finally:
         envs.close()
+
+
+def malformed_requests(rng: np.random.Generator):
+    """One malformed Session request of a kind drawn from ``rng`` (the requests after the
+    reset), with a pattern its refusal must match."""
+    dims = [2**62, 2**31, 2**63 - 1, 0, 1, 2, 6, 10**6]
+
+    def step(shape, data=b"", dtype=pb.DTYPE_FLOAT32):
+        tensor = pb.Tensor(dtype=dtype, shape=[int(d) for d in shape], data=data)
+        return [{"step": pb.StepRequest(actions=tensor)}]
+
+    def reset(count=2, **fields):
+        return [{"reset": pb.ResetRequest(envs=[pb.EnvReset(**fields)] * count)}]
+
+    def junk_json():
+        return rng.bytes(40).hex()[: int(rng.integers(1, 80))]
+
+    kinds = [
+        lambda: (step([rng.choice(dims), 4]), "bytes|shape"),
+        lambda: (
+            step(rng.choice(dims, size=int(rng.integers(1, 5))), rng.bytes(int(rng.integers(64)))),
+            "bytes|shape",
+        ),
+        lambda: (step([1] * 20), "dimensions"),
+        lambda: (step([2, 6], dtype=int(rng.integers(7, 1000))), "dtype"),
+        lambda: ([step_request(rng.normal(size=(2, 6)))], "dtype"),
+        lambda: ([step_request(np.full((2, 6), np.nan, np.float32))], "NaN"),
+        lambda: ([step_request(np.zeros((int(rng.integers(3, 9)), 6), np.float32))], "shape"),
+        lambda: (reset(seed=-int(rng.integers(1, 2**62))), "seed"),
+        lambda: (reset(options_json="[" * int(rng.integers(5_000, 60_000))), "nests too deeply"),
+        lambda: (reset(options_json="{" * 70_000), "characters; at most"),
+        lambda: (reset(options_json=junk_json()), "not JSON|JSON object"),
+        lambda: (reset(scenario="x" * int(rng.integers(100, 200_000))), "unknown scenario"),
+        lambda: (reset(count=int(rng.integers(3, 50))), "reset lists"),
+        lambda: ([{}], "neither a reset nor a step"),
+    ]
+    return kinds[int(rng.integers(len(kinds)))]()
+
+
+def test_fuzzed_bad_requests_get_short_named_statuses_and_the_worker_serves_on(worker):
+    """A few hundred malformed requests of every kind: never UNKNOWN, each refusal short and
+    naming the problem; afterwards the worker serves a correct reset and step."""
+    address, _ = worker(MOCK_ID, 2)
+    rng = np.random.default_rng(2026)
+    channel, stub = stub_for(address)
+    with channel:
+        for case in range(300):
+            requests, words = malformed_requests(rng)
+            session = [reset_request([0, 1]), *requests]
+            ids = [pb.SessionRequest(id=i, **r) for i, r in enumerate(session)]
+            with pytest.raises(grpc.RpcError) as error:
+                list(stub.Session(iter(ids), timeout=RPC_TIMEOUT))
+            code, details = error.value.code(), error.value.details() or ""
+            assert code not in (grpc.StatusCode.UNKNOWN, grpc.StatusCode.INTERNAL), (case, details)
+            assert len(details) < 400, (case, len(details))
+
+            assert re.search(words, details), (case, words, details)
+    # Raw garbage on the port: the server drops the connection and goes on.
+    host, port = address.rsplit(":", 1)
+    with socket.create_connection((host, int(port)), timeout=5) as raw:
+        raw.sendall(rng.bytes(4096))
+    assert_session_works(address, 2)
