@@ -10,12 +10,18 @@ whose episode ended is already reset in the returned observations, and its last 
 is in ``infos["final_obs"][i]`` (with ``infos["_final_obs"][i]`` True). The info scalars of
 the step that ended an episode are in ``infos["final_info"][key][i]``; the worker sends no
 info of the reset that followed, so ``infos["_" + key][i]`` is False there.
+
+Every call has a deadline (``timeout`` seconds, the same for each) and the channel sends
+keepalive pings, so a worker that hangs or vanishes raises a ``RemoteEnvError`` naming its
+address instead of blocking forever. An error ends the Session; the next call opens a new
+one (a ``step`` then says that the envs must be reset first).
 """
 
 from __future__ import annotations
 
 import json
 import queue
+import threading
 from typing import Any
 
 import grpc
@@ -37,6 +43,39 @@ class RemoteEnvError(RuntimeError):
     def __init__(self, code: grpc.StatusCode | None, message: str) -> None:
         super().__init__(f"{code.name if code else 'UNKNOWN'}: {message}")
         self.code = code
+
+
+# Pings every 10 s, a worker that answers none within 5 s is gone (the server allows
+# pings that often: service.make_server).
+KEEPALIVE_OPTIONS = [
+    ("grpc.keepalive_time_ms", 10_000),
+    ("grpc.keepalive_timeout_ms", 5_000),
+    ("grpc.keepalive_permit_without_calls", 1),
+    ("grpc.http2.max_pings_without_data", 0),
+]
+
+
+class _Session:
+    """One Session stream: requests go in through a queue, a daemon thread reads the
+    responses into another, so a wait for an answer can time out (and Ctrl-C can end it)."""
+
+    def __init__(self, stub: pb_grpc.EnvServiceStub) -> None:
+        self.requests: queue.Queue = queue.Queue()
+        self.responses: queue.Queue = queue.Queue()
+        self.call = stub.Session(iter(self.requests.get, _END))
+        threading.Thread(target=self._read, daemon=True, name="remote-env-session").start()
+
+    def _read(self) -> None:
+        try:
+            for response in self.call:
+                self.responses.put(response)
+            self.responses.put(_END)
+        except grpc.RpcError as error:
+            self.responses.put(error)
+
+    def close(self) -> None:
+        self.requests.put(_END)
+        self.call.cancel()
 
 
 def box_from_spec(spec: pb.BoxSpace) -> gym.spaces.Box:
@@ -62,7 +101,8 @@ class RemoteVectorEnv(VectorEnv):
         self.address = address
         self.timeout = timeout
         self._channel = grpc.insecure_channel(
-            address, options=[("grpc.max_receive_message_length", 256 * 2**20)]
+            address,
+            options=[("grpc.max_receive_message_length", 256 * 2**20), *KEEPALIVE_OPTIONS],
         )
         self._stub = pb_grpc.EnvServiceStub(self._channel)
         try:
@@ -78,21 +118,40 @@ class RemoteVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.scenarios = tuple(spec.scenarios)
         self._names = [e.name for e in spec.observation]
-        self._requests: queue.Queue = queue.Queue()
-        self._responses = self._stub.Session(iter(self._requests.get, _END))
+        self._session: _Session | None = None
         self._next_id = 0
 
+    def _end_session(self) -> None:
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
     def _call(self, **request) -> pb.StepResult:
+        if self._session is None:
+            self._session = _Session(self._stub)
         request_id = self._next_id
         self._next_id += 1
-        self._requests.put(pb.SessionRequest(id=request_id, **request))
+        self._session.requests.put(pb.SessionRequest(id=request_id, **request))
         try:
-            response = next(self._responses)
-        except grpc.RpcError as error:
-            raise RemoteEnvError(error.code(), error.details()) from None
-        except StopIteration:
-            raise RemoteEnvError(None, "the worker ended the Session") from None
+            response = self._session.responses.get(timeout=self.timeout)
+        except queue.Empty:
+            self._end_session()
+            raise RemoteEnvError(
+                grpc.StatusCode.DEADLINE_EXCEEDED,
+                f"the worker at {self.address} did not answer request {request_id} within "
+                f"{self.timeout:g} s",
+            ) from None
+        except BaseException:  # Ctrl-C: leave no stream behind that keeps the process
+            self._end_session()
+            raise
+        if isinstance(response, grpc.RpcError):
+            self._end_session()
+            raise RemoteEnvError(response.code(), f"{self.address}: {response.details()}")
+        if response is _END:
+            self._end_session()
+            raise RemoteEnvError(None, f"the worker at {self.address} ended the Session")
         if response.id != request_id:
+            self._end_session()
             raise RemoteEnvError(None, f"response {response.id} answers no request {request_id}")
         return response.result
 
@@ -113,6 +172,11 @@ class RemoteVectorEnv(VectorEnv):
                 raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
         options = dict(options or {})
         scenario = options.pop("scenario", "")
+        if not isinstance(scenario, str):
+            raise TypeError(
+                f'options["scenario"] must be a string, one of {list(self.scenarios)}; got '
+                f"{type(scenario).__name__} {scenario!r:.60}"
+            )
         extra = json.dumps(options) if options else ""
         envs = [
             pb.EnvReset(seed=s, scenario=scenario, options_json=extra)
@@ -161,5 +225,5 @@ class RemoteVectorEnv(VectorEnv):
         return infos
 
     def close_extras(self, **kwargs) -> None:
-        self._requests.put(_END)
+        self._end_session()
         self._channel.close()

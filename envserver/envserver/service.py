@@ -406,6 +406,8 @@ def make_server(
             ("grpc.keepalive_timeout_ms", 5_000),
             ("grpc.http2.min_ping_interval_without_data_ms", 5_000),
             ("grpc.keepalive_permit_without_calls", 1),
+            # Accept the clients' own keepalive pings (remote.KEEPALIVE_OPTIONS: every 10 s).
+            ("grpc.http2.min_recv_ping_interval_without_data_ms", 5_000),
         ],
     )
     pb_grpc.add_EnvServiceServicer_to_server(service, server)

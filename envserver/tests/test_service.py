@@ -537,3 +537,54 @@ def test_fuzzed_bad_requests_get_short_named_statuses_and_the_worker_serves_on(w
     with socket.create_connection((host, int(port)), timeout=5) as raw:
         raw.sendall(rng.bytes(4096))
     assert_session_works(address, 2)
+
+
+def test_a_frozen_worker_raises_within_the_deadline_and_is_used_again(tmp_path):
+    """SIGSTOP: step() raises, naming the worker, within the call's deadline; after SIGCONT
+    the next reset opens a new Session and the envs serve again."""
+    process, address = start_worker_process("--env", MOCK_ID, "--num-envs", "2")
+    remote = RemoteVectorEnv(address, timeout=3)
+    try:
+        remote.reset(seed=0)
+        process.send_signal(signal.SIGSTOP)
+        started = time.monotonic()
+        with pytest.raises(RemoteEnvError) as error:
+            remote.step(np.full((2, 6), 0.5, np.float32))
+        assert time.monotonic() - started < 3 + 2
+        assert address in str(error.value) and "within 3 s" in str(error.value)
+        process.send_signal(signal.SIGCONT)
+        # The worker notices the abandoned Session once it runs again: poll until it serves.
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                remote.reset(seed=0)
+                break
+            except RemoteEnvError as busy:
+                assert time.monotonic() < deadline, busy
+                time.sleep(0.2)
+        _, rewards, *_ = remote.step(np.full((2, 6), 0.5, np.float32))
+        assert rewards.shape == (2,)
+    finally:
+        process.send_signal(signal.SIGCONT)
+        remote.close()
+        process.kill()
+        process.wait(timeout=5)
+
+
+def test_after_an_error_the_client_opens_a_new_session(worker):
+    address, _ = worker(MOCK_ID, 2)
+    remote = RemoteVectorEnv(address)
+    try:
+        remote.reset(seed=0)
+        with pytest.raises(RemoteEnvError, match="NaN"):
+            remote.step(np.full((2, 6), np.nan, np.float32))
+        # Not the first error again: a new Session, which must start with a reset.
+        with pytest.raises(RemoteEnvError, match="step before reset"):
+            remote.step(np.full((2, 6), 0.5, np.float32))
+        remote.reset(seed=0)
+        _, rewards, *_ = remote.step(np.full((2, 6), 0.5, np.float32))
+        assert rewards.shape == (2,)
+        with pytest.raises(TypeError, match=r'options\["scenario"\] must be a string'):
+            remote.reset(options={"scenario": ["base"]})
+    finally:
+        remote.close()
