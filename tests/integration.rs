@@ -104,6 +104,8 @@ fn train_on_mock(model: &str, steps: u64, out: &Path, extra: &[&str]) -> std::pr
 fn trains_and_reads_pixels(model: &str) {
     let out = scratch(model);
     let output = train_on_mock(model, 2500, &out, &["--seed", "1"]);
+    // Logs to a pipe carry no terminal colour codes.
+    assert!(!output.stderr.contains(&0x1b), "colour codes in piped logs");
     let summary = summary(&output);
     let success = summary["eval_success"]
         .as_f64()

@@ -36,6 +36,30 @@ _OPEN_RENDERERS: weakref.WeakSet = weakref.WeakSet()
 atexit.register(lambda: [r.close() for r in list(_OPEN_RENDERERS)])
 
 
+def load_bundled_llvm_first() -> bool:
+    """Imports triton, when it is installed, before any GL context exists; returns whether.
+
+    Mesa's software renderer loads the system's libLLVM; triton (which PyTorch imports
+    lazily, e.g. on the first optimiser) carries an LLVM of its own, and loading it after
+    Mesa's crashes the process (SIGSEGV), whatever the renderer or ``TORCHDYNAMO_DISABLE``.
+    Loaded first, both live side by side. So that importing torch, creating an optimiser or
+    training with Stable-Baselines3 works in any order after ``import envserver``, triton is
+    loaded here (~0.6 s, once). Without triton installed this does nothing.
+    """
+    import importlib.util
+    import sys
+
+    if "triton" in sys.modules:
+        return True
+    if importlib.util.find_spec("triton") is None:
+        return False
+    try:
+        import triton  # noqa: F401
+    except Exception:  # noqa: BLE001 (a broken triton must not stop the envs)
+        return False
+    return True
+
+
 def choose_gl_backend() -> str:
     """Sets ``MUJOCO_GL`` unless the user did, and returns the backend in force.
 
@@ -44,6 +68,7 @@ def choose_gl_backend() -> str:
     against 5.7 ms a frame), and env workers already keep every core busy.
     """
     os.environ.setdefault("LP_NUM_THREADS", "0")
+    load_bundled_llvm_first()
     chosen = os.environ.get("MUJOCO_GL")
     if chosen:
         return chosen

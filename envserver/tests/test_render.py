@@ -109,3 +109,24 @@ def test_osmesa_fallback_renders_the_same_frame(tmp_path):
         assert result.stdout.strip().splitlines()[-1] == backend
         frames[backend] = np.load(out).astype(int)
     assert np.abs(frames["egl"] - frames["osmesa"]).mean() <= 1.0
+
+
+@pytest.mark.parametrize(
+    "order",
+    [
+        "import torch; import envserver; import gymnasium as gym; {make}; {optimiser}",
+        "import envserver; import gymnasium as gym; {make}; import torch; {optimiser}",
+        "import gymnasium as gym; import envserver; {make}; import torch, triton; {optimiser}",
+    ],
+    ids=["torch-first", "torch-after-the-env", "triton-imported-last"],
+)
+def test_torch_and_the_renderer_live_in_one_process_in_any_order(order):
+    """Mesa's LLVM and triton's used to crash the process (SIGSEGV) when triton came
+    second: ``render.load_bundled_llvm_first`` loads triton before any GL context."""
+    code = order.format(
+        make="env = gym.make('vacm/ValveScrew-v0'); env.reset(seed=0); env.render()",
+        optimiser="torch.optim.Adam([torch.zeros(1, requires_grad=True)]); print('ok')",
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, (done.returncode, done.stderr[-2000:])
+    assert done.stdout.strip().endswith("ok")
