@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
+use tracing::warn;
 
 use crate::error::{LearnerError, Result};
 use crate::nets::Networks;
@@ -84,8 +85,32 @@ pub fn best_dir(run: &Path) -> PathBuf {
     run.join("best")
 }
 
+/// Where `publish` moves the folder it replaces while it renames the new one in.
+fn previous_of(target: &Path) -> PathBuf {
+    let name = target
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    target
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(format!(".{name}-previous"))
+}
+
+/// Puts back the last whole copy of `target` when a process was killed between
+/// `publish`'s two renames (the old copy moved aside, the new one not yet in place).
+pub fn recover(target: &Path) -> Result<()> {
+    let previous = previous_of(target);
+    if !target.exists() && previous.exists() {
+        warn!(path = %target.display(), "restoring the last whole copy after an interrupted write");
+        std::fs::rename(previous, target)?;
+    }
+    Ok(())
+}
+
 /// Writes the tensors and a JSON file into a fresh folder beside `target`, then renames it
-/// over `target`.
+/// over `target`. Killed at any point, it leaves `target` whole: the old one, the new one,
+/// or the old one moved aside, which `recover` puts back.
 fn publish(
     target: &Path,
     tensors: &[(String, Tensor)],
@@ -106,7 +131,8 @@ fn publish(
     Tensor::write_safetensors(&named, staging.join("model.safetensors"))
         .map_err(|e| error(target, e))?;
     std::fs::write(staging.join(json_name), json)?;
-    let previous = parent.join(format!(".{name}-previous"));
+    recover(target)?;
+    let previous = previous_of(target);
     if previous.exists() {
         std::fs::remove_dir_all(&previous)?;
     }
@@ -133,6 +159,7 @@ pub fn save_best(run: &Path, nets: &Networks, best: &BestEvaluation) -> Result<(
 
 /// What a run's `best/` says about itself, if it has one.
 pub fn read_best(run: &Path) -> Result<Option<BestEvaluation>> {
+    recover(&best_dir(run))?;
     let path = best_dir(run).join("best.json");
     if !path.exists() {
         return Ok(None);
@@ -162,6 +189,7 @@ pub fn load_best(run: &Path, nets: &mut Networks) -> Result<BestEvaluation> {
 
 pub fn load(run: &Path, sac: &mut Sac) -> Result<State> {
     let target = dir(run);
+    recover(&target)?;
     if !target.join("state.json").exists() {
         return Err(error(&target, "no checkpoint here (run with --out first)"));
     }
@@ -255,6 +283,15 @@ mod tests {
             assert_eq!((a - b).abs().max().double_value(&[]), 0.0);
         }
         assert!((loaded.alpha() - saved.alpha()).abs() < 1e-12);
+        // Killed between publish's renames: the old copy aside, the new one not yet in
+        // place (and a killed process's staging folder left over). Resume finds the old.
+        std::fs::rename(dir(&run), previous_of(&dir(&run))).unwrap();
+        std::fs::create_dir_all(run.join(".checkpoint-99999")).unwrap();
+        assert!(!dir(&run).exists());
+        let recovered = load(&run, &mut loaded).unwrap();
+        assert_eq!(recovered.counters, state.counters);
+        assert!(dir(&run).join("state.json").exists() && !previous_of(&dir(&run)).exists());
+        save(&run, &saved, &state).unwrap(); // and the next save goes through
         std::fs::remove_dir_all(run).unwrap();
     }
 

@@ -105,6 +105,7 @@ pub async fn train(
 ) -> Result<Summary> {
     config.validate()?;
     let out = options.out.clone();
+    checkpoint::recover(&checkpoint::dir(&out))?;
     if !options.resume && checkpoint::dir(&out).exists() {
         return Err(LearnerError::Config(format!(
             "{} already holds a run; use --resume to continue it or another --out",
