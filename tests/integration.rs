@@ -367,7 +367,39 @@ fn free_port() -> u16 {
 
 #[test]
 fn a_killed_worker_is_reconnected_and_training_goes_on() {
-    let out = scratch("reconnect");
+    // Kill the worker once training is under way, and bring it back.
+    training_goes_on_through("reconnect", &[], |worker, port| {
+        worker.stop();
+        std::thread::sleep(Duration::from_secs(2));
+        *worker = start_worker(port);
+    });
+}
+
+#[test]
+fn a_frozen_worker_is_dropped_after_the_deadline_and_used_again() {
+    // SIGSTOP: the worker keeps its socket but answers nothing; the learner drops it after
+    // run.worker_deadline_s and reconnects once it runs again (SIGCONT).
+    training_goes_on_through(
+        "frozen",
+        &["--set", "run.worker_deadline_s=3"],
+        |worker, _| {
+            let pid = worker.0.id().to_string();
+            let signal = |name: &str| {
+                let status = Command::new("kill").args([name, &pid]).status().unwrap();
+                assert!(status.success(), "kill {name} {pid}");
+            };
+            signal("-STOP");
+            std::thread::sleep(Duration::from_secs(6));
+            signal("-CONT");
+        },
+    );
+}
+
+/// A SAC run of 3000 env steps on one worker process, disrupted by `disrupt` once
+/// training is under way: the run must finish, record a worker drop, and go on receiving
+/// whole episodes afterwards.
+fn training_goes_on_through(name: &str, extra: &[&str], disrupt: impl FnOnce(&mut Reaped, u16)) {
+    let out = scratch(name);
     let port = free_port();
     let mut worker = start_worker(port);
     let address = format!("127.0.0.1:{port}");
@@ -385,28 +417,26 @@ fn a_killed_worker_is_reconnected_and_training_goes_on() {
                 out.to_str().unwrap(),
             ])
             .args(FAST)
+            .args(extra)
             .env("VACM_PYTHON", python())
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
             .unwrap(),
     );
-    // Kill the worker once training is under way, and bring it back.
     let deadline = Instant::now() + Duration::from_secs(600);
     while records(&out, "episode").len() < 10 {
         assert!(Instant::now() < deadline, "training did not start");
         std::thread::sleep(Duration::from_millis(200));
     }
-    let killed_at = records(&out, "episode").last().unwrap()["env_steps"]
+    let disrupted_at = records(&out, "episode").last().unwrap()["env_steps"]
         .as_u64()
         .unwrap();
     assert!(
-        killed_at < 2500,
-        "the worker was killed too late ({killed_at} env steps) to test anything"
+        disrupted_at < 2500,
+        "the worker was disrupted too late ({disrupted_at} env steps) to test anything"
     );
-    worker.stop();
-    std::thread::sleep(Duration::from_secs(2));
-    let mut worker = start_worker(port);
+    disrupt(&mut worker, port);
     let output = learner.output();
     worker.stop();
     let summary = summary(&output);
@@ -417,7 +447,7 @@ fn a_killed_worker_is_reconnected_and_training_goes_on() {
     let after: Vec<u64> = records(&out, "episode")
         .iter()
         .map(|e| e["env_steps"].as_u64().unwrap())
-        .filter(|&s| s > killed_at + 400)
+        .filter(|&s| s > disrupted_at + 400)
         .collect();
     assert!(
         after.len() >= 4,
