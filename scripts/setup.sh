@@ -5,6 +5,7 @@
 #   - .venv/ with the pinned Python packages (envserver/ and analysis/requirements.lock) and libtorch
 #     (torch==2.13.0 from PyPI, learner/requirements-torch.lock);
 #   - ROBEL's assets (robel==0.1.2, without its obsolete dependencies);
+#   - Stable-Baselines3 (envserver.sb3's adapter and its tests), without dependencies;
 #   - the envserver and vacm_analysis packages themselves (editable);
 #   - the Rust learner (cargo build --release), linked to the .venv's libtorch.
 # Quick when nothing changed: a stamp keyed by the hash of its inputs skips the installs,
@@ -79,6 +80,9 @@ pip install -r "$root/envserver/requirements.lock"
 pip install -r "$root/analysis/requirements.lock"
 pip install -r "$root/learner/requirements-torch.lock"
 pip install --no-deps robel==0.1.2
+# Stable-Baselines3 for envserver.sb3 (optional for users; its tests run here). Without its
+# dependencies: they are all pinned above, torch among them.
+pip install --no-deps stable-baselines3==2.9.2
 "$venv/bin/python" -c 'import importlib.metadata as m; assert m.version("robel") == "0.1.2"'
 # compat mode puts envserver/ on sys.path, so the package wins over the folder of the same
 # name when commands run from the repository root.

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 import envserver  # noqa: F401  (registers the env)
-from envserver.registration import VALVE_SCREW_ID
+from envserver.registration import MOCK_ID, VALVE_SCREW_ID
+from envserver.service import EnvService, make_server
 
 
 @pytest.fixture
@@ -19,6 +20,24 @@ def make_env():
     yield make
     for env in made:
         env.close()
+
+
+@pytest.fixture
+def worker():
+    """Starts in-process workers on free loopback ports; stops them after the test."""
+    started = []
+
+    def start(env_id=MOCK_ID, num_envs=2, **kwargs):
+        service = EnvService(env_id, num_envs, kwargs)
+        server, port, _ = make_server(service, "127.0.0.1", 0)
+        started.append((server, service))
+        return f"127.0.0.1:{port}", service
+
+    yield start
+    for server, service in started:
+        service.begin_shutdown()
+        server.stop(grace=0).wait()
+        service.close()
 
 
 def random_actions(space, count: int, seed: int) -> list[np.ndarray]:

@@ -17,30 +17,12 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 
 from envserver.registration import MOCK_ID, VALVE_SCREW_ID
 from envserver.remote import RemoteEnvError, RemoteVectorEnv
-from envserver.service import MAX_MESSAGE_BYTES, EnvService, SpaceError, make_server
+from envserver.service import MAX_MESSAGE_BYTES, EnvService, SpaceError
 from envserver.tensors import from_tensor, to_tensor
 from vacm.env.v1 import env_service_pb2 as pb
 from vacm.env.v1 import env_service_pb2_grpc as pb_grpc
 
 RPC_TIMEOUT = 30
-
-
-@pytest.fixture
-def worker():
-    """Starts in-process workers on free loopback ports; stops them after the test."""
-    started = []
-
-    def start(env_id=MOCK_ID, num_envs=2, **kwargs):
-        service = EnvService(env_id, num_envs, kwargs)
-        server, port, _ = make_server(service, "127.0.0.1", 0)
-        started.append((server, service))
-        return f"127.0.0.1:{port}", service
-
-    yield start
-    for server, service in started:
-        service.begin_shutdown()
-        server.stop(grace=0).wait()
-        service.close()
 
 
 def stub_for(address):
