@@ -583,10 +583,19 @@ mod tests {
                 (&explained.map - &expected).abs().max().double_value(&[]),
                 0.0
             );
-            // Upsampling keeps the mask's values: each cell's centre region holds its value.
-            let cell = mask.double_value(&[0, 0, 3, 5]);
+            // Bilinear by 4: the 2 x 2 pixels around cell (3, 5)'s centre average its 3 x 3
+            // neighbourhood with weights 1/16, 7/8, 1/16 along each axis.
+            let weights = Tensor::from_slice(&[0.0625f32, 0.875, 0.0625]);
+            let neighbourhood = mask.get(0).get(0).narrow(0, 2, 3).narrow(1, 4, 3);
+            let expected_mean = (weights.unsqueeze(1) * weights.unsqueeze(0) * neighbourhood)
+                .sum(Kind::Float)
+                .double_value(&[]);
             let around = explained.map.narrow(0, 13, 2).narrow(1, 21, 2);
-            assert!((around.mean(Kind::Float).double_value(&[]) - cell).abs() < 0.05);
+            let mean = around.mean(Kind::Float).double_value(&[]);
+            assert!(
+                (mean - expected_mean).abs() < 1e-5,
+                "{mean} vs {expected_mean}"
+            );
             let context = explained.context.unwrap();
             assert!(context.allclose(&step.context_weights.unwrap(), 0.0, 0.0, false));
             let action = nets.actor.deterministic(&step.z);
