@@ -72,12 +72,16 @@ pub fn cpu_name() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
-/// Whether the CPU has AMX with bfloat16 (read from its flags at run time).
+/// Whether the CPU has AMX with bfloat16 (read from its flags at run time, once: every
+/// network built asks, through `Precision::resolve`).
 pub fn has_amx_bf16() -> bool {
-    std::fs::read_to_string("/proc/cpuinfo").is_ok_and(|info| {
-        info.lines()
-            .filter(|l| l.starts_with("flags"))
-            .any(|l| l.split_whitespace().any(|f| f == "amx_bf16"))
+    static AMX: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *AMX.get_or_init(|| {
+        std::fs::read_to_string("/proc/cpuinfo").is_ok_and(|info| {
+            info.lines()
+                .filter(|l| l.starts_with("flags"))
+                .any(|l| l.split_whitespace().any(|f| f == "amx_bf16"))
+        })
     })
 }
 
@@ -263,6 +267,18 @@ fn time_update(
     times[times.len() / 2]
 }
 
+/// Median ms of an update of `config`'s own batch shape (sequences, steps and context).
+fn time_config_update(config: &Config, iterations: usize) -> f64 {
+    let (sequences, steps) = config.sequence_shape();
+    time_update(
+        config,
+        sequences as usize,
+        steps as usize,
+        config.prefix() as usize,
+        iterations,
+    )
+}
+
 pub async fn run(args: BenchArgs) -> Result<()> {
     let threads = tch::get_num_threads();
     let cpu = cpu_name();
@@ -298,15 +314,8 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         let name = kind.name();
         let mut config = Config::default();
         config.model.kind = kind;
-        let (sequences, steps) = config.sequence_shape();
         let prefix = config.prefix() as usize;
-        let ms = time_update(
-            &config,
-            sequences as usize,
-            steps as usize,
-            prefix,
-            args.iterations,
-        );
+        let ms = time_config_update(&config, args.iterations);
         // Naive: every one of the 256 samples encodes its own 20-frame window.
         let naive = kind
             .memory()
@@ -376,14 +385,7 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         steps.push(("defaults", "the defaults on this machine", defaults));
         let mut baseline = None;
         for (key, lever, config) in steps {
-            let (sequences, steps) = config.sequence_shape();
-            let ms = time_update(
-                &config,
-                sequences as usize,
-                steps as usize,
-                config.prefix() as usize,
-                args.iterations,
-            );
+            let ms = time_config_update(&config, args.iterations);
             let base = *baseline.get_or_insert(ms);
             let cost = ms / 1000.0 * f32_rate;
             println!(
@@ -407,15 +409,7 @@ pub async fn run(args: BenchArgs) -> Result<()> {
     let default_threads = tch::get_num_threads();
     for threads in [1, 2] {
         tch::set_num_threads(threads);
-        let config = Config::default();
-        let (sequences, steps) = config.sequence_shape();
-        let ms = time_update(
-            &config,
-            sequences as usize,
-            steps as usize,
-            config.prefix() as usize,
-            args.iterations,
-        );
+        let ms = time_config_update(&Config::default(), args.iterations);
         println!("   {threads} thread(s): {ms:.1} ms");
     }
     tch::set_num_threads(default_threads);

@@ -90,12 +90,30 @@ pub struct ScenarioResult {
     pub per_episode: Vec<(i64, f64)>,
 }
 
+/// A trained run's config (`RUN/config.toml`); an error names the run when it has none.
+pub fn read_run_config(run: &Path) -> Result<Config> {
+    let text = std::fs::read_to_string(run.join("config.toml"))
+        .map_err(|e| LearnerError::Config(format!("{} has no config.toml: {e}", run.display())))?;
+    Config::from_toml(&text)
+}
+
+/// An error naming the first of `scenarios` the worker does not offer, and what it offers.
+pub fn check_scenarios<'a>(
+    spec: &crate::envclient::WorkerSpec,
+    scenarios: impl IntoIterator<Item = &'a String>,
+) -> Result<()> {
+    match scenarios.into_iter().find(|s| !spec.scenarios.contains(s)) {
+        Some(scenario) => Err(LearnerError::Config(format!(
+            "unknown scenario {scenario:?}; {} offers {:?}",
+            spec.env_id, spec.scenarios
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// Runs `vacm eval`; returns each scenario's result (also written to disk).
 pub async fn run(args: EvalArgs) -> Result<Vec<ScenarioResult>> {
-    let text = std::fs::read_to_string(args.run.join("config.toml")).map_err(|e| {
-        LearnerError::Config(format!("{} has no config.toml: {e}", args.run.display()))
-    })?;
-    let config = Config::from_toml(&text)?;
+    let config = read_run_config(&args.run)?;
     if args.episodes == 0 {
         return Err(LearnerError::Config("--episodes must be at least 1".into()));
     }
@@ -129,14 +147,7 @@ async fn evaluate(args: &EvalArgs, config: &Config, address: &str) -> Result<Vec
     let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
     let mut client = EnvClient::connect(address, deadline).await?;
     let spec = client.spec.clone();
-    for scenario in &args.scenarios {
-        if !spec.scenarios.contains(scenario) {
-            return Err(LearnerError::Config(format!(
-                "unknown scenario {scenario:?}; {} offers {:?}",
-                spec.env_id, spec.scenarios
-            )));
-        }
-    }
+    check_scenarios(&spec, &args.scenarios)?;
     let (dims, _) = dims_of(&spec, config);
     let nets = load_policy(
         &args.run,

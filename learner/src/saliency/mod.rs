@@ -33,7 +33,7 @@ use crate::acting::{self, ActionBounds};
 use crate::config::Config;
 use crate::envclient::EnvClient;
 use crate::error::{LearnerError, Result};
-use crate::heldout::{load_policy, Policy};
+use crate::heldout::{check_scenarios, load_policy, read_run_config, Policy};
 use crate::model::memory::Window;
 use crate::model::Precision;
 use crate::nets::Networks;
@@ -364,10 +364,7 @@ pub async fn run(args: SaliencyArgs) -> Result<Vec<Explained>> {
         .unwrap_or_else(|| EnvSeeds::new(0, Purpose::HeldOutResets, 0).take(1)[0]);
     let mut explained = vec![];
     for run in &runs {
-        let text = std::fs::read_to_string(run.join("config.toml")).map_err(|e| {
-            LearnerError::Config(format!("{} has no config.toml: {e}", run.display()))
-        })?;
-        let mut config = Config::from_toml(&text)?;
+        let mut config = read_run_config(run)?;
         config.run.precision = Precision::Float32;
         let mut options = config.run.env_options.clone();
         options.extend(args.env_option.iter().cloned());
@@ -440,12 +437,7 @@ async fn explain_run(
     let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
     let mut client = EnvClient::connect(address, deadline).await?;
     let spec = client.spec.clone();
-    if !spec.scenarios.contains(&args.scenario) {
-        return Err(LearnerError::Config(format!(
-            "unknown scenario {:?}; {} offers {:?}",
-            args.scenario, spec.env_id, spec.scenarios
-        )));
-    }
+    check_scenarios(&spec, [&args.scenario])?;
     let (dims, _) = dims_of(&spec, config);
     let nets = load_policy(
         run,
