@@ -12,13 +12,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .build_server(false) // the learner is only ever a client
         .compile_protos(&[proto], &[proto_root])?;
 
-    // The code version every run records.
+    // The code version every run records: `git describe`, or, where the source has no
+    // .git (an image build), what VACM_GIT_DESCRIBE says.
+    println!("cargo:rerun-if-env-changed=VACM_GIT_DESCRIBE");
     let version = std::process::Command::new("git")
         .args(["describe", "--always", "--dirty", "--tags"])
         .output()
         .ok()
         .filter(|o| o.status.success())
         .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .or_else(|| std::env::var("VACM_GIT_DESCRIBE").ok())
         .unwrap_or_else(|| "unknown".into());
     println!(
         "cargo:rustc-env=VACM_CODE_VERSION={} ({version})",

@@ -33,6 +33,7 @@ install_system_packages() {
   [ -e /usr/lib/x86_64-linux-gnu/dri/swrast_dri.so ] || ls /usr/lib/*/dri/swrast_dri.so >/dev/null 2>&1 ||
     missing+=(libgl1-mesa-dri)
   have_lib 'libOSMesa.so' || missing+=(libosmesa6)
+  have_lib 'libOpenGL.so.0' || missing+=(libopengl0) # PyOpenGL's GL under EGL
   command -v chromium >/dev/null || missing+=(chromium)
   [ ${#missing[@]} -eq 0 ] && return 0
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then

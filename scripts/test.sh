@@ -1,5 +1,8 @@
 #!/usr/bin/env bash
-# Runs every check: set-up (quick when nothing changed), lint, then the test suites.
+# Runs every check: set-up (quick when nothing changed), lint, the test suites, then the
+# images (docker/build-images.sh) and the compose test against the real containers.
+# VACM_TEST_DOCKER=0 leaves out the last two, on a machine without a Docker Engine; CI
+# runs everything.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
@@ -7,7 +10,7 @@ scripts/setup.sh
 # shellcheck source=scripts/env.sh
 source scripts/env.sh
 py=.venv/bin/python
-python_code=(envserver analysis scripts)
+python_code=(envserver analysis scripts tests/compose)
 echo "== ruff check"; $py -m ruff check "${python_code[@]}"
 echo "== ruff format --check"; $py -m ruff format --check "${python_code[@]}"
 echo "== proto stubs"; $py scripts/protogen.py --check
@@ -16,3 +19,9 @@ echo "== cargo clippy"; cargo clippy --release --locked --all-targets --quiet --
 echo "== pytest"; $py -m pytest envserver/tests analysis/tests -q
 # Two at a time: each integration test trains against its own worker processes.
 echo "== cargo test"; cargo test --release --locked -- --test-threads=2
+if [ "${VACM_TEST_DOCKER:-1}" = 1 ]; then
+  echo "== images"; docker/build-images.sh
+  echo "== compose"; $py -m pytest tests/compose -q
+else
+  echo "== images and compose: left out (VACM_TEST_DOCKER=0)"
+fi

@@ -20,6 +20,8 @@ const BLIND_OPTIMUM: f64 = 0.5;
 /// 0.5 (the per-step success has a standard deviation of about 0.2), so 0.05 is over five
 /// standard errors. (Seed 1 measured 0.63-0.69 for the four models.)
 const SEEING_MARGIN: f64 = 0.05;
+/// vacm/Mock-v0's episode length by default (envserver.valve_env.EPISODE_STEPS).
+const MOCK_EPISODE_STEPS: u64 = 80;
 
 fn python() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python")
@@ -441,8 +443,19 @@ fn training_goes_on_through(name: &str, extra: &[&str], disrupt: impl FnOnce(&mu
     worker.stop();
     let summary = summary(&output);
     assert!(summary["env_steps"].as_u64().unwrap() >= 3000, "{summary}");
-    let dropped = records(&out, "worker");
-    assert!(!dropped.is_empty(), "no worker drop was recorded");
+    let events = records(&out, "worker");
+    let dropped: Vec<&Value> = events.iter().filter(|e| e["event"] == "dropped").collect();
+    assert!(
+        !dropped.is_empty(),
+        "no worker drop was recorded: {events:?}"
+    );
+    // The Session that dropped never reports an episode afterwards; the next one does.
+    let cut = dropped[0]["session"].as_u64().unwrap();
+    let episodes = records(&out, "episode");
+    assert!(episodes.iter().any(|e| e["session"].as_u64() > Some(cut)));
+    assert!(episodes
+        .iter()
+        .all(|e| e["steps"].as_u64() == Some(MOCK_EPISODE_STEPS)));
     // Whole episodes kept arriving after the worker came back.
     let after: Vec<u64> = records(&out, "episode")
         .iter()
@@ -608,4 +621,102 @@ fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
     let starts = std::fs::read_to_string(runs.join("vacm-seed1/runs.jsonl")).unwrap();
     assert_eq!(starts.lines().count(), 1);
     let _ = std::fs::remove_dir_all(root);
+}
+
+/// A worker that requires a token and serves TLS only (`VACM_ENV_TOKEN`, `VACM_TLS_CERT`,
+/// `VACM_TLS_KEY`): a learner without the token is refused with a message that names it, a
+/// learner without the CA finds no healthy worker, and one with both trains.
+#[test]
+fn a_worker_with_a_token_and_tls_trains_only_a_learner_that_has_both() {
+    let dir = scratch("secure");
+    std::fs::create_dir_all(&dir).unwrap();
+    // A CA and a worker certificate it signs (rustls takes no self-signed CA as a leaf).
+    let (ca, cert, key) = (
+        dir.join("ca.pem"),
+        dir.join("worker.pem"),
+        dir.join("worker.key"),
+    );
+    let extensions = dir.join("worker.ext");
+    std::fs::write(
+        &extensions,
+        "subjectAltName=DNS:vacm-worker,IP:127.0.0.1\nbasicConstraints=CA:FALSE\n",
+    )
+    .unwrap();
+    let in_dir = |name: &str| dir.join(name).to_string_lossy().into_owned();
+    for args in [
+        "req -x509 -newkey rsa:2048 -nodes -days 2 -subj /CN=vacm-test-ca -keyout ca.key -out ca.pem",
+        "req -newkey rsa:2048 -nodes -subj /CN=vacm-worker -keyout worker.key -out worker.csr",
+        "x509 -req -in worker.csr -CA ca.pem -CAkey ca.key -CAcreateserial -days 2 -extfile worker.ext -out worker.pem",
+    ] {
+        let made = Command::new("openssl")
+            .args(args.split(' '))
+            .current_dir(&dir)
+            .output()
+            .expect("openssl runs");
+        assert!(made.status.success(), "openssl {args}: {made:?}");
+    }
+    assert!(Path::new(&in_dir("worker.pem")).is_file());
+    let port = free_port();
+    let mut child = Command::new(python())
+        .args(["-m", "envserver", "serve", "--env", "vacm/Mock-v0"])
+        .args(["--num-envs", "2", "--port", &port.to_string()])
+        .env("VACM_ENV_TOKEN", "s3cret")
+        .env("VACM_TLS_CERT", &cert)
+        .env("VACM_TLS_KEY", &key)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("worker starts");
+    let mut line = String::new();
+    BufReader::new(child.stdout.as_mut().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert!(line.starts_with("listening on"), "{line}");
+    let _worker = Reaped(child);
+    let address = format!("127.0.0.1:{port}");
+    let train = |name: &str, env: &[(&str, &std::ffi::OsStr)]| {
+        let out = dir.join(name);
+        let mut command = Command::new(env!("CARGO_BIN_EXE_vacm"));
+        command
+            .args([
+                "train",
+                "--model",
+                "sac",
+                "--env-addr",
+                &address,
+                "--steps",
+                "400",
+            ])
+            .arg("--out")
+            .arg(&out)
+            .args(["--set", "run.worker_wait_s=5"])
+            .args(FAST)
+            .env_remove("VACM_ENV_TOKEN")
+            .env_remove("VACM_ENV_TLS_CA")
+            .env_remove("VACM_ENV_TLS_DOMAIN");
+        for (key, value) in env {
+            command.env(key, value);
+        }
+        command.output().expect("vacm runs")
+    };
+    let ca = ca.as_os_str();
+    let refused = train("no-token", &[("VACM_ENV_TLS_CA", ca)]);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success());
+    assert!(stderr.contains("missing token"), "{stderr}");
+    let plain = train("no-tls", &[("VACM_ENV_TOKEN", "s3cret".as_ref())]);
+    let stderr = String::from_utf8_lossy(&plain.stderr);
+    assert!(!plain.status.success());
+    assert!(stderr.contains("no healthy env worker"), "{stderr}");
+    let both = train(
+        "both",
+        &[
+            ("VACM_ENV_TOKEN", "s3cret".as_ref()),
+            ("VACM_ENV_TLS_CA", ca),
+            // The worker is dialled by IP; its certificate names vacm-worker.
+            ("VACM_ENV_TLS_DOMAIN", "vacm-worker".as_ref()),
+        ],
+    );
+    assert!(summary(&both)["env_steps"].as_u64().unwrap() >= 400);
+    let _ = std::fs::remove_dir_all(dir);
 }

@@ -35,10 +35,15 @@ def health_check(address: str, timeout: float) -> int:
     import grpc
     from grpc_health.v1 import health_pb2, health_pb2_grpc
 
-    with grpc.insecure_channel(address) as channel:
+    from envserver.security import ClientSecurity
+
+    security = ClientSecurity.from_env()
+    with security.channel(address) as channel:
         stub = health_pb2_grpc.HealthStub(channel)
         try:
-            status = stub.Check(health_pb2.HealthCheckRequest(), timeout=timeout).status
+            status = stub.Check(
+                health_pb2.HealthCheckRequest(), timeout=timeout, metadata=security.metadata()
+            ).status
         except grpc.RpcError as error:
             print(f"{address}: {error.code().name}: {error.details()}", file=sys.stderr)
             return 1

@@ -30,6 +30,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from envserver.security import ClientSecurity
 from envserver.tensors import from_tensor, numpy_dtype, to_tensor
 from vacm.env.v1 import env_service_pb2 as pb
 from vacm.env.v1 import env_service_pb2_grpc as pb_grpc
@@ -59,10 +60,10 @@ class _Session:
     """One Session stream: requests go in through a queue, a daemon thread reads the
     responses into another, so a wait for an answer can time out (and Ctrl-C can end it)."""
 
-    def __init__(self, stub: pb_grpc.EnvServiceStub) -> None:
+    def __init__(self, stub: pb_grpc.EnvServiceStub, metadata=()) -> None:
         self.requests: queue.Queue = queue.Queue()
         self.responses: queue.Queue = queue.Queue()
-        self.call = stub.Session(iter(self.requests.get, _END))
+        self.call = stub.Session(iter(self.requests.get, _END), metadata=metadata)
         threading.Thread(target=self._read, daemon=True, name="remote-env-session").start()
 
     def _read(self) -> None:
@@ -100,13 +101,18 @@ class RemoteVectorEnv(VectorEnv):
     def __init__(self, address: str, timeout: float = 60.0) -> None:
         self.address = address
         self.timeout = timeout
-        self._channel = grpc.insecure_channel(
+        # A token and TLS when the environment asks for them (envserver.security).
+        security = ClientSecurity.from_env()
+        self._metadata = security.metadata()
+        self._channel = security.channel(
             address,
             options=[("grpc.max_receive_message_length", 256 * 2**20), *KEEPALIVE_OPTIONS],
         )
         self._stub = pb_grpc.EnvServiceStub(self._channel)
         try:
-            self.spec_message = self._stub.GetSpec(pb.GetSpecRequest(), timeout=timeout)
+            self.spec_message = self._stub.GetSpec(
+                pb.GetSpecRequest(), timeout=timeout, metadata=self._metadata
+            )
         except grpc.RpcError as error:
             self._channel.close()
             raise RemoteEnvError(error.code(), f"GetSpec at {address}: {error.details()}") from None
@@ -128,7 +134,7 @@ class RemoteVectorEnv(VectorEnv):
 
     def _call(self, **request) -> pb.StepResult:
         if self._session is None:
-            self._session = _Session(self._stub)
+            self._session = _Session(self._stub, self._metadata)
         request_id = self._next_id
         self._next_id += 1
         self._session.requests.put(pb.SessionRequest(id=request_id, **request))

@@ -20,6 +20,7 @@ import numpy as np
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 
 import envserver
+from envserver.security import ServerSecurity
 from envserver.tensors import TensorError, from_tensor, proto_dtype, to_tensor
 from vacm.env.v1 import env_service_pb2 as pb
 from vacm.env.v1 import env_service_pb2_grpc as pb_grpc
@@ -393,11 +394,14 @@ def with_errors_closed(env) -> None:
 
 
 def make_server(
-    service: EnvService, bind: str, port: int
+    service: EnvService, bind: str, port: int, security: ServerSecurity | None = None
 ) -> tuple[grpc.Server, int, health.HealthServicer]:
-    """A started gRPC server with the EnvService and health; returns it and its port."""
+    """A started gRPC server with the EnvService and health; returns it and its port.
+    ``security`` (a token, TLS) defaults to none."""
+    security = security or ServerSecurity()
     server = grpc.server(
         futures.ThreadPoolExecutor(max_workers=8, thread_name_prefix="envserver"),
+        interceptors=security.interceptors(),
         options=[
             ("grpc.max_receive_message_length", MAX_MESSAGE_BYTES),
             ("grpc.max_send_message_length", MAX_RESPONSE_BYTES),
@@ -413,7 +417,7 @@ def make_server(
     pb_grpc.add_EnvServiceServicer_to_server(service, server)
     health_servicer = health.HealthServicer()
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
-    bound = server.add_insecure_port(f"{bind}:{port}")
+    bound = security.add_port(server, f"{bind}:{port}")
     if bound == 0:
         raise OSError(f"cannot bind {bind}:{port}")
     server.start()
@@ -424,11 +428,20 @@ def make_server(
 
 def serve(env_id: str, num_envs: int, bind: str, port: int, env_kwargs: dict[str, Any]) -> int:
     """Runs a worker until SIGTERM or SIGINT; returns the exit status (0 on a clean stop)."""
+    security = ServerSecurity.from_env()
     service = EnvService(env_id, num_envs, env_kwargs)
-    server, bound, health_servicer = make_server(service, bind, port)
+    server, bound, health_servicer = make_server(service, bind, port, security)
     # The one line on stdout: the learner reads the port from it.
     print(f"listening on {bind}:{bound}", flush=True)
-    log.info("serving %s x%d on %s:%d, env kwargs %s", env_id, num_envs, bind, bound, env_kwargs)
+    log.info(
+        "serving %s x%d on %s:%d (%s), env kwargs %s",
+        env_id,
+        num_envs,
+        bind,
+        bound,
+        security.describe(),
+        env_kwargs,
+    )
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda number, frame: stop.set())

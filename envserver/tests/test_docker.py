@@ -1,6 +1,7 @@
 """The Docker files, tested without a Docker engine: the compose file's shape, and its
 commands run as plain processes."""
 
+import re
 import shlex
 import signal
 import subprocess
@@ -12,10 +13,52 @@ import yaml
 ROOT = Path(__file__).resolve().parents[2]
 COMPOSE = ROOT / "docker" / "compose.yaml"
 DOCKERFILE = ROOT / "docker" / "Dockerfile.envserver"
+LEARNER = ROOT / "target" / "release" / "vacm"
+
+
+VARIABLE = re.compile(r"\$\{(\w+)(?::-([^}]*))?\}")
+
+
+def with_defaults(text: str) -> str:
+    """Compose's interpolation with nothing set: ``${VAR:-default}`` becomes the default."""
+    return VARIABLE.sub(lambda m: m.group(2) or "", text)
 
 
 def compose():
-    return yaml.safe_load(COMPOSE.read_text())
+    config = yaml.safe_load(with_defaults(COMPOSE.read_text()))
+    for service in config["services"].values():  # compose passes every argument as text
+        service["command"] = [str(arg) for arg in service["command"]]
+    return config
+
+
+def test_every_compose_variable_is_documented_in_the_file_and_the_readme():
+    text = COMPOSE.read_text()
+    header = "\n".join(line for line in text.splitlines() if line.startswith("#"))
+    readme = (ROOT / "README.md").read_text()
+    variables = {m.group(1) for m in VARIABLE.finditer(text)}
+    assert {"VACM_MODEL", "VACM_ENV_TOKEN", "VACM_ENVS_PER_WORKER"} <= variables
+    for variable in variables:
+        assert re.search(rf"^#\s+{variable}\b", header, re.M), f"{variable} not in the header"
+        assert variable in readme, f"{variable} not in the README"
+
+
+def test_compose_and_override_flags_exist_in_the_clis():
+    """Every flag the compose files pass is one the learner or the worker accepts."""
+    learner_help = subprocess.run(
+        [str(LEARNER), "train", "--help"], capture_output=True, text=True, check=True
+    ).stdout
+    worker_help = subprocess.run(
+        [sys.executable, "-m", "envserver", "serve", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    override = yaml.safe_load((ROOT / "tests" / "compose" / "override.yaml").read_text())
+    for services in (compose()["services"], override["services"]):
+        for name, helptext in (("learner", learner_help), ("envserver", worker_help)):
+            for arg in services[name]["command"]:
+                if arg.startswith("--"):
+                    assert f"{arg} " in helptext or f"{arg}\n" in helptext, (name, arg)
 
 
 def entrypoint_and_cmd(dockerfile: Path):
@@ -38,7 +81,7 @@ def test_compose_file_is_well_formed():
 
 def test_dockerfile_copies_what_exists():
     for line in DOCKERFILE.read_text().splitlines():
-        if line.startswith("COPY "):
+        if line.startswith("COPY ") and "--from" not in line:
             source = line.split()[1]
             assert (ROOT / source).exists(), line
 
@@ -88,9 +131,6 @@ def test_image_and_compose_serve_the_same_env():
     assert command[command.index("--bind") + 1] == "0.0.0.0"  # reachable from the learner
 
 
-LEARNER = ROOT / "target" / "release" / "vacm"
-
-
 def test_compose_learner_command_runs_as_a_process(tmp_path):
     """The learner's compose command against a worker made from the worker's compose
     command, both as processes: the service name becomes the worker's loopback address."""
@@ -109,9 +149,8 @@ def test_compose_learner_command_runs_as_a_process(tmp_path):
         assert command[command.index("--env-addr") + 1] == "envserver:50051"
         command[command.index("--env-addr") + 1] = address
         command[command.index("--out") + 1] = str(tmp_path / "run")
+        command[command.index("--steps") + 1] = "120"
         short = [
-            "--steps",
-            "120",
             "--set",
             "sac.warmup_steps=40",
             "--set",

@@ -37,6 +37,14 @@ pub struct Shared {
     pub learner_ready: AtomicBool,
     /// Evaluation rounds requested; each actor runs one per round it has not run.
     pub eval_round: AtomicU64,
+    /// The last round the learner has closed: an actor that joins later plays the rounds
+    /// after it (so a round in progress gets its episodes too).
+    pub eval_finished: AtomicU64,
+    /// Actors running now (the evaluation episodes are shared among them).
+    pub active_workers: AtomicU64,
+    /// Training resets per worker slot, counted by the actors (checkpointed); it grows as
+    /// workers join.
+    pub resets: Mutex<Vec<Arc<AtomicU64>>>,
     /// The acting copy of the networks; the learner refreshes it every few updates.
     pub policy: Mutex<Networks>,
     /// The weights of the current evaluation round, copied when the learner asks for it, so
@@ -55,6 +63,9 @@ impl Shared {
             actor_ns: AtomicU64::new(0),
             learner_ready: AtomicBool::new(false),
             eval_round: AtomicU64::new(0),
+            eval_finished: AtomicU64::new(0),
+            active_workers: AtomicU64::new(0),
+            resets: Mutex::new(vec![]),
             policy: Mutex::new(policy),
             eval_policy: Mutex::new(eval_policy),
         }
@@ -68,6 +79,9 @@ impl Shared {
 pub enum ActorMessage {
     Episode {
         worker: usize,
+        /// The slot's Session the episode was played in (1, 2, ... per reconnection): an
+        /// episode never spans two.
+        session: u64,
         finished: Box<FinishedEpisode>,
     },
     Evaluation {
@@ -77,10 +91,21 @@ pub enum ActorMessage {
     },
     Connected {
         worker: usize,
+        session: u64,
+        address: String,
     },
+    /// The Session failed: its open episodes are discarded; the actor reconnects.
     Dropped {
         worker: usize,
+        session: u64,
         error: String,
+    },
+    /// The worker left the run (its name no longer resolves to it): its actor is stopped,
+    /// and `session`, the last it opened, is over.
+    Retired {
+        worker: usize,
+        session: u64,
+        reason: String,
     },
 }
 
@@ -122,8 +147,6 @@ impl Default for Backoff {
 /// What one actor task needs.
 pub struct ActorContext {
     pub worker: usize,
-    /// Workers in the run (they share the evaluation episodes).
-    pub workers: usize,
     pub address: String,
     pub local: Option<Arc<LocalWorker>>,
     pub shared: Arc<Shared>,
@@ -134,6 +157,9 @@ pub struct ActorContext {
     pub bounds: ActionBounds,
     /// Training resets this worker slot has made (its env seeds continue from it).
     pub resets: Arc<AtomicU64>,
+    /// Sessions this worker slot has opened, over all its actors (a slot's Sessions are
+    /// numbered 1, 2, ... however often its worker leaves and comes back).
+    pub sessions: Arc<AtomicU64>,
 }
 
 impl ActorContext {
@@ -207,6 +233,8 @@ struct ActorState {
     /// Resets a resumed run made before, whose seeds the first reset skips.
     resets_to_skip: u64,
     evaluations_done: u64,
+    /// The slot's number of the Session open now.
+    session: u64,
 }
 
 /// Runs until `shared.stop`: connects, acts, reconnects.
@@ -219,7 +247,8 @@ pub async fn run(ctx: ActorContext) {
         // A resumed run continues the slot's seed sequence after its earlier resets, of K
         // seeds each (K is the worker's, known once connected).
         resets_to_skip: ctx.resets.load(Ordering::SeqCst),
-        evaluations_done: ctx.shared.eval_round.load(Ordering::SeqCst),
+        evaluations_done: ctx.shared.eval_finished.load(Ordering::SeqCst),
+        session: 0,
     };
     let mut backoff = Backoff::new();
     while !ctx.shared.stopped() {
@@ -231,9 +260,12 @@ pub async fn run(ctx: ActorContext) {
         }
         let outcome = match EnvClient::connect(&ctx.address, deadline).await {
             Ok(mut client) => {
-                let _ = ctx
-                    .messages
-                    .send(ActorMessage::Connected { worker: ctx.worker });
+                state.session = ctx.sessions.fetch_add(1, Ordering::SeqCst) + 1;
+                let _ = ctx.messages.send(ActorMessage::Connected {
+                    worker: ctx.worker,
+                    session: state.session,
+                    address: ctx.address.clone(),
+                });
                 backoff.reset();
                 serve(&ctx, &mut client, &mut state).await
             }
@@ -246,6 +278,7 @@ pub async fn run(ctx: ActorContext) {
         warn!(worker = ctx.worker, address = %ctx.address, %error, "env worker dropped; its open episodes are discarded");
         let _ = ctx.messages.send(ActorMessage::Dropped {
             worker: ctx.worker,
+            session: state.session,
             error: error.to_string(),
         });
         if let (Some(local), LearnerError::Deadline(_)) = (&ctx.local, &error) {
@@ -412,6 +445,7 @@ async fn train(ctx: &ActorContext, client: &mut EnvClient, state: &mut ActorStat
         for finished in envs.after_step(ctx, &acted, &next, &mut state.rng)? {
             let message = ActorMessage::Episode {
                 worker: ctx.worker,
+                session: state.session,
                 finished: Box::new(finished),
             };
             if tokio::task::block_in_place(|| ctx.messages.send(message)).is_err() {
@@ -457,12 +491,8 @@ async fn wait_for_learner(ctx: &ActorContext, evaluations_done: u64) {
 /// (the slot's evaluation stream), so rounds differ only in the weights they play.
 async fn evaluate(ctx: &ActorContext, client: &mut EnvClient, round: u64) -> Result<Vec<f64>> {
     let k = client.spec.num_envs;
-    let batches = ctx
-        .config
-        .run
-        .eval_episodes
-        .div_ceil(ctx.workers.max(1) * k)
-        .max(1);
+    let workers = ctx.shared.active_workers.load(Ordering::SeqCst).max(1) as usize;
+    let batches = ctx.config.run.eval_episodes.div_ceil(workers * k).max(1);
     let mut seeds = EnvSeeds::new(ctx.config.run.seed, Purpose::EvaluationResets, ctx.worker);
     let mut scores = Vec::with_capacity(batches * k);
     for _ in 0..batches {
@@ -496,7 +526,6 @@ mod tests {
         let (messages, received) = crossbeam_channel::bounded(4);
         let ctx = ActorContext {
             worker: 0,
-            workers: 1,
             address: "test".into(),
             local: None,
             shared: Arc::new(Shared::new(0, 0, nets(), nets())),
@@ -506,6 +535,7 @@ mod tests {
             privileged: vec![],
             bounds: ActionBounds::new(&[0.0; 6], &[1.0; 6]),
             resets: Arc::new(AtomicU64::new(0)),
+            sessions: Arc::new(AtomicU64::new(0)),
         };
         (ctx, received)
     }

@@ -81,6 +81,12 @@ pub fn dir(run: &Path) -> PathBuf {
     run.join("checkpoint")
 }
 
+/// Whether `run` holds a checkpoint to resume (one that a kill left moved aside counts:
+/// it is put back first).
+pub fn has_checkpoint(run: &Path) -> bool {
+    recover(&dir(run)).is_ok() && dir(run).join("state.json").exists()
+}
+
 pub fn best_dir(run: &Path) -> PathBuf {
     run.join("best")
 }

@@ -222,6 +222,13 @@ pub struct RunConfig {
     pub eval_episodes: usize,
     /// Seconds a worker may take to answer before it is dropped and reconnected.
     pub worker_deadline_s: f64,
+    /// Seconds between lookups of a single `env_addr` name (a compose or swarm service):
+    /// healthy replicas that appear join the run, replicas that leave are dropped, while
+    /// training goes on (0: look it up once).
+    pub rediscover_every_s: f64,
+    /// Seconds to wait at start for a first healthy worker (workers may start after the
+    /// learner).
+    pub worker_wait_s: f64,
     /// Torch intra-op threads of the learner (0: torch's default).
     pub torch_threads: i32,
     /// "cpu" or "cuda".
@@ -249,6 +256,8 @@ impl Default for RunConfig {
             eval_every: 10_000,
             eval_episodes: 8,
             worker_deadline_s: 30.0,
+            rediscover_every_s: 5.0,
+            worker_wait_s: 300.0,
             torch_threads: 0,
             device: "cpu".into(),
             precision: Default::default(),

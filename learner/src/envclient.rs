@@ -1,11 +1,14 @@
 //! One tonic Session stream to one env worker: reset and step all of its K envs.
 
+use std::sync::OnceLock;
 use std::time::Duration;
 
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
-use tonic::transport::{Channel, Endpoint};
+use tonic::metadata::MetadataValue;
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 use tonic::Streaming;
+use tonic_health::pb::{health_check_response::ServingStatus, health_client::HealthClient};
 use tracing::debug;
 
 use crate::error::{LearnerError, Result};
@@ -262,29 +265,143 @@ pub struct EnvClient {
     deadline: Duration,
 }
 
-async fn channel_to(address: &str, deadline: Duration) -> Result<EnvServiceClient<Channel>> {
+/// How the learner authenticates to env workers across an untrusted network. Read once,
+/// here and only here, from the environment (secrets stay out of configs and command lines):
+/// - `VACM_ENV_TOKEN`: a shared token, sent as `authorization: Bearer TOKEN` on every call
+///   (a worker started with the same variable refuses calls without it: UNAUTHENTICATED);
+/// - `VACM_ENV_TLS_CA`: a PEM file of the CA that signed the workers' certificates; when
+///   set, every connection is TLS and the worker's certificate is verified against it;
+/// - `VACM_ENV_TLS_DOMAIN`: the name the certificates carry, when it is not the host
+///   dialled (replicas reached by their IP addresses).
+///
+/// All three are unset by default: plain HTTP/2 on a private network.
+#[derive(Clone, Debug, Default)]
+pub struct ClientSecurity {
+    pub token: Option<String>,
+    pub tls_ca_pem: Option<Vec<u8>>,
+    pub tls_domain: Option<String>,
+}
+
+impl ClientSecurity {
+    pub fn from_env() -> Result<Self> {
+        let var = |name: &str| std::env::var(name).ok().filter(|v| !v.is_empty());
+        let tls_ca_pem = match var("VACM_ENV_TLS_CA") {
+            Some(path) => Some(std::fs::read(&path).map_err(|e| {
+                LearnerError::Config(format!("VACM_ENV_TLS_CA={path}: cannot read it: {e}"))
+            })?),
+            None => None,
+        };
+        Ok(Self {
+            token: var("VACM_ENV_TOKEN"),
+            tls_ca_pem,
+            tls_domain: var("VACM_ENV_TLS_DOMAIN"),
+        })
+    }
+
+    /// The process's settings, read on first use.
+    pub fn get() -> Result<&'static Self> {
+        static SECURITY: OnceLock<std::result::Result<ClientSecurity, String>> = OnceLock::new();
+        SECURITY
+            .get_or_init(|| Self::from_env().map_err(|e| e.to_string()))
+            .as_ref()
+            .map_err(|e| LearnerError::Config(e.clone()))
+    }
+
+    /// `request` with the token's metadata, if there is a token.
+    fn authorize<T>(&self, mut request: tonic::Request<T>) -> Result<tonic::Request<T>> {
+        if let Some(token) = &self.token {
+            let value: MetadataValue<_> = format!("Bearer {token}").parse().map_err(|_| {
+                LearnerError::Config("VACM_ENV_TOKEN holds characters metadata cannot carry".into())
+            })?;
+            request.metadata_mut().insert("authorization", value);
+        }
+        Ok(request)
+    }
+}
+
+async fn channel_to(address: &str, deadline: Duration) -> Result<Channel> {
+    let security = ClientSecurity::get()?;
+    let scheme = if security.tls_ca_pem.is_some() {
+        "https"
+    } else {
+        "http"
+    };
     let uri = if address.contains("://") {
         address.to_string()
     } else {
-        format!("http://{address}")
+        format!("{scheme}://{address}")
     };
     let worker_err = |message: String| LearnerError::Worker {
         address: address.into(),
         message,
     };
-    let endpoint = Endpoint::from_shared(uri)
+    let mut endpoint = Endpoint::from_shared(uri)
         .map_err(|e| worker_err(e.to_string()))?
         .connect_timeout(deadline)
         .tcp_nodelay(true)
         .http2_keep_alive_interval(Duration::from_secs(10))
         .keep_alive_timeout(Duration::from_secs(5));
-    let channel: Channel = tokio::time::timeout(deadline, endpoint.connect())
+    if let Some(pem) = &security.tls_ca_pem {
+        let mut tls = ClientTlsConfig::new().ca_certificate(Certificate::from_pem(pem));
+        if let Some(domain) = &security.tls_domain {
+            tls = tls.domain_name(domain.clone());
+        }
+        endpoint = endpoint
+            .tls_config(tls)
+            .map_err(|e| worker_err(format!("TLS: {e}")))?;
+    }
+    tokio::time::timeout(deadline, endpoint.connect())
         .await
         .map_err(|_| LearnerError::Deadline(address.into()))?
-        .map_err(|e| worker_err(format!("cannot connect: {e}")))?;
-    Ok(EnvServiceClient::new(channel)
+        .map_err(|e| worker_err(format!("cannot connect: {}", with_sources(&e))))
+}
+
+/// An error with its causes ("transport error" alone does not say a TLS handshake failed).
+fn with_sources(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut source = error.source();
+    while let Some(cause) = source {
+        text.push_str(": ");
+        text.push_str(&cause.to_string());
+        source = cause.source();
+    }
+    text
+}
+
+async fn env_client_to(address: &str, deadline: Duration) -> Result<EnvServiceClient<Channel>> {
+    Ok(EnvServiceClient::new(channel_to(address, deadline).await?)
         .max_decoding_message_size(256 << 20)
         .max_encoding_message_size(64 << 20))
+}
+
+/// The gRPC health service's word on a worker's EnvService: Ok when SERVING.
+pub async fn health_of(address: &str, deadline: Duration) -> Result<()> {
+    let mut client = HealthClient::new(channel_to(address, deadline).await?);
+    let request = ClientSecurity::get()?.authorize(tonic::Request::new(
+        tonic_health::pb::HealthCheckRequest {
+            service: "vacm.env.v1.EnvService".into(),
+        },
+    ))?;
+    let status = tokio::time::timeout(deadline, client.check(request))
+        .await
+        .map_err(|_| LearnerError::Deadline(address.into()))?
+        .map_err(|status| LearnerError::Rpc {
+            address: address.into(),
+            status: Box::new(status),
+        })?
+        .into_inner()
+        .status;
+    if status == ServingStatus::Serving as i32 {
+        Ok(())
+    } else {
+        Err(LearnerError::Worker {
+            address: address.into(),
+            message: format!(
+                "health: {}",
+                ServingStatus::try_from(status).map_or("unknown", |s| s.as_str_name())
+            ),
+        })
+    }
 }
 
 async fn spec_from(
@@ -292,7 +409,9 @@ async fn spec_from(
     address: &str,
     deadline: Duration,
 ) -> Result<WorkerSpec> {
-    let spec = tokio::time::timeout(deadline, client.get_spec(proto::GetSpecRequest {}))
+    let request =
+        ClientSecurity::get()?.authorize(tonic::Request::new(proto::GetSpecRequest {}))?;
+    let spec = tokio::time::timeout(deadline, client.get_spec(request))
         .await
         .map_err(|_| LearnerError::Deadline(address.into()))?
         .map_err(|status| LearnerError::Rpc {
@@ -305,17 +424,19 @@ async fn spec_from(
 
 /// A worker's Spec, without opening a Session.
 pub async fn spec_of(address: &str, deadline: Duration) -> Result<WorkerSpec> {
-    let mut client = channel_to(address, deadline).await?;
+    let mut client = env_client_to(address, deadline).await?;
     spec_from(&mut client, address, deadline).await
 }
 
 impl EnvClient {
     /// Connects, reads the Spec and opens a Session; every call waits at most `deadline`.
     pub async fn connect(address: &str, deadline: Duration) -> Result<Self> {
-        let mut client = channel_to(address, deadline).await?;
+        let mut client = env_client_to(address, deadline).await?;
         let spec = spec_from(&mut client, address, deadline).await?;
         let (requests, receiver) = mpsc::channel(4);
-        let call = tokio::spawn(async move { client.session(ReceiverStream::new(receiver)).await });
+        let request =
+            ClientSecurity::get()?.authorize(tonic::Request::new(ReceiverStream::new(receiver)))?;
+        let call = tokio::spawn(async move { client.session(request).await });
         debug!(address, env = %spec.env_id, k = spec.num_envs, "session opening");
         Ok(Self {
             address: address.into(),

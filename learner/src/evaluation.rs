@@ -1,7 +1,9 @@
-//! The learner's deterministic evaluation rounds: weights frozen when a round starts, every
-//! connected worker's episodes gathered, and the result compared with the run's best.
+//! The learner's deterministic evaluation rounds: weights frozen when a round starts, the
+//! episodes of every worker connected then gathered (a worker that leaves is no longer
+//! waited for; one that joins adds its episodes), and the result compared with the run's
+//! best.
 
-use std::collections::HashSet;
+use std::collections::{BTreeSet, HashSet};
 use std::sync::atomic::Ordering;
 
 use crate::actors::Shared;
@@ -18,6 +20,8 @@ pub struct EvaluationRound {
     pub updates: u64,
     successes: Vec<f64>,
     reported: HashSet<usize>,
+    /// Workers whose episodes the round waits for.
+    expected: BTreeSet<usize>,
 }
 
 /// A finished round.
@@ -32,8 +36,14 @@ pub struct EvaluationResult {
 }
 
 impl EvaluationRound {
-    /// Freezes `nets` as the round's policy and asks every actor for one more round.
-    pub fn start(shared: &Shared, nets: &Networks, env_steps: u64) -> Result<Self> {
+    /// Freezes `nets` as the round's policy and asks every actor for one more round; the
+    /// round waits for the `expected` workers.
+    pub fn start(
+        shared: &Shared,
+        nets: &Networks,
+        env_steps: u64,
+        expected: BTreeSet<usize>,
+    ) -> Result<Self> {
         shared
             .eval_policy
             .lock()
@@ -44,31 +54,39 @@ impl EvaluationRound {
             round,
             env_steps,
             shared.updates.load(Ordering::SeqCst),
+            expected,
         ))
     }
 
-    pub fn new(round: u64, env_steps: u64, updates: u64) -> Self {
+    pub fn new(round: u64, env_steps: u64, updates: u64, expected: BTreeSet<usize>) -> Self {
         Self {
             round,
             env_steps,
             updates,
             successes: vec![],
             reported: HashSet::new(),
+            expected,
         }
     }
 
-    /// Adds one worker's episodes; returns the round's result once `expected` distinct
-    /// workers have reported (a worker reporting twice counts once).
-    pub fn add(
-        &mut self,
-        worker: usize,
-        successes: &[f64],
-        expected: usize,
-    ) -> Option<EvaluationResult> {
+    /// Adds one worker's episodes; returns the round's result once every expected worker
+    /// has reported (a worker reporting twice counts once).
+    pub fn add(&mut self, worker: usize, successes: &[f64]) -> Option<EvaluationResult> {
         if self.reported.insert(worker) {
             self.successes.extend_from_slice(successes);
         }
-        if self.reported.len() < expected.max(1) || self.successes.is_empty() {
+        self.result()
+    }
+
+    /// Stops waiting for `worker` (it dropped or left); the round may be complete now.
+    pub fn forget(&mut self, worker: usize) -> Option<EvaluationResult> {
+        self.expected.remove(&worker);
+        self.result()
+    }
+
+    fn result(&self) -> Option<EvaluationResult> {
+        let waiting = self.expected.iter().any(|w| !self.reported.contains(w));
+        if waiting || self.successes.is_empty() {
             return None;
         }
         let (mean, std) = crate::acting::mean_and_std(&self.successes);
@@ -105,11 +123,11 @@ mod tests {
 
     #[test]
     fn a_round_ends_when_every_expected_worker_reported() {
-        let mut round = EvaluationRound::new(3, 5000, 4000);
-        assert_eq!(round.add(0, &[0.5, 0.7], 2), None);
+        let mut round = EvaluationRound::new(3, 5000, 4000, BTreeSet::from([0, 1]));
+        assert_eq!(round.add(0, &[0.5, 0.7]), None);
         // A repeated report of the same worker neither counts twice nor ends the round.
-        assert_eq!(round.add(0, &[0.0], 2), None);
-        let result = round.add(1, &[0.9, 0.7], 2).expect("both workers reported");
+        assert_eq!(round.add(0, &[0.0]), None);
+        let result = round.add(1, &[0.9, 0.7]).expect("both workers reported");
         assert_eq!(result.episodes, 4);
         assert!((result.mean - 0.7).abs() < 1e-12);
         assert!((result.std - 0.02f64.sqrt()).abs() < 1e-12);
@@ -118,13 +136,30 @@ mod tests {
 
     #[test]
     fn only_a_strictly_better_round_replaces_the_best() {
-        let mut round = EvaluationRound::new(1, 100, 50);
-        let result = round.add(0, &[0.8], 1).unwrap();
+        let mut round = EvaluationRound::new(1, 100, 50, BTreeSet::from([0]));
+        let result = round.add(0, &[0.8]).unwrap();
         assert!(result.beats(None));
         let best = result.as_best("v");
         assert!(!result.beats(Some(&best)));
-        let mut better = EvaluationRound::new(2, 200, 150);
-        assert!(better.add(0, &[0.81], 1).unwrap().beats(Some(&best)));
+        let mut better = EvaluationRound::new(2, 200, 150, BTreeSet::from([0]));
+        assert!(better.add(0, &[0.81]).unwrap().beats(Some(&best)));
         assert_eq!((best.env_steps, best.updates, best.episodes), (100, 50, 1));
+    }
+
+    #[test]
+    fn a_worker_that_leaves_is_not_waited_for_and_one_that_joins_counts() {
+        let mut round = EvaluationRound::new(1, 100, 50, BTreeSet::from([0, 1]));
+        assert_eq!(round.add(0, &[1.0]), None);
+        // Worker 2 joined after the round started: its episodes count, and the round
+        // still waits for worker 1 ...
+        assert_eq!(round.add(2, &[0.0]), None);
+        // ... until worker 1 leaves.
+        let result = round.forget(1).expect("no one left to wait for");
+        assert_eq!(result.episodes, 2);
+        assert!((result.mean - 0.5).abs() < 1e-12);
+        // Every expected worker gone and no episode yet: the round waits for a joiner.
+        let mut empty = EvaluationRound::new(2, 200, 100, BTreeSet::from([0]));
+        assert_eq!(empty.forget(0), None);
+        assert_eq!(empty.add(3, &[0.25]).map(|r| r.episodes), Some(1));
     }
 }

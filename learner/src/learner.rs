@@ -2,8 +2,9 @@
 //! episodes and evaluation results, updates while it owes updates, and keeps the run's
 //! files (metrics, checkpoints, `best/`, `summary.json`) on the run's schedule.
 
+use std::collections::BTreeSet;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -56,8 +57,6 @@ pub struct LearnerParts {
     pub state: checkpoint::State,
     pub out: PathBuf,
     pub progress: bool,
-    /// Training resets per worker slot, counted by the actors (checkpointed).
-    pub resets: Vec<Arc<AtomicU64>>,
 }
 
 pub struct Learner {
@@ -71,8 +70,8 @@ pub struct Learner {
     reporter: Reporter,
     schedule: RunSchedule,
     out: PathBuf,
-    resets: Vec<Arc<AtomicU64>>,
-    connected: Vec<bool>,
+    /// Worker slots with an open Session.
+    connected: BTreeSet<usize>,
     evaluation: Option<EvaluationRound>,
     last_eval: Option<f64>,
     last_stats: UpdateStats,
@@ -88,7 +87,6 @@ impl Learner {
             state,
             out,
             progress,
-            resets,
         } = parts;
         let replay = Replay::new(sac.nets.replay_layout(), config.sac.replay_capacity);
         let env_steps = state.counters.env_steps;
@@ -96,7 +94,7 @@ impl Learner {
             metrics: Metrics::open(&out)?,
             reporter: Reporter::new(progress, config.run.steps, env_steps, sac.updates),
             schedule: RunSchedule::new(&config.run, env_steps, Instant::now()),
-            connected: vec![false; resets.len()],
+            connected: BTreeSet::new(),
             config,
             shared,
             messages,
@@ -104,7 +102,6 @@ impl Learner {
             state,
             replay,
             out,
-            resets,
             evaluation: None,
             last_eval: None,
             last_stats: UpdateStats::default(),
@@ -184,6 +181,7 @@ impl Learner {
             &self.shared,
             &self.sac.nets,
             env_steps,
+            self.connected.clone(),
         )?);
         Ok(())
     }
@@ -253,25 +251,69 @@ impl Learner {
 
     fn on_message(&mut self, message: ActorMessage) -> Result<()> {
         match message {
-            ActorMessage::Episode { worker, finished } => self.on_episode(worker, *finished),
+            ActorMessage::Episode {
+                worker,
+                session,
+                finished,
+            } => self.on_episode(worker, session, *finished),
             ActorMessage::Evaluation {
                 worker,
                 round,
                 successes,
             } => self.on_evaluation(worker, round, &successes),
-            ActorMessage::Connected { worker } => {
-                self.connected[worker] = true;
-                Ok(())
+            ActorMessage::Connected {
+                worker,
+                session,
+                address,
+            } => {
+                self.connected.insert(worker);
+                let fields = json!({"worker": worker, "session": session, "event": "connected", "address": address});
+                self.metrics
+                    .write("worker", self.env_steps(), as_map(fields))
             }
-            ActorMessage::Dropped { worker, error } => {
-                let fields = json!({"worker": worker, "dropped": error});
+            ActorMessage::Dropped {
+                worker,
+                session,
+                error,
+            } => {
+                self.worker_gone(worker)?;
+                let fields = json!({"worker": worker, "session": session, "event": "dropped", "dropped": error});
+                self.metrics
+                    .write("worker", self.env_steps(), as_map(fields))
+            }
+            ActorMessage::Retired {
+                worker,
+                session,
+                reason,
+            } => {
+                self.worker_gone(worker)?;
+                let fields = json!({"worker": worker, "session": session, "event": "retired", "reason": reason});
                 self.metrics
                     .write("worker", self.env_steps(), as_map(fields))
             }
         }
     }
 
-    fn on_episode(&mut self, worker: usize, finished: FinishedEpisode) -> Result<()> {
+    /// A worker without a Session: an evaluation round no longer waits for it.
+    fn worker_gone(&mut self, worker: usize) -> Result<()> {
+        self.connected.remove(&worker);
+        let result = self.evaluation.as_mut().and_then(|e| e.forget(worker));
+        if let Some(result) = result {
+            self.close_evaluation(&result)?;
+        }
+        Ok(())
+    }
+
+    fn close_evaluation(&mut self, result: &EvaluationResult) -> Result<()> {
+        if let Some(evaluation) = self.evaluation.take() {
+            self.shared
+                .eval_finished
+                .fetch_max(evaluation.round, Ordering::SeqCst);
+        }
+        self.record_evaluation(result)
+    }
+
+    fn on_episode(&mut self, worker: usize, session: u64, finished: FinishedEpisode) -> Result<()> {
         self.replay.push(&finished.episode);
         self.state.counters.episodes += 1;
         self.reporter.recent.push(finished.success);
@@ -281,18 +323,18 @@ impl Learner {
             "return": finished.ret,
             "success": finished.success,
             "worker": worker,
+            "session": session,
+            "steps": finished.episode.transitions(),
         });
         self.metrics.write("episode", env_steps, as_map(fields))
     }
 
     fn on_evaluation(&mut self, worker: usize, round: u64, successes: &[f64]) -> Result<()> {
-        let expected = self.connected.iter().filter(|&&c| c).count();
         let Some(evaluation) = self.evaluation.as_mut().filter(|e| e.round == round) else {
             return Ok(()); // a round that was replaced (by the final one)
         };
-        if let Some(result) = evaluation.add(worker, successes, expected) {
-            self.evaluation = None;
-            self.record_evaluation(&result)?;
+        if let Some(result) = evaluation.add(worker, successes) {
+            self.close_evaluation(&result)?;
         }
         Ok(())
     }
@@ -333,7 +375,10 @@ impl Learner {
         counters.env_steps = self.shared.env_steps.load(Ordering::SeqCst);
         counters.updates = self.sac.updates;
         counters.resets = self
+            .shared
             .resets
+            .lock()
+            .expect("resets lock")
             .iter()
             .map(|r| r.load(Ordering::SeqCst))
             .collect();
@@ -375,6 +420,7 @@ mod tests {
     use crate::config::ModelKind;
     use crate::nets::{Dims, Networks, VALVE};
     use crate::rng::{stream, Purpose};
+    use std::sync::atomic::AtomicU64;
 
     fn wait_until(what: &str, condition: impl Fn() -> bool) {
         let started = Instant::now();
@@ -406,6 +452,11 @@ mod tests {
         let sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], tch::Device::Cpu);
         let nets = || Networks::new(&config, &dims, tch::Device::Cpu);
         let shared = Arc::new(Shared::new(0, 0, nets(), nets()));
+        shared
+            .resets
+            .lock()
+            .unwrap()
+            .push(Arc::new(AtomicU64::new(3)));
         let (sender, messages) = crossbeam_channel::bounded(16);
         let learner = Learner::new(LearnerParts {
             config: config.clone(),
@@ -420,13 +471,18 @@ mod tests {
             sac,
             out: out.clone(),
             progress: false,
-            resets: vec![Arc::new(AtomicU64::new(3))],
         })
         .unwrap();
         let thread = std::thread::spawn(move || learner.run());
         let mut rng = stream(1, Purpose::Learner, 0);
         let layout = crate::nets::Networks::new(&config, &dims, tch::Device::Cpu).replay_layout();
-        sender.send(ActorMessage::Connected { worker: 0 }).unwrap();
+        sender
+            .send(ActorMessage::Connected {
+                worker: 0,
+                session: 1,
+                address: "test".into(),
+            })
+            .unwrap();
         for _ in 0..3 {
             let finished = FinishedEpisode {
                 episode: crate::bench::random_episode(layout, &mut rng),
@@ -436,6 +492,7 @@ mod tests {
             sender
                 .send(ActorMessage::Episode {
                     worker: 0,
+                    session: 1,
                     finished: Box::new(finished),
                 })
                 .unwrap();

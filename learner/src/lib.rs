@@ -11,6 +11,7 @@ pub mod config;
 pub mod envclient;
 pub mod error;
 pub mod evaluation;
+pub mod fleet;
 pub mod flops;
 pub mod heldout;
 pub mod learner;

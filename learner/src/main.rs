@@ -81,6 +81,10 @@ struct TrainArgs {
     /// Continue the run in this folder from its checkpoint (its config.toml is used).
     #[arg(long, conflicts_with = "out")]
     resume: Option<PathBuf>,
+    /// With --out: continue the run there if it has a checkpoint, else start it (a
+    /// restarted container picks up where it stopped).
+    #[arg(long, requires = "out")]
+    resume_if_present: bool,
     /// Use running workers instead of local ones: HOST:PORT, repeatable, or one DNS name
     /// that resolves to many replicas.
     #[arg(long = "env-addr")]
@@ -123,7 +127,11 @@ fn apply_set(config: Config, assignment: &str) -> anyhow::Result<Config> {
 }
 
 fn build_config(args: &TrainArgs) -> anyhow::Result<(Config, PathBuf, bool)> {
-    let (mut config, out, resume) = if let Some(run) = &args.resume {
+    let resumable = args
+        .out
+        .clone()
+        .filter(|out| args.resume_if_present && vacm::checkpoint::has_checkpoint(out));
+    let (mut config, out, resume) = if let Some(run) = args.resume.as_ref().or(resumable.as_ref()) {
         let text = std::fs::read_to_string(run.join("config.toml"))
             .with_context(|| format!("{} has no config.toml to resume", run.display()))?;
         (Config::from_toml(&text)?, run.clone(), true)

@@ -17,16 +17,17 @@ use serde_json::json;
 use tracing::{info, warn};
 
 use crate::acting::{privileged_keys, ActionBounds, Feature};
-use crate::actors::{self, ActorContext, ActorMessage, Shared};
+use crate::actors::{ActorMessage, Shared};
 use crate::checkpoint::{self, Counters};
 use crate::config::Config;
 use crate::envclient::WorkerSpec;
 use crate::error::{LearnerError, Result};
+use crate::fleet::{self, ActorTemplate, Fleet};
 use crate::learner::{Learner, LearnerParts};
 use crate::nets::{Dims, Networks};
 use crate::rng::{stream, Purpose};
 use crate::sac::Sac;
-use crate::workers::{self, LocalWorker, WorkerCommand};
+use crate::workers::{LocalWorker, WorkerCommand};
 use crate::CODE_VERSION;
 
 pub use crate::learner::Summary;
@@ -136,7 +137,12 @@ pub async fn train(
         }
         locals.iter().map(|w| w.address.clone()).collect()
     } else {
-        workers::resolve(&config.run.env_addr).await?
+        fleet::first_healthy(
+            &config.run.env_addr,
+            Duration::from_secs_f64(config.run.worker_wait_s),
+            Duration::from_secs_f64(config.run.worker_deadline_s),
+        )
+        .await?
     };
     let result = run_with_workers(&config, &options, &addresses, &locals, shutdown).await;
     for worker in &locals {
@@ -210,7 +216,7 @@ async fn run_with_workers(
         copy()?,
     ));
     let (sender, receiver) = bounded::<ActorMessage>(CHANNEL_CAPACITY);
-    let resets: Vec<Arc<AtomicU64>> = state
+    *shared.resets.lock().expect("resets lock") = state
         .counters
         .resets
         .iter()
@@ -225,29 +231,31 @@ async fn run_with_workers(
         state,
         out: options.out.clone(),
         progress: options.progress,
-        resets: resets.clone(),
     })?;
-    let bounds = ActionBounds::new(&spec.action_low, &spec.action_high);
-    let tasks: Vec<_> = addresses
-        .iter()
-        .enumerate()
-        .map(|(worker, address)| {
-            tokio::spawn(actors::run(ActorContext {
-                worker,
-                workers: addresses.len(),
-                address: address.clone(),
-                local: locals.get(worker).cloned(),
-                shared: shared.clone(),
-                messages: sender.clone(),
-                config: config.clone(),
-                dims: dims.clone(),
-                privileged: privileged.clone(),
-                bounds: bounds.clone(),
-                resets: resets[worker].clone(),
-            }))
-        })
-        .collect();
-    drop(sender);
+    let mut fleet = Fleet::new(ActorTemplate {
+        shared: shared.clone(),
+        messages: sender,
+        config: config.clone(),
+        dims: dims.clone(),
+        privileged: privileged.clone(),
+        bounds: ActionBounds::new(&spec.action_low, &spec.action_high),
+    });
+    for (worker, address) in addresses.iter().enumerate() {
+        fleet.start(address, locals.get(worker).cloned());
+    }
+    // One DNS name (a compose or swarm service): its replicas may come and go.
+    let watched = fleet::watched_name(&config.run.env_addr).map(str::to_string);
+    let every = config.run.rediscover_every_s;
+    let fleet_task = tokio::spawn(async move {
+        if let (Some(name), true) = (watched, every > 0.0) {
+            fleet
+                .watch(&name, Duration::from_secs_f64(every), deadline)
+                .await;
+        } else {
+            fleet.until_stopped().await;
+        }
+        fleet.join().await;
+    });
 
     let stopper = {
         let shared = shared.clone();
@@ -265,8 +273,6 @@ async fn run_with_workers(
         })?;
     shared.stop.store(true, Ordering::SeqCst);
     stopper.abort();
-    for task in tasks {
-        let _ = tokio::time::timeout(Duration::from_secs(10), task).await;
-    }
+    let _ = tokio::time::timeout(Duration::from_secs(30), fleet_task).await;
     summary
 }

@@ -1,7 +1,6 @@
 //! Where the env workers are: local processes this learner starts and stops, or running
-//! workers named by address (one DNS name may resolve to many replicas).
+//! workers named by address (`fleet` follows a name's replicas).
 
-use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::sync::Arc;
@@ -166,26 +165,4 @@ impl LocalWorker {
             }
         }
     }
-}
-
-/// Expands the `--env-addr` list: one HOST:PORT whose name resolves to several addresses
-/// (a compose service with replicas) gives each of them.
-pub async fn resolve(addresses: &[String]) -> Result<Vec<String>> {
-    if addresses.len() != 1 {
-        return Ok(addresses.to_vec());
-    }
-    let only = &addresses[0];
-    let resolved: BTreeSet<String> = tokio::net::lookup_host(only.as_str())
-        .await
-        .map_err(|e| LearnerError::Worker {
-            address: only.clone(),
-            message: format!("cannot resolve: {e}"),
-        })?
-        .map(|a| a.to_string())
-        .collect();
-    if resolved.len() <= 1 {
-        return Ok(addresses.to_vec());
-    }
-    info!(name = %only, replicas = resolved.len(), "env workers resolved");
-    Ok(resolved.into_iter().collect())
 }
