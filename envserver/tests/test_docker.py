@@ -176,3 +176,18 @@ def test_learner_image_copies_what_exists():
         if line.startswith("COPY ") and "--from" not in line:
             for source in line.split()[1:-1]:
                 assert (ROOT / source).exists(), line
+
+
+def test_one_port_throughout_the_compose_file_and_the_image():
+    """The worker's --port is the port it exposes, its health check dials, the image's
+    HEALTHCHECK and EXPOSE name, and the learner's --env-addr reaches."""
+    services = compose()["services"]
+    worker = services["envserver"]["command"]
+    port = worker[worker.index("--port") + 1]
+    assert services["envserver"]["expose"] == [port]
+    assert services["envserver"]["healthcheck"]["test"][-1] == f"127.0.0.1:{port}"
+    learner = services["learner"]["command"]
+    assert learner[learner.index("--env-addr") + 1] == f"envserver:{port}"
+    dockerfile = DOCKERFILE.read_text()
+    assert f"EXPOSE {port}" in dockerfile
+    assert f'"127.0.0.1:{port}"' in dockerfile
