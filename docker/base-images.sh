@@ -103,6 +103,11 @@ rust_image() {
     'ENV CARGO_HOME=/usr/local/cargo' 'ENV RUSTUP_HOME=/usr/local/rustup' 'CMD ["bash"]'
 }
 
+if have_image "$prefix/debian:$suite-slim" && have_image "$prefix/python:3.11-slim-$suite" &&
+  have_image "$prefix/rust:1.95-$suite"; then
+  log "all three exist"
+  exit 0
+fi
 need_root
 mkdir -p "$work"
 debian_image

@@ -33,6 +33,7 @@ timed() {
 logs=${XDG_CACHE_HOME:-$HOME/.cache}/vacm/build-logs
 mkdir -p "$logs"
 [ -x "$python" ] || { log "no $python: run scripts/setup.sh first"; exit 1; }
+docker info >/dev/null 2>&1 || { log "the Docker Engine does not answer (docker info)"; exit 1; }
 timed "base images" docker/base-images.sh
 
 # pip download of exactly the pins (for linux x86_64, CPython 3.11, as the images).
@@ -76,7 +77,7 @@ build() {
   # The full output goes to a log; the terminal sees one line per Dockerfile step.
   if ! tar -c --exclude='__pycache__' --exclude='*.egg-info' --exclude='.pytest_cache' "$dockerfile" "$@" |
     docker build -f "$dockerfile" -t "$tag" "${args[@]}" - 2>&1 | tee "$build_log" |
-    grep --line-buffered -E '^Step [0-9]+/[0-9]+ : ' | cut -c1-100 | sed 's/^/  /' >&2; then
+    { grep --line-buffered -E '^Step [0-9]+/[0-9]+ : ' || true; } | cut -c1-100 | sed 's/^/  /' >&2; then
     tail -40 "$build_log" >&2
     log "building $tag failed; the whole log: $build_log"
     exit 1

@@ -88,6 +88,8 @@ services:
       - envserver
     volumes:
       - runs:/runs
+    # An init as PID 1: the learner's own SIGINT handler is in place only once it runs.
+    init: true
     stop_signal: SIGINT
     stop_grace_period: 60s
     # A crash restarts it, and it resumes; a finished run stays finished.

@@ -20,6 +20,8 @@ echo "== pytest"; $py -m pytest envserver/tests analysis/tests -q
 # Two at a time: each integration test trains against its own worker processes.
 echo "== cargo test"; cargo test --release --locked -- --test-threads=2
 if [ "${VACM_TEST_DOCKER:-1}" = 1 ]; then
+  docker info >/dev/null 2>&1 ||
+    { echo "test: the Docker Engine does not answer; VACM_TEST_DOCKER=0 leaves its tests out" >&2; exit 1; }
   echo "== images"; docker/build-images.sh
   echo "== compose"; $py -m pytest tests/compose -q
 else

@@ -449,7 +449,7 @@ fn training_goes_on_through(name: &str, extra: &[&str], disrupt: impl FnOnce(&mu
         !dropped.is_empty(),
         "no worker drop was recorded: {events:?}"
     );
-    // The Session that dropped never reports an episode afterwards; the next one does.
+    // Training went on in a later Session of the worker, with whole episodes only.
     let cut = dropped[0]["session"].as_u64().unwrap();
     let episodes = records(&out, "episode");
     assert!(episodes.iter().any(|e| e["session"].as_u64() > Some(cut)));

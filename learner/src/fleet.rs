@@ -100,12 +100,14 @@ impl Fleet {
     }
 
     /// Stops the actor of slot `worker` (its open episodes are discarded) and tells the
-    /// learner, which then no longer waits for its evaluation episodes.
-    pub fn retire(&mut self, worker: usize, why: &str) {
+    /// learner, which then no longer waits for its evaluation episodes. The task is
+    /// awaited first, so that nothing it sent can reach the learner after `Retired`.
+    pub async fn retire(&mut self, worker: usize, why: &str) {
         let Some(task) = self.slots.get_mut(worker).and_then(|s| s.task.take()) else {
             return;
         };
         task.abort();
+        let _ = task.await;
         self.publish_active();
         let address = self.slots[worker].address.clone();
         warn!(worker, %address, why, "env worker left; its open episodes are discarded");
@@ -136,14 +138,26 @@ impl Fleet {
     /// Brings the running actors in line with `resolved`: new healthy addresses join,
     /// addresses no longer resolved leave.
     pub async fn reconcile(&mut self, resolved: &BTreeSet<String>, deadline: Duration) {
+        // An actor that ended on its own (a panic) is retired, and started again below.
+        let ended: Vec<usize> = (0..self.slots.len())
+            .filter(|&w| self.slots[w].task.as_ref().is_some_and(|t| t.is_finished()))
+            .collect();
+        for worker in ended {
+            self.retire(worker, "its actor ended").await;
+        }
         let active = self.active_addresses();
         for gone in active.difference(resolved) {
             if let Some(worker) = self.slots.iter().position(|s| &s.address == gone) {
-                self.retire(worker, "no longer resolved");
+                self.retire(worker, "no longer resolved").await;
             }
         }
+        // A short check: a replica that does not answer now is asked again next round.
+        let check = deadline.min(Duration::from_secs(5));
         for new in resolved.difference(&active) {
-            match envclient::health_of(new, deadline).await {
+            if self.template.shared.stop.load(Ordering::SeqCst) {
+                return;
+            }
+            match envclient::health_of(new, check).await {
                 Ok(()) => {
                     self.start(new, None);
                 }
@@ -234,15 +248,18 @@ pub async fn first_healthy(
     let started = Instant::now();
     let mut last_said = Instant::now() - Duration::from_secs(60);
     loop {
+        let mut last_error = String::from("no address resolved");
         let candidates: Vec<String> = match watched_name(addresses) {
             Some(name) => match resolve_name(name).await {
                 Ok(resolved) => resolved.into_iter().collect(),
-                Err(_) => vec![],
+                Err(e) => {
+                    last_error = e.to_string();
+                    vec![]
+                }
             },
             None => addresses.to_vec(),
         };
         let mut healthy = vec![];
-        let mut last_error = String::from("no address resolved");
         for address in &candidates {
             match envclient::health_of(address, deadline.min(Duration::from_secs(5))).await {
                 Ok(()) => healthy.push(address.clone()),

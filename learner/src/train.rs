@@ -174,7 +174,10 @@ fn learner_state(
     if let Some(best) = checkpoint::read_best(&options.out)? {
         state.best = Some(best);
     }
-    state.counters.resets.resize(workers, 0);
+    // Grown, never cut: slots beyond today's workers keep their counts for when they return.
+    if state.counters.resets.len() < workers {
+        state.counters.resets.resize(workers, 0);
+    }
     // Torch's generator is not saved: reseed it from the run's own (checkpointed) one.
     tch::manual_seed(rand::RngCore::next_u64(&mut state.rng) as i64);
     info!(
@@ -183,6 +186,18 @@ fn learner_state(
         "resumed"
     );
     Ok(state)
+}
+
+/// The spec of the first worker that answers (a list may name some that are down).
+async fn first_spec(addresses: &[String], deadline: Duration) -> Result<WorkerSpec> {
+    let mut last = None;
+    for address in addresses {
+        match crate::envclient::spec_of(address, deadline).await {
+            Ok(spec) => return Ok(spec),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.unwrap_or_else(|| LearnerError::Config("no env worker address".into())))
 }
 
 async fn run_with_workers(
@@ -194,7 +209,7 @@ async fn run_with_workers(
 ) -> Result<Summary> {
     let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
     // The first worker's spec sets the sizes; the others must match it.
-    let spec = crate::envclient::spec_of(&addresses[0], deadline).await?;
+    let spec = first_spec(addresses, deadline).await?;
     let (dims, privileged) = dims_of(&spec, config);
     info!(env = %spec.env_id, workers = addresses.len(), k = spec.num_envs, ?dims, "env workers ready");
     let device = device_of(config);

@@ -224,17 +224,13 @@ def test_a_worker_cut_off_the_network_is_dropped_and_used_again_when_reconnected
     cut = worker_container(2)
     address = address_of(cut)
     worker = connections(records())[address]
-    events_before = len([r for r in records() if r.get("worker") == worker and "event" in r])
+    seen = len(records())
     docker("network", "disconnect", NETWORK, cut)
     wait_for(
         "the cut worker dropped or retired",
-        lambda: (
-            any(
-                r.get("event") in ("dropped", "retired") and r["worker"] == worker
-                for r in records()[-200:]
-            )
-            and len([r for r in records() if r.get("worker") == worker and "event" in r])
-            > events_before
+        lambda: any(
+            r.get("event") in ("dropped", "retired") and r["worker"] == worker
+            for r in records()[seen:]
         ),
         timeout=60,
     )
@@ -253,12 +249,22 @@ def test_a_third_replica_is_found_while_training_goes_on():
     assert len({r["worker"] for r in found[seen:] if r["kind"] == "episode"}) == 3
 
 
+def saved_env_steps() -> int | None:
+    """The env steps of the run's whole checkpoint: checkpoint/, or the copy a kill left
+    aside while renaming (which the next start puts back)."""
+    for folder in ("checkpoint", ".checkpoint-previous"):
+        text = read_file(f"{RUN}/{folder}/state.json")
+        if text:
+            return json.loads(text)["counters"]["env_steps"]
+    return None
+
+
 def test_a_killed_learner_resumes_from_its_last_checkpoint():
-    wait_for("a checkpoint", lambda: read_file(f"{RUN}/checkpoint/state.json"))
+    wait_for("a checkpoint", saved_env_steps)
     docker("kill", container("learner"))
-    state = json.loads(read_file(f"{RUN}/checkpoint/state.json"))
-    saved = state["counters"]["env_steps"]
-    assert saved > 0
+    saved = saved_env_steps()
+    assert saved is not None and saved > 0
+    seen = len(records())
     docker("start", container("learner"))
     runs = wait_for(
         "a resumed run",
@@ -269,11 +275,12 @@ def test_a_killed_learner_resumes_from_its_last_checkpoint():
         ],
     )
     assert len(runs) == 1
-    # The resumed run goes on from the checkpoint's counters, not from zero.
-    wait_for(
+    # The resumed run counts on from the checkpoint: its first episodes are past it.
+    after = wait_for(
         "episodes after the resume",
-        lambda: any(r["kind"] == "episode" and r["env_steps"] > saved for r in records()[-50:]),
+        lambda: [r for r in records()[seen:] if r["kind"] == "episode"],
     )
+    assert min(r["env_steps"] for r in after) > saved, (saved, after[:3])
     logs = subprocess.run(
         ["docker", "logs", container("learner")], capture_output=True, text=True
     ).stderr
