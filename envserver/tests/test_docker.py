@@ -54,7 +54,11 @@ def test_compose_and_override_flags_exist_in_the_clis():
         check=True,
     ).stdout
     override = yaml.safe_load((ROOT / "tests" / "compose" / "override.yaml").read_text())
-    for services in (compose()["services"], override["services"]):
+    _, learner_cmd = entrypoint_and_cmd(ROOT / "docker" / "Dockerfile.learner")
+    _, worker_cmd = entrypoint_and_cmd(DOCKERFILE)
+    images = {"learner": {"command": learner_cmd[1:]}, "envserver": {"command": worker_cmd}}
+    assert learner_cmd[0] == "train"
+    for services in (compose()["services"], override["services"], images):
         for name, helptext in (("learner", learner_help), ("envserver", worker_help)):
             for arg in services[name]["command"]:
                 if arg.startswith("--"):
