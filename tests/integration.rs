@@ -6,6 +6,7 @@
 //! `envserver/envserver/mock_env.py`), one that reads the square up to 1.0. A model that
 //! clears the blind optimum by a margin has learnt to read pixels.
 
+use std::ffi::OsStr;
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -335,18 +336,20 @@ impl Drop for Reaped {
 
 /// A worker process of our own, on a fixed port.
 fn start_worker(port: u16) -> Reaped {
+    start_mock_worker(port, 4, &[])
+}
+
+/// A mock worker of `num_envs` envs on `port`, with extra environment variables.
+fn start_mock_worker(port: u16, num_envs: usize, env: &[(&str, &OsStr)]) -> Reaped {
     let mut child = Command::new(python())
+        .args(["-m", "envserver", "serve", "--env", "vacm/Mock-v0"])
         .args([
-            "-m",
-            "envserver",
-            "serve",
-            "--env",
-            "vacm/Mock-v0",
             "--num-envs",
-            "4",
+            &num_envs.to_string(),
             "--port",
             &port.to_string(),
         ])
+        .envs(env.iter().copied())
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -657,24 +660,17 @@ fn a_worker_with_a_token_and_tls_trains_only_a_learner_that_has_both() {
     }
     assert!(Path::new(&in_dir("worker.pem")).is_file());
     let port = free_port();
-    let mut child = Command::new(python())
-        .args(["-m", "envserver", "serve", "--env", "vacm/Mock-v0"])
-        .args(["--num-envs", "2", "--port", &port.to_string()])
-        .env("VACM_ENV_TOKEN", "s3cret")
-        .env("VACM_TLS_CERT", &cert)
-        .env("VACM_TLS_KEY", &key)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("worker starts");
-    let mut line = String::new();
-    BufReader::new(child.stdout.as_mut().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    assert!(line.starts_with("listening on"), "{line}");
-    let _worker = Reaped(child);
+    let _worker = start_mock_worker(
+        port,
+        2,
+        &[
+            ("VACM_ENV_TOKEN", "s3cret".as_ref()),
+            ("VACM_TLS_CERT", cert.as_os_str()),
+            ("VACM_TLS_KEY", key.as_os_str()),
+        ],
+    );
     let address = format!("127.0.0.1:{port}");
-    let train = |name: &str, env: &[(&str, &std::ffi::OsStr)]| {
+    let train = |name: &str, env: &[(&str, &OsStr)]| {
         let out = dir.join(name);
         let mut command = Command::new(env!("CARGO_BIN_EXE_vacm"));
         command

@@ -144,17 +144,23 @@ impl Default for Backoff {
     }
 }
 
-/// What one actor task needs.
-pub struct ActorContext {
-    pub worker: usize,
-    pub address: String,
-    pub local: Option<Arc<LocalWorker>>,
+/// What every actor of the run shares.
+#[derive(Clone)]
+pub struct ActorTemplate {
     pub shared: Arc<Shared>,
     pub messages: Sender<ActorMessage>,
     pub config: Config,
     pub dims: Dims,
     pub privileged: Vec<(String, Feature)>,
     pub bounds: ActionBounds,
+}
+
+/// What one actor task needs: the run's common part and its worker slot's own.
+pub struct ActorContext {
+    pub common: ActorTemplate,
+    pub worker: usize,
+    pub address: String,
+    pub local: Option<Arc<LocalWorker>>,
     /// Training resets this worker slot has made (its env seeds continue from it).
     pub resets: Arc<AtomicU64>,
     /// Sessions this worker slot has opened, over all its actors (a slot's Sessions are
@@ -168,27 +174,27 @@ impl ActorContext {
     fn act(&self, batch: &Batch, window: Option<&mut Window>, choice: Choice) -> Acted {
         tokio::task::block_in_place(|| {
             let policy = if matches!(choice, Choice::Deterministic) {
-                &self.shared.eval_policy
+                &self.common.shared.eval_policy
             } else {
-                &self.shared.policy
+                &self.common.shared.policy
             };
             let nets = policy.lock().expect("policy lock");
-            acting::act(&nets, batch, window, choice, &self.bounds)
+            acting::act(&nets, batch, window, choice, &self.common.bounds)
         })
     }
 
     fn layout(&self) -> Layout {
         Layout {
-            image: self.dims.image_bytes(),
-            joints: self.dims.joints as usize,
-            privileged: self.privileged.len(),
+            image: self.common.dims.image_bytes(),
+            joints: self.common.dims.joints as usize,
+            privileged: self.common.privileged.len(),
             state: self.state_size(),
-            action: self.dims.action as usize,
+            action: self.common.dims.action as usize,
         }
     }
 
     fn state_size(&self) -> usize {
-        let model = &self.config.model;
+        let model = &self.common.config.model;
         if model.kind.memory() {
             2 * model.lstm_hidden as usize
         } else {
@@ -198,18 +204,18 @@ impl ActorContext {
 
     /// A memory window for `envs` envs (the memory models).
     fn window(&self, envs: usize) -> Option<Window> {
-        acting::memory_window(&self.config.model, envs)
+        acting::memory_window(&self.common.config.model, envs)
     }
 
     fn evaluation_pending(&self, evaluations_done: u64) -> bool {
-        self.shared.eval_round.load(Ordering::SeqCst) > evaluations_done
+        self.common.shared.eval_round.load(Ordering::SeqCst) > evaluations_done
     }
 
     fn check_spec(&self, client: &EnvClient) -> Result<()> {
         let spec = &client.spec;
-        let fits = spec.image_shape.map(|d| d as i64) == self.dims.image
-            && spec.joints as i64 == self.dims.joints
-            && spec.action_dim as i64 == self.dims.action;
+        let fits = spec.image_shape.map(|d| d as i64) == self.common.dims.image
+            && spec.joints as i64 == self.common.dims.joints
+            && spec.action_dim as i64 == self.common.dims.action;
         if fits {
             Ok(())
         } else {
@@ -239,19 +245,19 @@ struct ActorState {
 
 /// Runs until `shared.stop`: connects, acts, reconnects.
 pub async fn run(ctx: ActorContext) {
-    let deadline = Duration::from_secs_f64(ctx.config.run.worker_deadline_s);
-    let seed = ctx.config.run.seed;
+    let deadline = Duration::from_secs_f64(ctx.common.config.run.worker_deadline_s);
+    let seed = ctx.common.config.run.seed;
     let mut state = ActorState {
         rng: stream(seed, Purpose::Acting, ctx.worker as u64),
         seeds: EnvSeeds::new(seed, Purpose::TrainingResets, ctx.worker),
         // A resumed run continues the slot's seed sequence after its earlier resets, of K
         // seeds each (K is the worker's, known once connected).
         resets_to_skip: ctx.resets.load(Ordering::SeqCst),
-        evaluations_done: ctx.shared.eval_finished.load(Ordering::SeqCst),
+        evaluations_done: ctx.common.shared.eval_finished.load(Ordering::SeqCst),
         session: 0,
     };
     let mut backoff = Backoff::new();
-    while !ctx.shared.stopped() {
+    while !ctx.common.shared.stopped() {
         if let Some(local) = &ctx.local {
             if !local.ensure_running().await {
                 tokio::time::sleep(backoff.next_delay()).await;
@@ -261,7 +267,7 @@ pub async fn run(ctx: ActorContext) {
         let outcome = match EnvClient::connect(&ctx.address, deadline).await {
             Ok(mut client) => {
                 state.session = ctx.sessions.fetch_add(1, Ordering::SeqCst) + 1;
-                let _ = ctx.messages.send(ActorMessage::Connected {
+                let _ = ctx.common.messages.send(ActorMessage::Connected {
                     worker: ctx.worker,
                     session: state.session,
                     address: ctx.address.clone(),
@@ -272,11 +278,11 @@ pub async fn run(ctx: ActorContext) {
             Err(e) => Err(e),
         };
         let Err(error) = outcome else { return };
-        if ctx.shared.stopped() {
+        if ctx.common.shared.stopped() {
             return;
         }
         warn!(worker = ctx.worker, address = %ctx.address, %error, "env worker dropped; its open episodes are discarded");
-        let _ = ctx.messages.send(ActorMessage::Dropped {
+        let _ = ctx.common.messages.send(ActorMessage::Dropped {
             worker: ctx.worker,
             session: state.session,
             error: error.to_string(),
@@ -292,12 +298,12 @@ pub async fn run(ctx: ActorContext) {
 /// Ok when the run stops or the learner is gone; an error drops the worker.
 async fn serve(ctx: &ActorContext, client: &mut EnvClient, state: &mut ActorState) -> Result<()> {
     ctx.check_spec(client)?;
-    while !ctx.shared.stopped() {
-        let round = ctx.shared.eval_round.load(Ordering::SeqCst);
+    while !ctx.common.shared.stopped() {
+        let round = ctx.common.shared.eval_round.load(Ordering::SeqCst);
         if round > state.evaluations_done {
             let successes = evaluate(ctx, client, round).await?;
             state.evaluations_done = round;
-            let _ = ctx.messages.send(ActorMessage::Evaluation {
+            let _ = ctx.common.messages.send(ActorMessage::Evaluation {
                 worker: ctx.worker,
                 round,
                 successes,
@@ -323,7 +329,7 @@ struct TrainingEnvs {
 impl TrainingEnvs {
     fn start(ctx: &ActorContext, k: usize, batch: &Batch, rng: &mut Rng) -> Self {
         let reset_privileged: Vec<Vec<f32>> = (0..k)
-            .map(|i| privileged_of(batch, &ctx.privileged, i))
+            .map(|i| privileged_of(batch, &ctx.common.privileged, i))
             .collect();
         let collectors = (0..k)
             .map(|i| {
@@ -335,8 +341,8 @@ impl TrainingEnvs {
             window: ctx.window(k),
             noise: Noise::new(
                 k,
-                ctx.dims.action as usize,
-                ctx.config.sac.noise_correlation as f32,
+                ctx.common.dims.action as usize,
+                ctx.common.config.sac.noise_correlation as f32,
                 rng,
             ),
             reset_privileged,
@@ -352,7 +358,7 @@ impl TrainingEnvs {
         next: &Batch,
         rng: &mut Rng,
     ) -> Result<Vec<FinishedEpisode>> {
-        let (state, du) = (ctx.state_size(), ctx.dims.action as usize);
+        let (state, du) = (ctx.state_size(), ctx.common.dims.action as usize);
         let success = next.info("success");
         for (i, collector) in self.collectors.iter_mut().enumerate() {
             let state_before = if state > 0 {
@@ -376,7 +382,7 @@ impl TrainingEnvs {
             let failed = next.failures.iter().any(|(f, _)| *f == i);
             let ended = next.terminated[i] || next.truncated[i];
             if !failed && !ended {
-                let privileged = privileged_of(next, &ctx.privileged, i);
+                let privileged = privileged_of(next, &ctx.common.privileged, i);
                 self.collectors[i].observe(frame(ctx, next, i, &privileged));
                 continue;
             }
@@ -392,7 +398,7 @@ impl TrainingEnvs {
                         "env {i} ended without a final observation"
                     )));
                 };
-                let privileged = privileged_of(next, &ctx.privileged, i);
+                let privileged = privileged_of(next, &ctx.common.privileged, i);
                 finished.push(done.finish(Frame {
                     image,
                     joints,
@@ -410,7 +416,10 @@ impl TrainingEnvs {
 
 /// Env `env`'s frame in `batch`.
 fn frame<'a>(ctx: &ActorContext, batch: &'a Batch, env: usize, privileged: &'a [f32]) -> Frame<'a> {
-    let (size, j) = (ctx.dims.image_bytes(), ctx.dims.joints as usize);
+    let (size, j) = (
+        ctx.common.dims.image_bytes(),
+        ctx.common.dims.joints as usize,
+    );
     Frame {
         image: &batch.images[env * size..(env + 1) * size],
         joints: &batch.joints[env * j..(env + 1) * j],
@@ -429,31 +438,35 @@ async fn train(ctx: &ActorContext, client: &mut EnvClient, state: &mut ActorStat
     let seeds = state.seeds.take(k);
     let mut batch = client.reset(&seeds, "").await?;
     let mut envs = TrainingEnvs::start(ctx, k, &batch, &mut state.rng);
-    let sac = &ctx.config.sac;
-    while !ctx.shared.stopped() && !ctx.evaluation_pending(state.evaluations_done) {
+    let sac = &ctx.common.config.sac;
+    while !ctx.common.shared.stopped() && !ctx.evaluation_pending(state.evaluations_done) {
         let started = Instant::now();
         wait_for_learner(ctx, state.evaluations_done).await;
         envs.noise.advance(&mut state.rng);
-        let choice = if ctx.shared.env_steps.load(Ordering::SeqCst) < sac.warmup_steps {
+        let choice = if ctx.common.shared.env_steps.load(Ordering::SeqCst) < sac.warmup_steps {
             Choice::Random(&mut state.rng)
         } else {
             Choice::Explore(&envs.noise.values)
         };
         let acted = ctx.act(&batch, envs.window.as_mut(), choice);
         let next = client.step(&acted.actions).await?;
-        ctx.shared.env_steps.fetch_add(k as u64, Ordering::SeqCst);
+        ctx.common
+            .shared
+            .env_steps
+            .fetch_add(k as u64, Ordering::SeqCst);
         for finished in envs.after_step(ctx, &acted, &next, &mut state.rng)? {
             let message = ActorMessage::Episode {
                 worker: ctx.worker,
                 session: state.session,
                 finished: Box::new(finished),
             };
-            if tokio::task::block_in_place(|| ctx.messages.send(message)).is_err() {
+            if tokio::task::block_in_place(|| ctx.common.messages.send(message)).is_err() {
                 return Ok(false);
             }
         }
         batch = next;
-        ctx.shared
+        ctx.common
+            .shared
             .actor_ns
             .fetch_add(started.elapsed().as_nanos() as u64, Ordering::SeqCst);
     }
@@ -462,26 +475,27 @@ async fn train(ctx: &ActorContext, client: &mut EnvClient, state: &mut ActorStat
 
 /// Holds the actors back while they are more than `max_lead_steps` ahead of the updates.
 async fn wait_for_learner(ctx: &ActorContext, evaluations_done: u64) {
-    let sac = &ctx.config.sac;
+    let sac = &ctx.common.config.sac;
     let started = Instant::now();
     loop {
-        let env_steps = ctx.shared.env_steps.load(Ordering::SeqCst);
-        let starved = !ctx.shared.learner_ready.load(Ordering::SeqCst);
+        let env_steps = ctx.common.shared.env_steps.load(Ordering::SeqCst);
+        let starved = !ctx.common.shared.learner_ready.load(Ordering::SeqCst);
         if env_steps < sac.warmup_steps
-            || ctx.shared.stopped()
+            || ctx.common.shared.stopped()
             || ctx.evaluation_pending(evaluations_done)
             || starved
         {
             break;
         }
-        let done = ctx.shared.updates.load(Ordering::SeqCst) as f64;
-        let lead = ctx.config.run.max_lead_steps as f64 * sac.updates_per_step;
+        let done = ctx.common.shared.updates.load(Ordering::SeqCst) as f64;
+        let lead = ctx.common.config.run.max_lead_steps as f64 * sac.updates_per_step;
         if updates_owed(env_steps, sac) - done <= lead {
             break;
         }
         tokio::time::sleep(Duration::from_millis(2)).await;
     }
-    ctx.shared
+    ctx.common
+        .shared
         .env_wait_ns
         .fetch_add(started.elapsed().as_nanos() as u64, Ordering::SeqCst);
 }
@@ -491,9 +505,24 @@ async fn wait_for_learner(ctx: &ActorContext, evaluations_done: u64) {
 /// (the slot's evaluation stream), so rounds differ only in the weights they play.
 async fn evaluate(ctx: &ActorContext, client: &mut EnvClient, round: u64) -> Result<Vec<f64>> {
     let k = client.spec.num_envs;
-    let workers = ctx.shared.active_workers.load(Ordering::SeqCst).max(1) as usize;
-    let batches = ctx.config.run.eval_episodes.div_ceil(workers * k).max(1);
-    let mut seeds = EnvSeeds::new(ctx.config.run.seed, Purpose::EvaluationResets, ctx.worker);
+    let workers = ctx
+        .common
+        .shared
+        .active_workers
+        .load(Ordering::SeqCst)
+        .max(1) as usize;
+    let batches = ctx
+        .common
+        .config
+        .run
+        .eval_episodes
+        .div_ceil(workers * k)
+        .max(1);
+    let mut seeds = EnvSeeds::new(
+        ctx.common.config.run.seed,
+        Purpose::EvaluationResets,
+        ctx.worker,
+    );
     let mut scores = Vec::with_capacity(batches * k);
     for _ in 0..batches {
         let (batch_seeds, window) = (seeds.take(k), ctx.window(k));
@@ -525,15 +554,17 @@ mod tests {
         let nets = || Networks::new(&config, &dims, tch::Device::Cpu);
         let (messages, received) = crossbeam_channel::bounded(4);
         let ctx = ActorContext {
+            common: ActorTemplate {
+                shared: Arc::new(Shared::new(0, 0, nets(), nets())),
+                messages,
+                config: config.clone(),
+                dims: dims.clone(),
+                privileged: vec![],
+                bounds: ActionBounds::new(&[0.0; 6], &[1.0; 6]),
+            },
             worker: 0,
             address: "test".into(),
             local: None,
-            shared: Arc::new(Shared::new(0, 0, nets(), nets())),
-            messages,
-            config: config.clone(),
-            dims: dims.clone(),
-            privileged: vec![],
-            bounds: ActionBounds::new(&[0.0; 6], &[1.0; 6]),
             resets: Arc::new(AtomicU64::new(0)),
             sessions: Arc::new(AtomicU64::new(0)),
         };

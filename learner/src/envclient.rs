@@ -356,6 +356,21 @@ async fn channel_to(address: &str, deadline: Duration) -> Result<Channel> {
         .map_err(|e| worker_err(format!("cannot connect: {}", with_sources(&e))))
 }
 
+/// `call`'s answer within `deadline`: none in time is `Deadline`, a gRPC status `Rpc`.
+async fn answer<T>(
+    address: &str,
+    deadline: Duration,
+    call: impl std::future::Future<Output = std::result::Result<T, tonic::Status>>,
+) -> Result<T> {
+    tokio::time::timeout(deadline, call)
+        .await
+        .map_err(|_| LearnerError::Deadline(address.into()))?
+        .map_err(|status| LearnerError::Rpc {
+            address: address.into(),
+            status: Box::new(status),
+        })
+}
+
 /// An error with its causes ("transport error" alone does not say a TLS handshake failed).
 fn with_sources(error: &dyn std::error::Error) -> String {
     let mut text = error.to_string();
@@ -382,13 +397,8 @@ pub async fn health_of(address: &str, deadline: Duration) -> Result<()> {
             service: "vacm.env.v1.EnvService".into(),
         },
     ))?;
-    let status = tokio::time::timeout(deadline, client.check(request))
-        .await
-        .map_err(|_| LearnerError::Deadline(address.into()))?
-        .map_err(|status| LearnerError::Rpc {
-            address: address.into(),
-            status: Box::new(status),
-        })?
+    let status = answer(address, deadline, client.check(request))
+        .await?
         .into_inner()
         .status;
     if status == ServingStatus::Serving as i32 {
@@ -411,13 +421,8 @@ async fn spec_from(
 ) -> Result<WorkerSpec> {
     let request =
         ClientSecurity::get()?.authorize(tonic::Request::new(proto::GetSpecRequest {}))?;
-    let spec = tokio::time::timeout(deadline, client.get_spec(request))
-        .await
-        .map_err(|_| LearnerError::Deadline(address.into()))?
-        .map_err(|status| LearnerError::Rpc {
-            address: address.into(),
-            status: Box::new(status),
-        })?
+    let spec = answer(address, deadline, client.get_spec(request))
+        .await?
         .into_inner();
     WorkerSpec::from_proto(spec, address)
 }
@@ -483,13 +488,8 @@ impl EnvClient {
         self.requests.send(message).await.map_err(|_| closed())?;
         let deadline = self.deadline;
         let responses = self.responses().await?;
-        let response = tokio::time::timeout(deadline, responses.message())
-            .await
-            .map_err(|_| LearnerError::Deadline(self.address.clone()))?
-            .map_err(|status| LearnerError::Rpc {
-                address: self.address.clone(),
-                status: Box::new(status),
-            })?
+        let response = answer(&address, deadline, responses.message())
+            .await?
             .ok_or_else(closed)?;
         if response.id != id {
             return Err(LearnerError::Protocol(format!(

@@ -12,28 +12,13 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crossbeam_channel::Sender;
 use tokio::task::JoinHandle;
 use tracing::{info, warn};
 
-use crate::acting::{ActionBounds, Feature};
-use crate::actors::{self, ActorContext, ActorMessage, Shared};
-use crate::config::Config;
+use crate::actors::{self, ActorContext, ActorMessage, ActorTemplate, Shared};
 use crate::envclient;
 use crate::error::{LearnerError, Result};
-use crate::nets::Dims;
 use crate::workers::LocalWorker;
-
-/// What every actor of the run shares.
-#[derive(Clone)]
-pub struct ActorTemplate {
-    pub shared: Arc<Shared>,
-    pub messages: Sender<ActorMessage>,
-    pub config: Config,
-    pub dims: Dims,
-    pub privileged: Vec<(String, Feature)>,
-    pub bounds: ActionBounds,
-}
 
 struct Slot {
     address: String,
@@ -79,17 +64,11 @@ impl Fleet {
             }
             resets[worker].clone()
         };
-        let t = &self.template;
         let task = tokio::spawn(actors::run(ActorContext {
+            common: self.template.clone(),
             worker,
             address: address.into(),
             local,
-            shared: t.shared.clone(),
-            messages: t.messages.clone(),
-            config: t.config.clone(),
-            dims: t.dims.clone(),
-            privileged: t.privileged.clone(),
-            bounds: t.bounds.clone(),
             resets,
             sessions: self.slots[worker].sessions.clone(),
         }));

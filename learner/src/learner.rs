@@ -267,9 +267,7 @@ impl Learner {
                 address,
             } => {
                 self.connected.insert(worker);
-                let fields = json!({"worker": worker, "session": session, "event": "connected", "address": address});
-                self.metrics
-                    .write("worker", self.env_steps(), as_map(fields))
+                self.worker_event(worker, session, "connected", ("address", address))
             }
             ActorMessage::Dropped {
                 worker,
@@ -277,9 +275,7 @@ impl Learner {
                 error,
             } => {
                 self.worker_gone(worker)?;
-                let fields = json!({"worker": worker, "session": session, "event": "dropped", "dropped": error});
-                self.metrics
-                    .write("worker", self.env_steps(), as_map(fields))
+                self.worker_event(worker, session, "dropped", ("dropped", error))
             }
             ActorMessage::Retired {
                 worker,
@@ -287,11 +283,22 @@ impl Learner {
                 reason,
             } => {
                 self.worker_gone(worker)?;
-                let fields = json!({"worker": worker, "session": session, "event": "retired", "reason": reason});
-                self.metrics
-                    .write("worker", self.env_steps(), as_map(fields))
+                self.worker_event(worker, session, "retired", ("reason", reason))
             }
         }
+    }
+
+    /// A `worker` record: the slot, its Session, what happened, and one detail.
+    fn worker_event(
+        &mut self,
+        worker: usize,
+        session: u64,
+        event: &str,
+        (key, detail): (&str, String),
+    ) -> Result<()> {
+        let mut fields = as_map(json!({"worker": worker, "session": session, "event": event}));
+        fields.insert(key.into(), detail.into());
+        self.metrics.write("worker", self.env_steps(), fields)
     }
 
     /// A worker without a Session: an evaluation round no longer waits for it.

@@ -17,12 +17,12 @@ use serde_json::json;
 use tracing::{info, warn};
 
 use crate::acting::{privileged_keys, ActionBounds, Feature};
-use crate::actors::{ActorMessage, Shared};
+use crate::actors::{ActorMessage, ActorTemplate, Shared};
 use crate::checkpoint::{self, Counters};
 use crate::config::Config;
 use crate::envclient::WorkerSpec;
 use crate::error::{LearnerError, Result};
-use crate::fleet::{self, ActorTemplate, Fleet};
+use crate::fleet::{self, Fleet};
 use crate::learner::{Learner, LearnerParts};
 use crate::nets::{Dims, Networks};
 use crate::rng::{stream, Purpose};
