@@ -1,6 +1,6 @@
 //! `vacm reproduce`: Table I end to end. Trains every (model, seed) that has no finished
 //! run (resuming any that stopped early), `P` at a time, evaluates each on the scenarios
-//! (`vacm eval`), and writes the table (`python -m vacm_analysis table1`).
+//! (`vacm eval`) and keeps it as soon as it is trained, and writes the table (`python -m vacm_analysis table1`).
 //!
 //! Runs live in `--runs` (default `runs/reproduce`) as `MODEL-seedS`; a run is finished when
 //! its `summary.json` reports at least its configured env steps. Rerunning the command
@@ -208,85 +208,107 @@ fn train_args(args: &ReproduceArgs, model: ModelKind, seed: u64, run: &Path) -> 
     }
 }
 
+/// One (model, seed): trains it unless `train` is false (finished before), evaluates its
+/// `best/` on the scenarios and keeps its small outputs in `kept`.
+async fn train_evaluate_keep(
+    args: &ReproduceArgs,
+    model: ModelKind,
+    seed: u64,
+    run: &Path,
+    train: bool,
+    kept: &Path,
+) -> Result<()> {
+    if train {
+        let command = train_args(args, model, seed, run);
+        let log = args.runs.join(format!("{}-seed{seed}.log", model.name()));
+        info!(model = model.name(), seed, "training");
+        vacm(&command, &log).await?;
+    }
+    let log = args
+        .runs
+        .join(format!("{}-seed{seed}.eval.log", model.name()));
+    let command: Vec<String> = vec![
+        "eval".into(),
+        "--run".into(),
+        run.display().to_string(),
+        "--episodes".into(),
+        args.episodes.to_string(),
+    ];
+    vacm(&command, &log).await?;
+    keep_run(run, kept)
+}
+
 pub async fn run(args: ReproduceArgs) -> Result<()> {
     let seeds = parse_seeds(&args.seeds)?;
     std::fs::create_dir_all(&args.runs)?;
-    let jobs: Vec<(ModelKind, u64, PathBuf)> = args
-        .models
+    // Seed by seed, so that a reproduction cut short has every model on its first seeds.
+    let jobs: Vec<(ModelKind, u64, PathBuf)> = seeds
         .iter()
-        .flat_map(|&m| seeds.iter().map(move |&s| (m, s)))
+        .flat_map(|&s| args.models.iter().map(move |&m| (m, s)))
         .map(|(m, s)| (m, s, args.runs.join(format!("{}-seed{s}", m.name()))))
         .collect();
+    let keep = args.keep.clone();
     let kept_dir =
-        |model: ModelKind, seed: u64| args.keep.join(format!("{}-seed{seed}", model.name()));
+        move |model: ModelKind, seed: u64| keep.join(format!("{}-seed{seed}", model.name()));
     let kept = jobs
         .iter()
         .filter(|(m, s, _)| is_kept(&kept_dir(*m, *s)))
         .count();
-    let mut pending: VecDeque<_> = jobs
+    // Every (model, seed) without a kept copy: trained unless finished, then evaluated and
+    // kept at once, so an interrupted reproduction keeps every run it finished.
+    let pending: VecDeque<_> = jobs
         .iter()
-        .filter(|(m, s, run)| !is_kept(&kept_dir(*m, *s)) && run_state(run) != RunState::Finished)
-        .cloned()
+        .filter(|(m, s, _)| !is_kept(&kept_dir(*m, *s)))
+        .map(|(m, s, run)| (*m, *s, run.clone(), run_state(run) != RunState::Finished))
         .collect();
-    let total = pending.len();
+    let total = pending.iter().filter(|job| job.3).count();
     println!(
         "reproduce: {} runs, {kept} kept in {}, {} finished, {total} to train, {} at a time",
         jobs.len(),
         args.keep.display(),
-        jobs.len() - total - kept,
+        pending.len() - total,
         args.parallel.max(1)
     );
+    let args = std::sync::Arc::new(args);
     let started = Instant::now();
+    let mut pending = pending;
     let mut running = tokio::task::JoinSet::new();
-    let mut done = 0;
+    let mut trained = 0;
     while !pending.is_empty() || !running.is_empty() {
         while running.len() < args.parallel.max(1) {
-            let Some((model, seed, run)) = pending.pop_front() else {
+            let Some((model, seed, run, train)) = pending.pop_front() else {
                 break;
             };
-            let command = train_args(&args, model, seed, &run);
-            let log = args.runs.join(format!("{}-seed{seed}.log", model.name()));
-            info!(model = model.name(), seed, "training");
-            running.spawn(async move { (model, seed, vacm(&command, &log).await) });
+            let args = args.clone();
+            let kept = kept_dir(model, seed);
+            running.spawn(async move {
+                let outcome = train_evaluate_keep(&args, model, seed, &run, train, &kept).await;
+                (model, seed, train, kept, outcome)
+            });
         }
         if let Some(finished) = running.join_next().await {
-            let (model, seed, outcome) = finished.map_err(|source| LearnerError::Task {
-                task: "a training run",
-                source,
-            })?;
+            let (model, seed, train, kept, outcome) =
+                finished.map_err(|source| LearnerError::Task {
+                    task: "a training run",
+                    source,
+                })?;
             outcome?;
-            done += 1;
-            let per_run = started.elapsed().as_secs_f64() / done as f64;
-            let left = (total - done) as f64 * per_run / args.parallel.max(1) as f64;
+            if train {
+                trained += 1;
+                let per_run = started.elapsed().as_secs_f64() / trained as f64;
+                let left = (total - trained) as f64 * per_run / args.parallel.max(1) as f64;
+                println!(
+                    "reproduce: {} seed {seed} trained ({trained}/{total}; ETA {:.0} min)",
+                    model.name(),
+                    left / 60.0
+                );
+            }
             println!(
-                "reproduce: {} seed {seed} trained ({done}/{total}; ETA {:.0} min)",
+                "reproduce: {} seed {seed} evaluated, kept in {}",
                 model.name(),
-                left / 60.0
+                kept.display()
             );
         }
-    }
-    for (model, seed, run) in &jobs {
-        let kept = kept_dir(*model, *seed);
-        if is_kept(&kept) {
-            continue;
-        }
-        let log = args
-            .runs
-            .join(format!("{}-seed{seed}.eval.log", model.name()));
-        let command: Vec<String> = vec![
-            "eval".into(),
-            "--run".into(),
-            run.display().to_string(),
-            "--episodes".into(),
-            args.episodes.to_string(),
-        ];
-        vacm(&command, &log).await?;
-        keep_run(run, &kept)?;
-        println!(
-            "reproduce: {} seed {seed} evaluated, kept in {}",
-            model.name(),
-            kept.display()
-        );
     }
     let status = Command::new(crate::workers::python())
         .args(["-m", "vacm_analysis", "table1"])
