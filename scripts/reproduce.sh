@@ -17,7 +17,8 @@ shift || true
 # The runs call the binary that started them again (each training and evaluation): run a
 # copy, so that a rebuild during the hours a reproduction takes cannot swap it underneath.
 mkdir -p runs/reproduce
-cp target/release/vacm runs/reproduce/vacm
+cp target/release/vacm runs/reproduce/vacm.new
+mv -f runs/reproduce/vacm.new runs/reproduce/vacm  # a copy still running keeps its file
 exec runs/reproduce/vacm reproduce --seeds "$seeds" --steps 70000 --parallel 2 \
   --train-arg=--workers=1 --train-arg=--envs-per-worker=4 \
   --train-arg=--env-option=action_mode=paper \

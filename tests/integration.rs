@@ -594,6 +594,23 @@ fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
         let weights = std::fs::metadata(kept.join(run).join("best/model.safetensors")).unwrap();
         assert!(weights.len() < 1_500_000, "{run}: {} bytes", weights.len());
         assert!(!kept.join(run).join("checkpoint").exists());
+        // The record names the torch threads the run was given (reproduce splits the cores).
+        let config: toml::Value =
+            toml::from_str(&std::fs::read_to_string(runs.join(run).join("config.toml")).unwrap())
+                .unwrap();
+        let record: Value = serde_json::from_str(
+            std::fs::read_to_string(runs.join(run).join("runs.jsonl"))
+                .unwrap()
+                .lines()
+                .next()
+                .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(
+            record["torch_threads"].as_i64(),
+            config["run"]["torch_threads"].as_integer(),
+            "{run}"
+        );
     }
     // A kept run is read as a run: `vacm eval` on the copy.
     let copy = kept.join("sac-seed0");
@@ -623,6 +640,59 @@ fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
     assert!(kept.join("vacm-seed1/eval/best.json").exists());
     let starts = std::fs::read_to_string(runs.join("vacm-seed1/runs.jsonl")).unwrap();
     assert_eq!(starts.lines().count(), 1);
+    let _ = std::fs::remove_dir_all(root);
+}
+
+/// A run that ends before its env steps (here a wall-time limit) exits 0, yet it is not
+/// done: the reproduction says so, keeps nothing of it, and resumes it next time.
+#[test]
+fn reproduce_keeps_no_run_that_stopped_early() {
+    let root = scratch("reproduce-early");
+    let (runs, kept) = (root.join("runs"), root.join("kept"));
+    let mut args: Vec<String> = [
+        "reproduce",
+        "--models",
+        "sac",
+        "--seeds",
+        "0",
+        "--steps",
+        "1000000",
+        "--episodes",
+        "4",
+        "--runs",
+        runs.to_str().unwrap(),
+        "--out",
+        root.join("table").to_str().unwrap(),
+        "--keep",
+        kept.to_str().unwrap(),
+    ]
+    .map(String::from)
+    .to_vec();
+    args.extend(
+        [
+            "--env",
+            "vacm/Mock-v0",
+            "--workers",
+            "1",
+            "--envs-per-worker",
+            "4",
+            "--set",
+            "run.wall_time_limit_s=3",
+        ]
+        .iter()
+        .chain(FAST)
+        .filter(|a| **a != "--no-progress")
+        .map(|a| format!("--train-arg={a}")),
+    );
+    let output = vacm(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("sac-seed0 stopped before its configured env steps"),
+        "{stderr}"
+    );
+    assert!(!kept.join("sac-seed0").exists());
+    assert!(runs.join("sac-seed0/checkpoint/state.json").exists());
     let _ = std::fs::remove_dir_all(root);
 }
 

@@ -13,10 +13,13 @@ from vacm_analysis import curves, table1
 REPS = 200  # bootstrap resamples: enough for the tests' checks, and quick
 
 
-def fake_run(root, model, seed, base, object_change, env_dynamics, episodes=20):
+def fake_run(root, model, seed, base, object_change, env_dynamics, episodes=20, gamma=0.95):
     run = root / f"{model}-seed{seed}"
     (run / "eval").mkdir(parents=True)
-    (run / "config.toml").write_text(f'[model]\nkind = "{model}"\n\n[run]\nseed = {seed}\n')
+    (run / "config.toml").write_text(
+        f'[model]\nkind = "{model}"\n\n[sac]\ngamma = {gamma}\n\n'
+        f"[run]\nseed = {seed}\ntorch_threads = {seed + 1}\n"
+    )
     (run / "summary.json").write_text(json.dumps({"env_steps": 50_000 + seed}))
     scenarios = {
         name: {"success_mean": value, "success_std": 0.0, "episodes": episodes}
@@ -95,3 +98,17 @@ def test_model_curves_average_the_seeds(tmp_path):
     assert matplotlib.image.imread(tmp_path / "curves.png").shape[0] > 100
     with open(tmp_path / "curves.csv") as data:
         assert len(list(csv.DictReader(data))) == 2
+
+
+def test_the_table_says_whether_its_runs_were_trained_alike(runs, tmp_path):
+    # Seeds, models and threads differ in the fixture: that is placement, not training.
+    text = table1.markdown([], [table1.read_run(r) for r in runs])
+    assert "Every run has the same config" in text
+    # One run with another discount, and one trained in bfloat16 where the rest used float32.
+    other = fake_run(tmp_path / "other", "vacm", 7, 0.9, 0.8, 0.7, gamma=0.99)
+    (other / "runs.jsonl").write_text(json.dumps({"precision": "bfloat16"}) + "\n")
+    (runs[0] / "runs.jsonl").write_text(json.dumps({"precision": "float32"}) + "\n")
+    text = table1.markdown([], [table1.read_run(r) for r in [*runs, other]])
+    assert 'Configs differ in: precision used ("bfloat16", "float32", null)' in text
+    assert "sac.gamma (0.95, 0.99)" in text
+    assert "torch_threads" not in text

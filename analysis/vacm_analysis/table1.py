@@ -10,6 +10,9 @@ with Welch's t-test of VACM against each baseline (``scipy.stats.ttest_ind``,
 ``equal_var=False``). Beside them, what few seeds call for (Agarwal et al. 2021, the
 ``rliable`` package): the interquartile mean with a 95% stratified-bootstrap confidence
 interval, and the probability that VACM improves on each baseline, with its interval.
+Under the table: the seeds, episodes, env steps and code versions it rests on, and any
+config key (``PLACEMENT_KEYS`` aside) on which its runs disagree, the number format each
+run used among them, since a reproduction may gather runs from several machines.
 
 Writes ``table1.md``, ``table1.csv`` (one row per model and scenario), ``table1.png``, and
 the models' learning curves over seeds as ``curves.png`` and ``curves.csv``
@@ -39,6 +42,24 @@ SCENARIO_NAMES = {
     "object_change": "Object change",
     "env_dynamics": "Environmental dynamics",
 }
+# Config keys that say where and how a run was placed, not what it learnt: runs of one
+# Table I may differ in these (and in model.kind and run.seed) and still be comparable.
+PLACEMENT_KEYS = frozenset(
+    {
+        "model.kind",
+        "run.seed",
+        "run.workers",
+        "run.envs_per_worker",
+        "run.env_addr",
+        "run.torch_threads",
+        "run.device",
+        "run.wall_time_limit_s",
+        "run.worker_deadline_s",
+        "run.rediscover_every_s",
+        "run.worker_wait_s",
+        "run.checkpoint_every",
+    }
+)
 BOOTSTRAP_REPS = 2000
 BOOTSTRAP_SEED = 0  # the intervals are reproducible
 
@@ -52,6 +73,9 @@ class EvaluatedRun:
     episodes: int
     code_version: str
     success: dict[str, float]  # by scenario
+    # Flattened config ("sac.gamma": 0.95), with the number format the run resolved
+    # ("precision used": float32 or bfloat16, from runs.jsonl) where it recorded one.
+    config: dict[str, object]
 
 
 def read_run(run: Path, policy: str = "best") -> EvaluatedRun:
@@ -70,6 +94,18 @@ def read_run(run: Path, policy: str = "best") -> EvaluatedRun:
     summary_path = run / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
     scenarios = evaluation["scenarios"]
+    flat = {
+        f"{section}.{key}": value
+        for section, table in config.items()
+        if isinstance(table, dict)
+        for key, value in table.items()
+    }
+    records_path = run / "runs.jsonl"
+    if records_path.is_file():
+        records = [json.loads(line) for line in records_path.read_text().splitlines() if line]
+        precisions = sorted({r["precision"] for r in records if "precision" in r})
+        if precisions:
+            flat["precision used"] = "+".join(precisions)
     return EvaluatedRun(
         path=run,
         model=config["model"]["kind"],
@@ -78,7 +114,20 @@ def read_run(run: Path, policy: str = "best") -> EvaluatedRun:
         episodes=min(int(s["episodes"]) for s in scenarios.values()),
         code_version=evaluation.get("code_version", "unknown"),
         success={name: float(s["success_mean"]) for name, s in scenarios.items()},
+        config=flat,
     )
+
+
+def config_differences(runs: list[EvaluatedRun]) -> dict[str, list[str]]:
+    """Config keys (besides ``PLACEMENT_KEYS``) on which the runs disagree, with the values
+    they take: a table over runs trained differently says so under it."""
+    keys = sorted({k for r in runs for k in r.config} - PLACEMENT_KEYS)
+    differences = {}
+    for key in keys:
+        values = sorted({json.dumps(r.config.get(key)) for r in runs})
+        if len(values) > 1:
+            differences[key] = values
+    return differences
 
 
 def scores(runs: list[EvaluatedRun]) -> dict[str, dict[str, np.ndarray]]:
@@ -215,6 +264,16 @@ def markdown(rows: list[dict], runs: list[EvaluatedRun]) -> str:
         + f"; {min(r.episodes for r in runs)} evaluation episodes per run and scenario"
         + (f"; training env steps {steps[0]}-{steps[-1]}" if steps else "")
         + f"; code version {', '.join(versions)}.",
+    ]
+    differences = config_differences(runs)
+    lines += [
+        "",
+        "Configs differ in: "
+        + "; ".join(f"{key} ({', '.join(values)})" for key, values in differences.items())
+        + "."
+        if differences
+        else "Every run has the same config, but for its model, seed and placement"
+        " (workers, threads, device).",
     ]
     return "\n".join(lines) + "\n"
 

@@ -223,6 +223,15 @@ async fn train_evaluate_keep(
         let log = args.runs.join(format!("{}-seed{seed}.log", model.name()));
         info!(model = model.name(), seed, "training");
         vacm(&command, &log).await?;
+        // A run stopped early (a signal, a wall-time limit in --train-arg) exits 0 too: it
+        // is resumed by the next reproduction, never kept as done.
+        if run_state(run) != RunState::Finished {
+            return Err(LearnerError::Config(format!(
+                "{} stopped before its configured env steps; run the reproduction again to \
+                 resume it",
+                run.display()
+            )));
+        }
     }
     let log = args
         .runs

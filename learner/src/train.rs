@@ -113,11 +113,12 @@ pub async fn train(
             out.display()
         )));
     }
-    record_run(&out, &config, options.resume)?;
-    info!(config = %serde_json::to_string(&config).unwrap_or_default(), "config");
+    // Before the record, which notes the threads torch will use.
     if config.run.torch_threads > 0 {
         tch::set_num_threads(config.run.torch_threads);
     }
+    record_run(&out, &config, options.resume)?;
+    info!(config = %serde_json::to_string(&config).unwrap_or_default(), "config");
     tch::manual_seed(config.run.seed as i64);
 
     let mut locals: Vec<Arc<LocalWorker>> = vec![];
