@@ -7,19 +7,19 @@
 # the reproduction accumulates across machines: commit results/ and go on elsewhere.
 #   scripts/reproduce.sh            # seeds 0-2 (what is not kept yet)
 #   scripts/reproduce.sh 3-9        # more seeds, same settings
-# Any further arguments go to `vacm reproduce` (e.g. --models sac,vacm).
+# Any further arguments go to `vacm reproduce` (e.g. --models sac,vacm). The number format is
+# the config's "auto" (bfloat16 on AMX CPUs, float32 elsewhere): Table I says under it which
+# its runs used.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 scripts/setup.sh
-seeds=${1:-0-2}
-shift || true
-# The runs call the binary that started them again (each training and evaluation): run a
-# copy, so that a rebuild during the hours a reproduction takes cannot swap it underneath.
-mkdir -p runs/reproduce
-cp target/release/vacm runs/reproduce/vacm.new
-mv -f runs/reproduce/vacm.new runs/reproduce/vacm  # a copy still running keeps its file
-exec runs/reproduce/vacm reproduce --seeds "$seeds" --steps 70000 --parallel 2 \
+seeds=0-2
+if [[ $# -gt 0 && $1 != -* ]]; then
+  seeds=$1
+  shift
+fi
+exec target/release/vacm reproduce --seeds "$seeds" --steps 70000 --parallel 2 \
   --train-arg=--workers=1 --train-arg=--envs-per-worker=4 \
   --train-arg=--env-option=action_mode=paper \
   --train-arg=--set --train-arg=run.eval_every=5000 \

@@ -97,6 +97,8 @@ def test_the_page_stands_alone(reproduction):
         assert (index.parent / source).is_file(), source
     assert "0.989 &plusmn; 0.005" in text  # the paper's SAC base cell
     assert "sac-seed2: config.toml" in text
+    # What the table rests on, under its title.
+    assert "SAC 3 (0, 1, 2)" in text and "Every run has the same config" in text
 
 
 def test_chromium_loads_every_picture_and_the_numbers_are_the_csvs(reproduction, tmp_path):

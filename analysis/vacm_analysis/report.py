@@ -227,7 +227,12 @@ def report(
     if figures.exists():
         shutil.rmtree(figures)
     notes = (results / "table1.md").read_text() if (results / "table1.md").is_file() else ""
-    footer = next((line for line in notes.splitlines() if line.startswith("Seeds per model")), "")
+    # What the table rests on: seeds, episodes, steps, versions, and whether configs agree.
+    footer = " ".join(
+        line
+        for line in notes.splitlines()
+        if line.startswith(("Seeds per model", "Configs differ", "Every run has"))
+    )
     body = [
         "<h1>VACM: the paper's Table I, reproduced</h1>",
         f'<p class="note">Generated {datetime.now(UTC):%Y-%m-%d %H:%M} UTC from '

@@ -44,12 +44,12 @@ SCENARIO_NAMES = {
 }
 # Config keys that say where and how a run was placed, not what it learnt: runs of one
 # Table I may differ in these (and in model.kind and run.seed) and still be comparable.
+# (Workers and envs per worker are not among them: they shape the data a run collects
+# and its in-run evaluations, which choose best/.)
 PLACEMENT_KEYS = frozenset(
     {
         "model.kind",
         "run.seed",
-        "run.workers",
-        "run.envs_per_worker",
         "run.env_addr",
         "run.torch_threads",
         "run.device",
@@ -121,9 +121,11 @@ def read_run(run: Path, policy: str = "best") -> EvaluatedRun:
 def config_differences(runs: list[EvaluatedRun]) -> dict[str, list[str]]:
     """Config keys (besides ``PLACEMENT_KEYS``) on which the runs disagree, with the values
     they take: a table over runs trained differently says so under it."""
-    keys = sorted({k for r in runs for k in r.config} - PLACEMENT_KEYS)
+    keys = {k for r in runs for k in r.config} - PLACEMENT_KEYS
+    if all("precision used" in r.config for r in runs):
+        keys.discard("run.precision")  # "auto" or named: what counts is what was used
     differences = {}
-    for key in keys:
+    for key in sorted(keys):
         values = sorted({json.dumps(r.config.get(key)) for r in runs})
         if len(values) > 1:
             differences[key] = values

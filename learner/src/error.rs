@@ -6,6 +6,8 @@ use thiserror::Error;
 pub enum LearnerError {
     #[error("bad config: {0}")]
     Config(String),
+    #[error("reproduction: {0}")]
+    Reproduce(String),
     #[error("env worker {address}: {message}")]
     Worker { address: String, message: String },
     #[error("env worker {address}: {status}")]

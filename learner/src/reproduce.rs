@@ -81,7 +81,7 @@ pub fn keep_run(run: &Path, kept: &Path) -> Result<()> {
     for file in KEPT_FILES {
         let from = run.join(file);
         if !from.is_file() {
-            return Err(LearnerError::Config(format!(
+            return Err(LearnerError::Reproduce(format!(
                 "{} has no {file} to keep",
                 run.display()
             )));
@@ -154,8 +154,12 @@ pub fn run_state(run: &Path) -> RunState {
 
 async fn vacm(args: &[String], log: &Path) -> Result<()> {
     let exe = std::env::current_exe()?;
+    // /proc/self/exe opens this very binary even after a rebuild has replaced its file
+    // during a reproduction's hours (the path would then name the new one, or nothing).
+    let image = Path::new("/proc/self/exe");
     let file = std::fs::File::create(log)?;
-    let status = Command::new(&exe)
+    let status = Command::new(if image.exists() { image } else { exe.as_path() })
+        .arg0(&exe)
         .args(args)
         .stdin(Stdio::null())
         .stdout(file.try_clone()?)
@@ -165,10 +169,11 @@ async fn vacm(args: &[String], log: &Path) -> Result<()> {
     if status.success() {
         Ok(())
     } else {
-        Err(LearnerError::Worker {
-            address: format!("vacm {}", args.first().map_or("", |a| a.as_str())),
-            message: format!("exited with {status}; see {}", log.display()),
-        })
+        Err(LearnerError::Reproduce(format!(
+            "vacm {} exited with {status}; see {}",
+            args.first().map_or("", |a| a.as_str()),
+            log.display()
+        )))
     }
 }
 
@@ -226,7 +231,7 @@ async fn train_evaluate_keep(
         // A run stopped early (a signal, a wall-time limit in --train-arg) exits 0 too: it
         // is resumed by the next reproduction, never kept as done.
         if run_state(run) != RunState::Finished {
-            return Err(LearnerError::Config(format!(
+            return Err(LearnerError::Reproduce(format!(
                 "{} stopped before its configured env steps; run the reproduction again to \
                  resume it",
                 run.display()
@@ -283,8 +288,10 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
     let mut pending = pending;
     let mut running = tokio::task::JoinSet::new();
     let mut trained = 0;
-    while !pending.is_empty() || !running.is_empty() {
-        while running.len() < args.parallel.max(1) {
+    // A failed run stops new ones from starting; those running go on to be kept.
+    let mut failures: Vec<String> = vec![];
+    while !running.is_empty() || (failures.is_empty() && !pending.is_empty()) {
+        while failures.is_empty() && running.len() < args.parallel.max(1) {
             let Some((model, seed, run, train)) = pending.pop_front() else {
                 break;
             };
@@ -301,7 +308,11 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
                     task: "a training run",
                     source,
                 })?;
-            outcome?;
+            if let Err(error) = outcome {
+                tracing::error!(model = model.name(), seed, %error, "run failed");
+                failures.push(error.to_string());
+                continue;
+            }
             if train {
                 trained += 1;
                 let per_run = started.elapsed().as_secs_f64() / trained as f64;
@@ -319,6 +330,13 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
             );
         }
     }
+    if !failures.is_empty() {
+        return Err(LearnerError::Reproduce(format!(
+            "{} run(s) failed, no table written (the others were kept): {}",
+            failures.len(),
+            failures.join("; ")
+        )));
+    }
     let status = Command::new(crate::workers::python())
         .args(["-m", "vacm_analysis", "table1"])
         .args(jobs.iter().map(|(m, s, _)| kept_dir(*m, *s)))
@@ -327,7 +345,7 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
         .status()
         .await?;
     if !status.success() {
-        return Err(LearnerError::Config(format!(
+        return Err(LearnerError::Reproduce(format!(
             "python -m vacm_analysis table1 failed ({status})"
         )));
     }
