@@ -529,11 +529,10 @@ fn resume_continues_from_the_saved_step() {
     let _ = std::fs::remove_dir_all(out);
 }
 
-#[test]
-fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
-    let root = scratch("reproduce");
-    let (runs, table, kept) = (root.join("runs"), root.join("table"), root.join("kept"));
-    let mut train: Vec<String> = [
+/// `--train-arg`s for `vacm reproduce`: one mock worker of 4 envs, the FAST settings and
+/// `extra` (without --no-progress, which reproduce adds itself).
+fn reproduce_train_args(extra: &[&str]) -> Vec<String> {
+    [
         "--env",
         "vacm/Mock-v0",
         "--workers",
@@ -542,10 +541,18 @@ fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
         "4",
     ]
     .iter()
+    .chain(extra)
     .chain(FAST)
+    .filter(|a| **a != "--no-progress")
     .map(|a| format!("--train-arg={a}"))
-    .collect();
-    train.retain(|a| a != "--train-arg=--no-progress"); // reproduce adds it
+    .collect()
+}
+
+#[test]
+fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
+    let root = scratch("reproduce");
+    let (runs, table, kept) = (root.join("runs"), root.join("table"), root.join("kept"));
+    let train = reproduce_train_args(&[]);
     let reproduce = || {
         let mut args: Vec<&str> = vec![
             "reproduce",
@@ -668,22 +675,7 @@ fn reproduce_keeps_no_run_that_stopped_early() {
     ]
     .map(String::from)
     .to_vec();
-    args.extend(
-        [
-            "--env",
-            "vacm/Mock-v0",
-            "--workers",
-            "1",
-            "--envs-per-worker",
-            "4",
-            "--set",
-            "run.wall_time_limit_s=3",
-        ]
-        .iter()
-        .chain(FAST)
-        .filter(|a| **a != "--no-progress")
-        .map(|a| format!("--train-arg={a}")),
-    );
+    args.extend(reproduce_train_args(&["--set", "run.wall_time_limit_s=3"]));
     let output = vacm(&args.iter().map(String::as_str).collect::<Vec<_>>());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success(), "{stderr}");
