@@ -58,6 +58,32 @@ impl Rates {
     }
 }
 
+/// The env-step rate between two status lines, which the status line's ETA uses: the rate
+/// since the start counts the warm-up's random steps, which come without updates and run
+/// several times faster, so an ETA from it said half the time left early in a run.
+#[derive(Clone, Copy, Debug)]
+pub struct StatusWindow {
+    at: Instant,
+    env_steps: u64,
+}
+
+impl StatusWindow {
+    pub fn new(at: Instant, env_steps: u64) -> Self {
+        Self { at, env_steps }
+    }
+
+    /// Env steps per second since the last call (or the start), and moves the window on.
+    pub fn advance(&mut self, at: Instant, env_steps: u64) -> f64 {
+        let wall = at
+            .saturating_duration_since(self.at)
+            .as_secs_f64()
+            .max(1e-9);
+        let rate = env_steps.saturating_sub(self.env_steps) as f64 / wall;
+        *self = Self::new(at, env_steps);
+        rate
+    }
+}
+
 /// The learner's reporting: progress bar, status lines, train-record fields.
 pub struct Reporter {
     bar: ProgressBar,
@@ -67,6 +93,7 @@ pub struct Reporter {
     total_steps: u64,
     /// Time the learner waited for data.
     waited: Duration,
+    window: StatusWindow,
     pub recent: RecentSuccess,
 }
 
@@ -85,13 +112,15 @@ impl Reporter {
             .progress_chars("=> "),
         );
         bar.set_position(env_steps);
+        let started = Instant::now();
         Self {
             bar,
-            started: Instant::now(),
+            started,
             start_env_steps: env_steps,
             start_updates: updates,
             total_steps,
             waited: Duration::ZERO,
+            window: StatusWindow::new(started, env_steps),
             recent: RecentSuccess::default(),
         }
     }
@@ -122,15 +151,15 @@ impl Reporter {
         ));
     }
 
-    /// One status line in the log.
-    pub fn status(&self, env_steps: u64, updates: u64) {
-        let rates = self.rates(env_steps, updates);
+    /// One status line in the log: the env-step rate since the last one, and the ETA at it.
+    pub fn status(&mut self, env_steps: u64, updates: u64) {
+        let rate = self.window.advance(Instant::now(), env_steps);
         info!(
             env_steps,
             updates,
             success = format!("{:.3}", self.recent.mean()),
-            rate = format!("{:.1}/s", rates.env_steps_per_s),
-            eta_s = rates.eta_s as u64,
+            rate = format!("{rate:.1}/s"),
+            eta_s = (self.total_steps.saturating_sub(env_steps) as f64 / rate.max(1e-9)) as u64,
             "status"
         );
     }
@@ -195,6 +224,19 @@ mod tests {
         assert_eq!(rates.env_steps_per_s, 20.0);
         assert_eq!(rates.updates_per_s, 5.0);
         assert_eq!(rates.eta_s, 350.0);
+    }
+
+    #[test]
+    fn the_status_rate_counts_only_the_last_interval() {
+        let start = Instant::now();
+        let mut window = StatusWindow::new(start, 0);
+        // A fast warm-up, then a slower stretch: the second rate is the slow one alone.
+        assert_eq!(window.advance(start + Duration::from_secs(10), 1000), 100.0);
+        assert_eq!(window.advance(start + Duration::from_secs(40), 1600), 20.0);
+        // No time passed: no division by zero.
+        assert!(window
+            .advance(start + Duration::from_secs(40), 1600)
+            .is_finite());
     }
 
     #[test]
