@@ -57,6 +57,21 @@ def test_table_has_the_papers_statistics(runs, tmp_path):
     assert json.dumps(again) == json.dumps(rows)
 
 
+def test_one_seed_a_side_claims_no_improvement(tmp_path):
+    # One seed each: the probability of improvement would be 1 with the interval [1, 1].
+    made = [
+        fake_run(tmp_path, "sac", 0, 0.9, 0.5, 0.5),
+        fake_run(tmp_path, "vacm", 0, 0.9, 0.8, 0.8),
+        fake_run(tmp_path, "vision", 0, 0.9, 0.6, 0.6),
+        fake_run(tmp_path, "vision", 1, 0.9, 0.7, 0.7),
+    ]
+    rows = table1.table1(made, tmp_path / "out", reps=REPS)
+    for row in rows:
+        assert np.isnan(row["p_vacm_better"]) and np.isnan(row["p_vacm_better_ci_low"])
+    # Two seeds for the baseline and one for VACM is still one a side.
+    assert "P(VACM > Vision Model) n/a" in (tmp_path / "out" / "table1.md").read_text()
+
+
 def test_table_files(runs, tmp_path):
     out = tmp_path / "out"
     curves.main(["table1", *map(str, runs), "--out", str(out), "--reps", str(REPS)])

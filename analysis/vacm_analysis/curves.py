@@ -149,7 +149,9 @@ def model_curves(runs: list[Path], out: Path) -> list[dict]:
         mean = np.array([v.mean() for v in values])
         low, high = np.array([v.min() for v in values]), np.array([v.max() for v in values])
         seeds = max(len(v) for v in values)
-        (line,) = by_steps.plot(steps, mean, "o-", ms=3, label=f"{model} ({seeds} seeds)")
+        (line,) = by_steps.plot(
+            steps, mean, "o-", ms=3, label=f"{model} ({seeds} seed{'s' if seeds != 1 else ''})"
+        )
         by_steps.fill_between(steps, low, high, color=line.get_color(), alpha=0.2)
         by_time.plot(hours, mean, "o-", ms=3, color=line.get_color())
         by_time.fill_between(hours, low, high, color=line.get_color(), alpha=0.2)
@@ -171,7 +173,8 @@ def model_curves(runs: list[Path], out: Path) -> list[dict]:
         axis.grid(alpha=0.3)
     by_steps.set_xlabel("env steps")
     by_time.set_xlabel("wall time (hours, mean over seeds)")
-    by_steps.set_ylabel("deterministic success (base; mean, band: min-max over seeds)")
+    # Two lines: on one the label ran past the figure's height.
+    by_steps.set_ylabel("deterministic success on base\n(mean; band: min-max over seeds)")
     by_steps.legend(fontsize=8, loc="lower right")
     figure.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)

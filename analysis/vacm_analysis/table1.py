@@ -165,8 +165,15 @@ def statistics(table: dict[str, dict[str, np.ndarray]], reps: int = BOOTSTRAP_RE
             random_state=np.random.RandomState(BOOTSTRAP_SEED),
         )
         improvement, improvement_ci = {}, {}
-        if "vacm" in as_runs:
-            pairs = {m: (as_runs["vacm"], as_runs[m]) for m in as_runs if m != "vacm"}
+        # With one seed a side the probability of improvement is 0, 0.5 or 1 and its
+        # bootstrap interval a point: it would read as certainty, so it is left out (n/a),
+        # as Welch's p is.
+        if len(present.get("vacm", ())) > 1:
+            pairs = {
+                m: (as_runs["vacm"], as_runs[m])
+                for m in as_runs
+                if m != "vacm" and len(present[m]) > 1
+            }
             if pairs:
                 improvement, improvement_ci = rly.get_interval_estimates(
                     pairs,
