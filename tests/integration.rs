@@ -211,11 +211,34 @@ fn explains_an_episode(model: &str, out: &Path) {
         .iter()
         .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
     assert!(hi > lo, "{model}: a flat map");
-    assert_eq!(
-        explain()["runs"],
-        first["runs"],
-        "same run, same episode: same maps"
+    // Same run, same episode: the same maps. Not bit for bit: on AMX machines bfloat16
+    // kernels may round differently from one process to the next, which shows in the
+    // perturbation maps' near-zero cells (~1e-15); anything else must agree closely.
+    let again = explain();
+    let gap = largest_gap(&again["runs"], &first["runs"]);
+    assert!(
+        gap <= 1e-6,
+        "{model}: the same episode's maps differ by {gap}"
     );
+}
+
+/// The largest difference between the numbers of two JSON values of the same shape
+/// (infinite where the shapes or any non-number differ).
+fn largest_gap(a: &Value, b: &Value) -> f64 {
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => (x.as_f64().unwrap() - y.as_f64().unwrap()).abs(),
+        (Value::Array(x), Value::Array(y)) if x.len() == y.len() => x
+            .iter()
+            .zip(y)
+            .map(|(x, y)| largest_gap(x, y))
+            .fold(0.0, f64::max),
+        (Value::Object(x), Value::Object(y)) if x.len() == y.len() => x
+            .iter()
+            .map(|(k, v)| y.get(k).map_or(f64::INFINITY, |w| largest_gap(v, w)))
+            .fold(0.0, f64::max),
+        _ if a == b => 0.0,
+        _ => f64::INFINITY,
+    }
 }
 
 /// `vacm eval` of the kept policy: every scenario, the same numbers twice, still reading
