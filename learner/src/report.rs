@@ -72,15 +72,13 @@ impl StatusWindow {
         Self { at, env_steps }
     }
 
-    /// Env steps per second since the last call (or the start), and moves the window on.
-    pub fn advance(&mut self, at: Instant, env_steps: u64) -> f64 {
-        let wall = at
-            .saturating_duration_since(self.at)
-            .as_secs_f64()
-            .max(1e-9);
-        let rate = env_steps.saturating_sub(self.env_steps) as f64 / wall;
+    /// The env-step rate and ETA since the last call (or the start; `updates_per_s` is not
+    /// tracked here and reads 0), and moves the window on.
+    pub fn advance(&mut self, at: Instant, env_steps: u64, total: u64) -> Rates {
+        let wall = at.saturating_duration_since(self.at);
+        let rates = Rates::new((self.env_steps, env_steps), (0, 0), total, wall);
         *self = Self::new(at, env_steps);
-        rate
+        rates
     }
 }
 
@@ -153,13 +151,15 @@ impl Reporter {
 
     /// One status line in the log: the env-step rate since the last one, and the ETA at it.
     pub fn status(&mut self, env_steps: u64, updates: u64) {
-        let rate = self.window.advance(Instant::now(), env_steps);
+        let rates = self
+            .window
+            .advance(Instant::now(), env_steps, self.total_steps);
         info!(
             env_steps,
             updates,
             success = format!("{:.3}", self.recent.mean()),
-            rate = format!("{rate:.1}/s"),
-            eta_s = (self.total_steps.saturating_sub(env_steps) as f64 / rate.max(1e-9)) as u64,
+            rate = format!("{:.1}/s", rates.env_steps_per_s),
+            eta_s = rates.eta_s as u64,
             "status"
         );
     }
@@ -231,12 +231,15 @@ mod tests {
         let start = Instant::now();
         let mut window = StatusWindow::new(start, 0);
         // A fast warm-up, then a slower stretch: the second rate is the slow one alone.
-        assert_eq!(window.advance(start + Duration::from_secs(10), 1000), 100.0);
-        assert_eq!(window.advance(start + Duration::from_secs(40), 1600), 20.0);
+        let total = 3600;
+        let first = window.advance(start + Duration::from_secs(10), 1000, total);
+        assert_eq!(first.env_steps_per_s, 100.0);
+        let second = window.advance(start + Duration::from_secs(40), 1600, total);
+        assert_eq!(second.env_steps_per_s, 20.0);
+        assert_eq!(second.eta_s, 100.0);
         // No time passed: no division by zero.
-        assert!(window
-            .advance(start + Duration::from_secs(40), 1600)
-            .is_finite());
+        let third = window.advance(start + Duration::from_secs(40), 1600, total);
+        assert!(third.env_steps_per_s.is_finite());
     }
 
     #[test]
