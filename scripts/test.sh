@@ -4,6 +4,23 @@
 # VACM_TEST_DOCKER=0 leaves out the last two, on a machine without a Docker Engine; CI
 # runs everything.
 set -euo pipefail
+# Each stage's wall time, printed as a summary at the end (and on failure): CI's budget is
+# 45 minutes, and these say where it goes.
+timings=()
+stage_started=$SECONDS
+stage_name=setup
+stage() {
+  timings+=("$(printf '%5d s  %s' $((SECONDS - stage_started)) "$stage_name")")
+  stage_name=$1
+  stage_started=$SECONDS
+  echo "== $1"
+}
+summary() {
+  timings+=("$(printf '%5d s  %s' $((SECONDS - stage_started)) "$stage_name")")
+  echo "== stage times (total $SECONDS s)"
+  printf '%s\n' "${timings[@]}"
+}
+trap summary EXIT
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 scripts/setup.sh
@@ -11,19 +28,19 @@ scripts/setup.sh
 source scripts/env.sh
 py=.venv/bin/python
 python_code=(envserver analysis scripts tests/compose)
-echo "== ruff check"; $py -m ruff check "${python_code[@]}"
-echo "== ruff format --check"; $py -m ruff format --check "${python_code[@]}"
-echo "== proto stubs"; $py scripts/protogen.py --check
-echo "== cargo fmt --check"; cargo fmt --all --check
-echo "== cargo clippy"; cargo clippy --release --locked --all-targets --quiet -- -D warnings
-echo "== pytest"; $py -m pytest envserver/tests analysis/tests -q
+stage "ruff check"; $py -m ruff check "${python_code[@]}"
+stage "ruff format --check"; $py -m ruff format --check "${python_code[@]}"
+stage "proto stubs"; $py scripts/protogen.py --check
+stage "cargo fmt --check"; cargo fmt --all --check
+stage "cargo clippy"; cargo clippy --release --locked --all-targets --quiet -- -D warnings
+stage "pytest"; $py -m pytest envserver/tests analysis/tests -q
 # Two at a time: each integration test trains against its own worker processes.
-echo "== cargo test"; cargo test --release --locked -- --test-threads=2
+stage "cargo test"; cargo test --release --locked -- --test-threads=2
 if [ "${VACM_TEST_DOCKER:-1}" = 1 ]; then
   docker info >/dev/null 2>&1 ||
     { echo "test: the Docker Engine does not answer; VACM_TEST_DOCKER=0 leaves its tests out" >&2; exit 1; }
-  echo "== images"; docker/build-images.sh
-  echo "== compose"; $py -m pytest tests/compose -q
+  stage "images"; docker/build-images.sh
+  stage "compose"; $py -m pytest tests/compose -q
 else
   echo "== images and compose: left out (VACM_TEST_DOCKER=0)"
 fi
