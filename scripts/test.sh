@@ -9,14 +9,15 @@ set -euo pipefail
 timings=()
 stage_started=$SECONDS
 stage_name=setup
+end_stage() { timings+=("$(printf '%5d s  %s' $((SECONDS - stage_started)) "$stage_name")"); }
 stage() {
-  timings+=("$(printf '%5d s  %s' $((SECONDS - stage_started)) "$stage_name")")
+  end_stage
   stage_name=$1
   stage_started=$SECONDS
   echo "== $1"
 }
 summary() {
-  timings+=("$(printf '%5d s  %s' $((SECONDS - stage_started)) "$stage_name")")
+  end_stage
   echo "== stage times (total $SECONDS s)"
   printf '%s\n' "${timings[@]}"
 }
