@@ -9,6 +9,8 @@
 #   SUFFIX=-target EXTRA="--set sac.target_representation=true" RUNS=vacm:0 scripts/evidence.sh
 #                                      # a variant: options appended to a new run's flags
 #   ACTION_MODE=robel SUFFIX=-robel scripts/evidence.sh   # ROBEL's 9-D action (default: paper)
+#   VACM_BIN=/tmp/vacm-old scripts/evidence.sh   # another build of the learner (a copy made
+#                                      # before a rebuild, so a build can't change a run)
 # Runs land in runs/evidence-MODEL[-seedN]SUFFIX (seed 0 has no -seedN); each keeps its best
 # evaluated policy in best/ beside the checkpoint.
 # On the base scene reset is deterministic, so a deterministic evaluation plays one
@@ -19,6 +21,7 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 source scripts/env.sh
 limit=${1:-7000}
+mkdir -p runs
 pids=()
 for spec in ${RUNS:-sac:0 vacm:0}; do
   model=${spec%%:*}
@@ -35,7 +38,7 @@ for spec in ${RUNS:-sac:0 vacm:0}; do
       --set run.torch_threads=1 --set run.eval_every=5000 --set run.eval_episodes=4
       --set run.checkpoint_every=5000 ${EXTRA:-} "${common[@]}")
   fi
-  target/release/vacm "${args[@]}" >"$run.log" 2>&1 &
+  ${VACM_BIN:-target/release/vacm} "${args[@]}" >"$run.log" 2>&1 &
   pids+=($!)
 done
 trap 'kill -INT "${pids[@]}" 2>/dev/null; wait' INT TERM

@@ -2,11 +2,13 @@
 //!
 //! 0. The machine's own rates: a 2048 x 2048 float32 matmul, and a bfloat16 one where the
 //!    CPU has AMX (`amx_bf16` in /proc/cpuinfo), in GFLOP/s.
-//! 1. ms per 256-sample update of each model on valve-sized data, and, for the memory
+//! 1. ms per 256-sample update of each model on valve-sized data (the batch drawn from the
+//!    replay and randomly shifted, as the learner does), and, for the memory
 //!    models, the same update with the naive re-encoding of 256 x 20 frames (each sample
 //!    its own window), side by side; the update's FLOPs (`flops.rs`), the achieved GFLOP/s,
 //!    and its cost in matmul-equivalent GFLOP (update seconds x the fp32 matmul rate: a
-//!    machine-independent size of the work); where the time goes, as shares of the update.
+//!    machine-independent size of the work); where the time goes, as shares of the update
+//!    (sampling, encoder, memory, critics, actor, targets, optimizer, other).
 //! 2. The levers of the update's cost, for SAC and VACM: each update timed with every lever
 //!    off (float32, the encoder's gradient through the context frames, an actor update per
 //!    critic update), then with them turned on one after the other, and with the defaults.
@@ -145,6 +147,17 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
     let images = Tensor::from_slice(&batch.images).view([frames, h, w, c]);
     let joints = Tensor::from_slice(&batch.joints).view([frames, dims.joints]);
     let mut parts = Map::new();
+    let sampling = time_ms(iterations, || {
+        let _ = sampled(
+            &replay,
+            config,
+            &mut rng,
+            sequences as usize,
+            steps as usize,
+            config.prefix() as usize,
+        );
+    });
+    parts.insert("sampling".into(), sampling.into());
     // As the update encodes: the context frames without gradient (burn-in), unless
     // `sac.context_encoder_gradient`.
     let context = if config.model.kind.memory() && !config.sac.context_encoder_gradient {
@@ -210,7 +223,7 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
         crate::sac::polyak(sac.target_store(), &sac.nets.representation, 0.005);
     });
     parts.insert("optimizer".into(), optimizer.into());
-    let accounted = encoder + memory + critics + actor + targets + optimizer;
+    let accounted = sampling + encoder + memory + critics + actor + targets + optimizer;
     parts.insert("other".into(), (update_ms - accounted).max(0.0).into());
     parts
 }
@@ -243,7 +256,29 @@ pub fn filled_replay(layout: Layout, episodes: usize, rng: &mut Rng) -> Replay {
     replay
 }
 
-/// Median ms of an update with `sequences` x `steps` samples and `prefix` context frames.
+/// A batch as the learner draws it: sampled, then randomly shifted.
+fn sampled(
+    replay: &Replay,
+    config: &Config,
+    rng: &mut Rng,
+    sequences: usize,
+    steps: usize,
+    prefix: usize,
+) -> crate::replay::Sampled {
+    let mut batch = replay.sample(rng, sequences, steps, prefix);
+    crate::augment::random_shift(
+        &mut batch.images,
+        batch.sequences,
+        batch.length,
+        VALVE.image.map(|d| d as usize),
+        config.sac.random_shift,
+        rng,
+    );
+    batch
+}
+
+/// Median ms of an update with `sequences` x `steps` samples and `prefix` context frames,
+/// drawing and shifting its batch as the learner does.
 fn time_update(
     config: &Config,
     sequences: usize,
@@ -257,7 +292,7 @@ fn time_update(
     let mut times = vec![];
     for i in 0..iterations + 2 {
         let started = Instant::now();
-        let batch = replay.sample(&mut rng, sequences, steps, prefix);
+        let batch = sampled(&replay, config, &mut rng, sequences, steps, prefix);
         sac.update(&batch);
         if i >= 2 {
             times.push(started.elapsed().as_secs_f64() * 1000.0);

@@ -7,6 +7,9 @@ use tch::{Kind, Tensor};
 use super::spatial_attention::SpatialAttention;
 use super::{conv2d, Precision};
 
+/// The raw pixel value that normalises to 0.
+const RAW_MIDPOINT: f64 = 127.5;
+
 #[derive(Clone, Debug)]
 pub struct EncoderConfig {
     pub image_hw: [i64; 2],
@@ -67,9 +70,31 @@ impl Encoder {
     /// in float32.
     pub fn feature_map(&self, images: &Tensor) -> Tensor {
         // The env sends rows first (H, W, C); convolutions want (C, H, W).
-        let x = images.permute([0, 3, 1, 2]).to_kind(Kind::Float) / 255.0 - 0.5;
         let p = self.precision;
-        let first = conv2d(&self.conv1, &x, 2, 1, p).relu();
+        // The first layer sees x / 255 - 0.5. That normalisation folds into its weights:
+        // W (x / 255 - 0.5) + b = (W / 255) x + (b - 0.5 sum W), so the raw pixels enter in
+        // one cast (integers up to 255 are exact in bfloat16) instead of four passes over the
+        // update's frames. The normalised image's zero padding is the raw value 127.5.
+        let x = images.permute([0, 3, 1, 2]).to_kind(p.kind()).pad(
+            [1, 1, 1, 1],
+            "constant",
+            RAW_MIDPOINT,
+        );
+        let w = &self.conv1.ws;
+        let weight = w / 255.0;
+        let bias = self.conv1.bs.as_ref().map(|b| {
+            b - w.sum_dim_intlist([1, 2, 3].as_slice(), false, Kind::Float) * (RAW_MIDPOINT / 255.0)
+        });
+        let first = x
+            .conv2d(
+                &p.cast(&weight),
+                bias.as_ref().map(|b| p.cast(b)).as_ref(),
+                [2; 2],
+                [0; 2],
+                [1; 2],
+                1,
+            )
+            .relu();
         conv2d(&self.conv2, &first, 2, 1, p)
             .relu()
             .to_kind(Kind::Float)
@@ -114,6 +139,49 @@ mod tests {
         assert_eq!(out.features.size(), [5, 8]);
         assert_eq!(out.mask.unwrap().size(), [5, 1, 8, 8]);
         assert!(vs.variables().contains_key("encoder.attention.conv.weight"));
+    }
+
+    #[test]
+    fn the_folded_normalisation_computes_the_unfolded_layer() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let config = EncoderConfig {
+            image_hw: [32, 32],
+            channels: [16, 32],
+            feature: 8,
+            spatial_attention: false,
+            precision: Precision::Float32,
+        };
+        let encoder = Encoder::new(&(vs.root() / "encoder"), &config);
+        let images = Tensor::randint(256, [3, 32, 32, 3], (Kind::Uint8, Device::Cpu));
+        // The first layer as written: normalise, zero-pad, convolve.
+        let x = images.permute([0, 3, 1, 2]).to_kind(Kind::Float) / 255.0 - 0.5;
+        let first = x
+            .conv2d(
+                &encoder.conv1.ws,
+                encoder.conv1.bs.as_ref(),
+                [2; 2],
+                [1; 2],
+                [1; 2],
+                1,
+            )
+            .relu();
+        let expected = first
+            .conv2d(
+                &encoder.conv2.ws,
+                encoder.conv2.bs.as_ref(),
+                [2; 2],
+                [1; 2],
+                [1; 2],
+                1,
+            )
+            .relu();
+        let gap = (encoder.feature_map(&images) - &expected)
+            .abs()
+            .max()
+            .double_value(&[]);
+        assert!(gap < 1e-5, "largest difference {gap}");
+        // The border is where a wrong padding value would show.
+        assert!(expected.abs().sum(Kind::Float).double_value(&[]) > 1.0);
     }
 
     #[test]
