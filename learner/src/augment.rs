@@ -5,6 +5,29 @@
 
 use rand::Rng;
 
+use crate::replay::{Replay, Sampled};
+
+/// A batch as the learner trains on it: `sequences` x `steps` samples with `prefix`
+/// context frames drawn from `replay`, each sequence then shifted by up to `pad` pixels.
+pub fn sample_shifted(
+    replay: &Replay,
+    rng: &mut impl Rng,
+    [sequences, steps, prefix]: [usize; 3],
+    image: [usize; 3],
+    pad: usize,
+) -> Sampled {
+    let mut batch = replay.sample(rng, sequences, steps, prefix);
+    random_shift(
+        &mut batch.images,
+        batch.sequences,
+        batch.length,
+        image,
+        pad,
+        rng,
+    );
+    batch
+}
+
 /// Shifts `sequences` runs of `frames` images (each `[h, w, c]` uint8, row-major) in place.
 pub fn random_shift(
     images: &mut [u8],

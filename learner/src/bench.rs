@@ -265,16 +265,13 @@ fn sampled(
     steps: usize,
     prefix: usize,
 ) -> crate::replay::Sampled {
-    let mut batch = replay.sample(rng, sequences, steps, prefix);
-    crate::augment::random_shift(
-        &mut batch.images,
-        batch.sequences,
-        batch.length,
+    crate::augment::sample_shifted(
+        replay,
+        rng,
+        [sequences, steps, prefix],
         VALVE.image.map(|d| d as usize),
         config.sac.random_shift,
-        rng,
-    );
-    batch
+    )
 }
 
 /// Median ms of an update with `sequences` x `steps` samples and `prefix` context frames,

@@ -13,7 +13,7 @@ use serde_json::{json, Map, Value};
 use tracing::{info, warn};
 
 use crate::actors::{ActorMessage, Shared};
-use crate::augment::random_shift;
+use crate::augment::sample_shifted;
 use crate::checkpoint;
 use crate::collector::FinishedEpisode;
 use crate::config::Config;
@@ -197,19 +197,12 @@ impl Learner {
     fn update(&mut self, env_steps: u64) -> Result<()> {
         let (sequences, steps) = self.config.sequence_shape();
         let prefix = self.config.prefix() as usize;
-        let mut batch = self.replay.sample(
+        let batch = sample_shifted(
+            &self.replay,
             &mut self.state.rng,
-            sequences as usize,
-            steps as usize,
-            prefix,
-        );
-        random_shift(
-            &mut batch.images,
-            batch.sequences,
-            batch.length,
+            [sequences as usize, steps as usize, prefix],
             self.sac.nets.dims.image.map(|d| d as usize),
             self.config.sac.random_shift,
-            &mut self.state.rng,
         );
         self.last_stats = self.sac.update(&batch);
         let updates = self.sac.updates;

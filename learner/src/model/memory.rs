@@ -145,11 +145,12 @@ impl Memory {
         let span = states.narrow(1, start, span_length);
         let score_windows = scores.narrow(1, start, span_length).unfold(1, w, 1);
         let valid_windows = valid.narrow(1, start, span_length).unfold(1, w, 1);
-        let alpha = Self::weights(&score_windows, &valid_windows); // (B, outputs, W)
-                                                                   // g for every output as one banded matmul: row o of the (outputs, span) matrix holds
-                                                                   // output o's W weights at columns o..o + W, so g = A @ span. This is the windows'
-                                                                   // weighted sum without materialising the (B, outputs, W, H) windows and their
-                                                                   // gradient (~25% faster forward and backward here).
+        // alpha: (B, outputs, W).
+        let alpha = Self::weights(&score_windows, &valid_windows);
+        // g for every output as one banded matmul: row o of the (outputs, span) matrix holds
+        // output o's W weights at columns o..o + W, so g = A @ span. This is the windows'
+        // weighted sum without materialising the (B, outputs, W, H) windows and their
+        // gradient (~25% faster forward and backward here).
         let columns = (Tensor::arange(outputs, (Kind::Int64, device)).unsqueeze(1)
             + Tensor::arange(w, (Kind::Int64, device)).unsqueeze(0))
         .unsqueeze(0)
