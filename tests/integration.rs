@@ -534,8 +534,17 @@ fn resume_continues_from_the_saved_step() {
         .concat(),
     );
     let second = summary(&second);
-    assert!(second["env_steps"].as_u64().unwrap() >= 2000);
-    assert!(second["updates"].as_u64().unwrap() > saved_updates);
+    let second_steps = second["env_steps"].as_u64().unwrap();
+    let second_updates = second["updates"].as_u64().unwrap();
+    assert!(second_steps >= 2000);
+    assert!(second_updates > saved_updates);
+    // The checkpoint holds no transitions: the resumed run refills a warm-up's worth (FAST:
+    // 300 env steps) before it updates again, then makes one update per env step at most.
+    assert!(
+        second_updates <= saved_updates + (second_steps - saved_steps - 300),
+        "{second_updates} updates after resuming at {saved_steps} steps with {saved_updates}: \
+         the resumed run updated on its first few episodes"
+    );
     let runs = std::fs::read_to_string(out.join("runs.jsonl")).unwrap();
     assert_eq!(runs.lines().count(), 2);
     assert!(runs.lines().nth(1).unwrap().contains("\"resumed\":true"));

@@ -14,18 +14,20 @@ use tracing::{info, warn};
 
 use crate::acting::{self, privileged_of, Acted, ActionBounds, Choice, Feature, Noise};
 use crate::collector::{EpisodeCollector, FinishedEpisode, Frame, Transition};
-use crate::config::Config;
+use crate::config::{Config, SacConfig};
 use crate::envclient::{Batch, EnvClient};
 use crate::error::{LearnerError, Result};
 use crate::model::memory::Window;
 use crate::nets::{Dims, Networks};
 use crate::replay::Layout;
 use crate::rng::{stream, EnvSeeds, Purpose, Rng};
-use crate::schedule::updates_owed;
+use crate::schedule::UpdateBudget;
 use crate::workers::LocalWorker;
 
 /// Counters and flags shared by the actors and the learner.
 pub struct Shared {
+    /// The updates owed as env steps grow, from where this invocation started.
+    pub budget: UpdateBudget,
     pub env_steps: AtomicU64,
     pub updates: AtomicU64,
     pub stop: AtomicBool,
@@ -54,8 +56,15 @@ pub struct Shared {
 
 impl Shared {
     /// Counters at `env_steps` and `updates` (a resumed run's), both policies given.
-    pub fn new(env_steps: u64, updates: u64, policy: Networks, eval_policy: Networks) -> Self {
+    pub fn new(
+        sac: &SacConfig,
+        env_steps: u64,
+        updates: u64,
+        policy: Networks,
+        eval_policy: Networks,
+    ) -> Self {
         Self {
+            budget: UpdateBudget::new(sac, env_steps, updates),
             env_steps: AtomicU64::new(env_steps),
             updates: AtomicU64::new(updates),
             stop: AtomicBool::new(false),
@@ -480,7 +489,7 @@ async fn wait_for_learner(ctx: &ActorContext, evaluations_done: u64) {
     loop {
         let env_steps = ctx.common.shared.env_steps.load(Ordering::SeqCst);
         let starved = !ctx.common.shared.learner_ready.load(Ordering::SeqCst);
-        if env_steps < sac.warmup_steps
+        if ctx.common.shared.budget.warming_up(env_steps)
             || ctx.common.shared.stopped()
             || ctx.evaluation_pending(evaluations_done)
             || starved
@@ -489,7 +498,7 @@ async fn wait_for_learner(ctx: &ActorContext, evaluations_done: u64) {
         }
         let done = ctx.common.shared.updates.load(Ordering::SeqCst) as f64;
         let lead = ctx.common.config.run.max_lead_steps as f64 * sac.updates_per_step;
-        if updates_owed(env_steps, sac) - done <= lead {
+        if ctx.common.shared.budget.owed(env_steps) - done <= lead {
             break;
         }
         tokio::time::sleep(Duration::from_millis(2)).await;
@@ -555,7 +564,7 @@ mod tests {
         let (messages, received) = crossbeam_channel::bounded(4);
         let ctx = ActorContext {
             common: ActorTemplate {
-                shared: Arc::new(Shared::new(0, 0, nets(), nets())),
+                shared: Arc::new(Shared::new(&config.sac, 0, 0, nets(), nets())),
                 messages,
                 config: config.clone(),
                 dims: dims.clone(),

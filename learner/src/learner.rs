@@ -23,7 +23,7 @@ use crate::metrics::Metrics;
 use crate::replay::Replay;
 use crate::report::Reporter;
 use crate::sac::{Sac, UpdateStats};
-use crate::schedule::{updates_owed, RunSchedule, StopReason};
+use crate::schedule::{RunSchedule, StopReason};
 use crate::CODE_VERSION;
 
 /// Updates between `train` metric records.
@@ -191,7 +191,7 @@ impl Learner {
         let (_, steps) = self.config.sequence_shape();
         let ready = self.replay.can_sample(steps as usize);
         self.shared.learner_ready.store(ready, Ordering::SeqCst);
-        ready && (self.sac.updates as f64) < updates_owed(env_steps, &self.config.sac)
+        ready && (self.sac.updates as f64) < self.shared.budget.owed(env_steps)
     }
 
     fn update(&mut self, env_steps: u64) -> Result<()> {
@@ -451,7 +451,7 @@ mod tests {
         std::fs::create_dir_all(&out).unwrap();
         let sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], tch::Device::Cpu);
         let nets = || Networks::new(&config, &dims, tch::Device::Cpu);
-        let shared = Arc::new(Shared::new(0, 0, nets(), nets()));
+        let shared = Arc::new(Shared::new(&config.sac, 0, 0, nets(), nets()));
         shared
             .resets
             .lock()

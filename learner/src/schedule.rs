@@ -8,10 +8,45 @@ use crate::config::{RunConfig, SacConfig};
 /// How often the learner logs a status line.
 pub const STATUS_EVERY: Duration = Duration::from_secs(30);
 
-/// Updates owed after `env_steps`: `updates_per_step` per env step past the warm-up. The
-/// learner updates while it owes; the actors wait while they are too far ahead of it.
-pub fn updates_owed(env_steps: u64, sac: &SacConfig) -> f64 {
-    env_steps.saturating_sub(sac.warmup_steps) as f64 * sac.updates_per_step
+/// The updates a run owes as its env steps grow: `updates_per_step` per env step past a
+/// warm-up of `warmup_steps`. The learner updates while it owes; the actors wait while they
+/// are too far ahead of it.
+///
+/// A fresh run warms up from step 0. A checkpoint holds no transitions, so a resumed run
+/// starts with an empty replay: it warms up again from where it stands (on its policy's
+/// actions, not random ones) and owes nothing for its earlier steps beyond the updates it
+/// made. Without that it would owe one update per env step at once and draw them all from
+/// its first few episodes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpdateBudget {
+    start_env_steps: u64,
+    start_updates: u64,
+    warmup_steps: u64,
+    updates_per_step: f64,
+}
+
+impl UpdateBudget {
+    /// The budget of a run standing at `env_steps` and `updates` (0 and 0, or a resumed
+    /// run's counters).
+    pub fn new(sac: &SacConfig, env_steps: u64, updates: u64) -> Self {
+        Self {
+            start_env_steps: env_steps,
+            start_updates: updates,
+            warmup_steps: sac.warmup_steps,
+            updates_per_step: sac.updates_per_step,
+        }
+    }
+
+    /// Updates owed after `env_steps`.
+    pub fn owed(&self, env_steps: u64) -> f64 {
+        let past_warm_up = env_steps.saturating_sub(self.start_env_steps + self.warmup_steps);
+        self.start_updates as f64 + past_warm_up as f64 * self.updates_per_step
+    }
+
+    /// Whether the replay is still filling before updates (re)start.
+    pub fn warming_up(&self, env_steps: u64) -> bool {
+        env_steps < self.start_env_steps + self.warmup_steps
+    }
 }
 
 /// Why a run ends.
@@ -123,9 +158,28 @@ mod tests {
             updates_per_step: 0.5,
             ..SacConfig::default()
         };
-        assert_eq!(updates_owed(50, &sac), 0.0);
-        assert_eq!(updates_owed(100, &sac), 0.0);
-        assert_eq!(updates_owed(300, &sac), 100.0);
+        let fresh = UpdateBudget::new(&sac, 0, 0);
+        assert_eq!(fresh.owed(50), 0.0);
+        assert_eq!(fresh.owed(100), 0.0);
+        assert_eq!(fresh.owed(300), 100.0);
+        assert!(fresh.warming_up(99) && !fresh.warming_up(100));
+    }
+
+    #[test]
+    fn a_resumed_run_warms_up_again_before_it_owes_updates() {
+        let sac = SacConfig {
+            warmup_steps: 100,
+            updates_per_step: 1.0,
+            ..SacConfig::default()
+        };
+        // Saved at 5000 env steps after 4800 updates: nothing more is owed until the empty
+        // replay holds a warm-up's transitions, then one update per env step.
+        let resumed = UpdateBudget::new(&sac, 5000, 4800);
+        assert_eq!(resumed.owed(5000), 4800.0);
+        assert_eq!(resumed.owed(5099), 4800.0);
+        assert!(resumed.warming_up(5099) && !resumed.warming_up(5100));
+        assert_eq!(resumed.owed(5100), 4800.0);
+        assert_eq!(resumed.owed(5300), 5000.0);
     }
 
     #[test]

@@ -226,6 +226,7 @@ async fn run_with_workers(
         Ok(nets)
     };
     let shared = Arc::new(Shared::new(
+        &config.sac,
         state.counters.env_steps,
         state.counters.updates,
         copy()?,
