@@ -29,6 +29,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     println!("cargo:rerun-if-changed=../.git/HEAD");
     println!("cargo:rerun-if-changed=../.git/index");
+    // An edit to the source makes the tree dirty without touching .git: describe again.
+    println!("cargo:rerun-if-changed=src");
 
     // torch-sys exports where it found libtorch (links = "tch").
     if let Ok(lib) = std::env::var("DEP_TCH_LIBTORCH_LIB") {

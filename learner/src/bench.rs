@@ -13,7 +13,10 @@
 //!    off (float32, the encoder's gradient through the context frames, an actor update per
 //!    critic update), then with them turned on one after the other, and with the defaults.
 //! 3. The VACM update with 1 and 2 torch threads.
-//! 4. End to end: a short training run on W local workers x K envs, with env steps/s and
+//! 4. Batch scaling, for SAC and VACM: one update at k x 256 samples (k = 1, 2, 4) and
+//!    its samples per second over k = 1, the most that stacking k seeds in one process
+//!    could gain (the same arithmetic in fewer, larger operations, with shared weights).
+//! 5. End to end: a short training run on W local workers x K envs, with env steps/s and
 //!    the shares of wall time the learner waited for envs and the envs for the learner.
 //!
 //! JSON keys (stable): `update_ms.MODEL`, `naive_ms.MODEL` (null without memory),
@@ -22,7 +25,7 @@
 //! `env_steps_per_s` and `updates_per_s` (null when the end-to-end run is skipped),
 //! `levers.MODEL.LEVER.{update_ms,cost_matmul_gflop}` (LEVER: all_off, burn_in (memory
 //! models), delayed_actor, bfloat16, defaults), `precision` (the defaults' one on
-//! this machine).
+//! this machine), `batch_scaling.MODEL.xK.{update_ms,samples_per_s_gain}`.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -445,9 +448,35 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         println!("   {threads} thread(s): {ms:.1} ms");
     }
     tch::set_num_threads(default_threads);
+    // Several seeds in one process would stack their members along a leading dimension;
+    // one network at k times the batch does the same arithmetic with fewer, larger ops
+    // and shares its weights, so its gain bounds what stacking k seeds could gain.
+    println!(
+        "4. batch scaling: one update at k x 256 samples, and its samples/s over k = 1 (bounds stacking k seeds)"
+    );
+    let mut scaling = Map::new();
+    for kind in [ModelKind::Sac, ModelKind::Vacm] {
+        let mut by_k = Map::new();
+        let mut single = None;
+        for k in [1, 2, 4] {
+            let mut config = Config::default();
+            config.model.kind = kind;
+            config.sac.batch *= k;
+            let ms = time_config_update(&config, args.iterations);
+            let base = *single.get_or_insert(ms);
+            let gain = k as f64 * base / ms;
+            println!("   {:<10} k = {k}: {ms:>7.1} ms  {gain:>5.2}x", kind.name());
+            by_k.insert(
+                format!("x{k}"),
+                json!({"update_ms": ms, "samples_per_s_gain": gain}),
+            );
+        }
+        scaling.insert(kind.name().into(), Value::Object(by_k));
+    }
+    figures.insert("batch_scaling".into(), Value::Object(scaling));
     if args.e2e_steps > 0 {
         println!(
-            "4. end to end: {} x {} envs of {}, {} env steps",
+            "5. end to end: {} x {} envs of {}, {} env steps",
             args.workers, args.envs_per_worker, args.env, args.e2e_steps
         );
         let out = std::env::temp_dir().join(format!("vacm-bench-{}", std::process::id()));

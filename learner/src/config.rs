@@ -86,7 +86,10 @@ pub struct SacConfig {
     /// Samples per update: trained time steps, over all sampled sequences (paper: 256).
     pub batch: i64,
     /// Trained steps per sampled sequence of the memory models (batch / this = sequences
-    /// per update). Consecutive steps share their frames, so each is encoded once.
+    /// per update). Consecutive steps share their frames, so each is encoded once; shorter
+    /// sequences mean more independent ones per batch but more context frames per update
+    /// (16 x 16 reached base success 0.9 on three VACM seeds of three, 8 x 32 on one, for
+    /// about 10% more time per update: docs/experiments.md).
     pub sequence: i64,
     /// The same for the models without memory (shorter: their samples need no context,
     /// only the next frame, so short runs keep the batch diverse; long enough that most
@@ -159,7 +162,7 @@ impl Default for SacConfig {
     fn default() -> Self {
         Self {
             batch: 256,
-            sequence: 32,
+            sequence: 16,
             sequence_without_memory: 8,
             replay_capacity: 1_000_000,
             updates_per_step: 1.0,
@@ -399,7 +402,7 @@ mod tests {
         assert_eq!(c.sequence_shape(), (32, 8));
         assert_eq!(c.prefix(), 0);
         c.model.kind = ModelKind::Vacm;
-        assert_eq!(c.sequence_shape(), (8, 32));
+        assert_eq!(c.sequence_shape(), (16, 16));
         assert_eq!(c.prefix(), 19);
     }
 }

@@ -177,9 +177,10 @@ mod tests {
         let lean = update(&config, &VALVE);
         config.sac.context_encoder_gradient = true;
         let full = update(&config, &VALVE);
-        // 8 sequences of 52 frames, 33 of them trained: the backward of 19 x 8 frames goes.
+        // Each sequence's 19 context frames lose their backward; the trained ones keep it.
+        let (sequences, _) = config.sequence_shape();
         let (first, rest) = encoder_forward(&config, &VALVE);
-        let saved = 8.0 * 19.0 * (first + 2.0 * rest);
+        let saved = sequences as f64 * 19.0 * (first + 2.0 * rest);
         assert!((full.encoder - lean.encoder - saved).abs() < 1.0);
         config.sac.actor_every = 1;
         assert!((update(&config, &VALVE).actor - 2.0 * full.actor).abs() < 1.0);
