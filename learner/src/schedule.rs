@@ -19,9 +19,9 @@ pub const STATUS_EVERY: Duration = Duration::from_secs(30);
 /// its first few episodes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UpdateBudget {
-    start_env_steps: u64,
+    /// The env step at which the warm-up ends and updates are owed again.
+    warm_until: u64,
     start_updates: u64,
-    warmup_steps: u64,
     updates_per_step: f64,
 }
 
@@ -30,22 +30,21 @@ impl UpdateBudget {
     /// run's counters).
     pub fn new(sac: &SacConfig, env_steps: u64, updates: u64) -> Self {
         Self {
-            start_env_steps: env_steps,
+            warm_until: env_steps + sac.warmup_steps,
             start_updates: updates,
-            warmup_steps: sac.warmup_steps,
             updates_per_step: sac.updates_per_step,
         }
     }
 
     /// Updates owed after `env_steps`.
     pub fn owed(&self, env_steps: u64) -> f64 {
-        let past_warm_up = env_steps.saturating_sub(self.start_env_steps + self.warmup_steps);
+        let past_warm_up = env_steps.saturating_sub(self.warm_until);
         self.start_updates as f64 + past_warm_up as f64 * self.updates_per_step
     }
 
     /// Whether the replay is still filling before updates (re)start.
     pub fn warming_up(&self, env_steps: u64) -> bool {
-        env_steps < self.start_env_steps + self.warmup_steps
+        env_steps < self.warm_until
     }
 }
 
