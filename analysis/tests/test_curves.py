@@ -6,6 +6,7 @@ import json
 import matplotlib.image
 import pytest
 
+from vacm_analysis import cli
 from vacm_analysis import curves as plots
 
 
@@ -54,4 +55,4 @@ def test_curves_mark_the_kept_best_policy(tmp_path):
 
 def test_curves_reject_a_folder_without_metrics(tmp_path):
     with pytest.raises(SystemExit):
-        plots.main(["curves", str(tmp_path), "--out", str(tmp_path / "x.png")])
+        cli.main(["curves", str(tmp_path), "--out", str(tmp_path / "x.png")])

@@ -131,3 +131,27 @@ def test_chromium_loads_every_picture_and_the_numbers_are_the_csvs(reproduction,
         rows = {(r["model"], r["scenario"]): float(r["mean"]) for r in csv.DictReader(handle)}
     shown = {(c["data-model"], c["data-scenario"]): float(c["data-value"]) for c in page.cells}
     assert shown == rows
+
+
+def test_the_page_reads_table1_json(reproduction, tmp_path):
+    # Neither the Markdown nor the CSV: the table, statistics and notes come from the JSON.
+    _, results = reproduction
+    data = json.loads((results / "table1.json").read_text())
+    (results / "table1.md").unlink()
+    (results / "table1.csv").unlink()
+    text = report.report(results, tmp_path / "again").read_text()
+    assert " ".join(table1.notes(data)) in text
+    page = Page()
+    page.feed(text)
+    shown = {(c["data-model"], c["data-scenario"]): float(c["data-value"]) for c in page.cells}
+    assert shown == {
+        (model, scenario): numbers["mean"]
+        for model, entry in data["models"].items()
+        for scenario, numbers in entry["scenarios"].items()
+    }
+    # VACM against itself: no Welch's p, shown as n/a (null in the JSON).
+    assert data["models"]["vacm"]["scenarios"]["base"]["welch_p_vacm"] is None
+    assert '<td data-value="nan">n/a</td>' in text
+    (results / "table1.json").unlink()
+    with pytest.raises(ValueError, match="has no table1.json"):
+        report.report(results, tmp_path / "none")

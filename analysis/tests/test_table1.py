@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from vacm_analysis import curves, table1
+from vacm_analysis import cli, curves, table1
 
 REPS = 200  # bootstrap resamples: enough for the tests' checks, and quick
 
@@ -74,21 +74,38 @@ def test_one_seed_a_side_claims_no_improvement(tmp_path):
 
 def test_table_files(runs, tmp_path):
     out = tmp_path / "out"
-    curves.main(["table1", *map(str, runs), "--out", str(out), "--reps", str(REPS)])
+    cli.main(["table1", *map(str, runs), "--out", str(out), "--reps", str(REPS)])
     text = (out / "table1.md").read_text()
     assert "| SAC | 0.980 +- 0.000" in text and "Environmental dynamics" in text
     assert "SAC 3 (0, 1, 2)" in text and "20 evaluation episodes" in text
     assert "0.1.0 (test)" in text and "50000-50002" in text
     with open(out / "table1.csv") as handle:
-        assert len(list(csv.DictReader(handle))) == 2 * 3
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 2 * 3
     assert matplotlib.image.imread(out / "table1.png").shape[0] > 100
+    # table1.json: the same numbers as data, strict JSON (NaN as null), and the lines under
+    # the table rebuilt from it.
+    data = json.loads((out / "table1.json").read_text(), parse_constant=pytest.fail)
+    assert list(data["models"]) == ["sac", "vacm"]
+    assert data["models"]["sac"]["seeds"] == [0, 1, 2]
+    for row in rows:
+        numbers = data["models"][row["model"]]["scenarios"][row["scenario"]]
+        assert list(numbers) == [k for k in row if k not in ("model", "scenario")]
+        for key, value in numbers.items():
+            assert (float("nan") if value is None else value) == pytest.approx(
+                float(row[key]), nan_ok=True
+            ), key
+    assert data["models"]["vacm"]["scenarios"]["base"]["welch_p_vacm"] is None
+    assert data["episodes"] == 20 and data["env_steps"] == {"min": 50000, "max": 50002}
+    assert data["code_versions"] == ["0.1.0 (test)"] and data["config_differences"] == {}
+    assert all(f"\n{line}\n" in text for line in table1.notes(data))
 
 
 def test_a_run_without_its_evaluation_is_named(tmp_path):
     run = fake_run(tmp_path, "sac", 0, 0.9, 0.8, 0.7)
     (run / "eval" / "best.json").unlink()
     with pytest.raises(SystemExit):
-        curves.main(["table1", str(run), "--out", str(tmp_path / "out")])
+        cli.main(["table1", str(run), "--out", str(tmp_path / "out")])
     with pytest.raises(ValueError, match=r"best.json is missing \(run `vacm eval"):
         table1.read_run(run)
 
@@ -127,3 +144,7 @@ def test_the_table_says_whether_its_runs_were_trained_alike(runs, tmp_path):
     assert 'Configs differ in: precision used ("bfloat16", "float32", null)' in text
     assert "sac.gamma (0.95, 0.99)" in text
     assert "torch_threads" not in text
+    # table1.json holds the values themselves, which the note writes as JSON.
+    differences = table1.summary([], [table1.read_run(r) for r in [*runs, other]])
+    assert differences["config_differences"]["precision used"] == ["bfloat16", "float32", None]
+    assert differences["config_differences"]["sac.gamma"] == [0.95, 0.99]

@@ -10,7 +10,6 @@ Also writes the plotted data as ``curves.csv`` beside the image.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 from pathlib import Path
@@ -202,25 +201,3 @@ def add_parser(commands) -> None:
         curves(args.runs, args.out, args.window)
 
     curve.set_defaults(handler=handle)
-
-
-def main(argv: list[str] | None = None) -> None:
-    """``python -m vacm_analysis``: every command of the package."""
-    from vacm_analysis import report, table1
-
-    parser = argparse.ArgumentParser(
-        prog="python -m vacm_analysis", description=__doc__.split("\n\n")[0]
-    )
-    commands = parser.add_subparsers(dest="command", required=True)
-    add_parser(commands)
-    table1.add_parser(commands)
-    report.add_parser(commands)
-    args = parser.parse_args(argv)
-    try:
-        args.handler(args)
-    except ValueError as error:
-        parser.error(str(error))
-
-
-if __name__ == "__main__":
-    main()

@@ -13,7 +13,6 @@ number in the tables carries its unrounded value in ``data-value``.
 
 from __future__ import annotations
 
-import csv
 import html
 import json
 import shutil
@@ -21,7 +20,7 @@ import tomllib
 from datetime import UTC, datetime
 from pathlib import Path
 
-from vacm_analysis.table1 import MODEL_NAMES, MODELS, SCENARIO_NAMES, SCENARIOS
+from vacm_analysis.table1 import MODEL_NAMES, MODELS, SCENARIO_NAMES, SCENARIOS, notes
 
 # The paper's Table I (mean +- std over 10 seeds), as DESIGN.md transcribes it. VACM's base
 # std is printed as 0.14 in the paper, which cannot be right for a mean of 0.980 between
@@ -87,12 +86,23 @@ def _number(value: float | str, digits: int = 3) -> str:
     return f'<td data-value="{value!r}">{value:.{digits}f}</td>'
 
 
-def _read_rows(results: Path) -> list[dict]:
-    path = results / "table1.csv"
+def _read_table(results: Path) -> dict:
+    """``table1.json``, as the table1 step wrote it (:func:`vacm_analysis.table1.summary`)."""
+    path = results / "table1.json"
     if not path.is_file():
-        raise ValueError(f"{results} has no table1.csv (run `vacm reproduce` first)")
-    with open(path) as handle:
-        return list(csv.DictReader(handle))
+        raise ValueError(f"{results} has no table1.json (run `vacm reproduce` first)")
+    return json.loads(path.read_text())
+
+
+def _rows(table: dict) -> list[dict]:
+    """The table's rows, scenario by scenario, as ``table1.csv`` orders them (null as NaN)."""
+    return [
+        {"model": model, "scenario": scenario}
+        | {key: float("nan") if value is None else value for key, value in numbers.items()}
+        for scenario in SCENARIOS
+        for model, entry in table["models"].items()
+        if (numbers := entry["scenarios"].get(scenario)) is not None
+    ]
 
 
 def _table_one(rows: list[dict]) -> str:
@@ -142,7 +152,7 @@ def _statistics(rows: list[dict]) -> str:
             + "<td>"
             + (
                 "n/a"
-                if row["p_vacm_better_ci_low"] in ("", "nan")
+                if row["p_vacm_better_ci_low"] != row["p_vacm_better_ci_low"]  # NaN
                 else f"[{float(row['p_vacm_better_ci_low']):.2f}, "
                 f"{float(row['p_vacm_better_ci_high']):.2f}]"
             )
@@ -222,17 +232,13 @@ def report(
     results: Path, out: Path, runs: Path | None = None, saliency: Path | None = None
 ) -> Path:
     """Writes ``out/index.html`` and ``out/figures/``; returns the page's path."""
-    rows = _read_rows(results)
+    table = _read_table(results)
+    rows = _rows(table)
     figures = out / "figures"
     if figures.exists():
         shutil.rmtree(figures)
-    notes = (results / "table1.md").read_text() if (results / "table1.md").is_file() else ""
     # What the table rests on: seeds, episodes, steps, versions, and whether configs agree.
-    footer = " ".join(
-        line
-        for line in notes.splitlines()
-        if line.startswith(("Seeds per model", "Configs differ", "Every run has"))
-    )
+    footer = " ".join(notes(table))
     body = [
         "<h1>VACM: the paper's Table I, reproduced</h1>",
         f'<p class="note">Generated {datetime.now(UTC):%Y-%m-%d %H:%M} UTC from '

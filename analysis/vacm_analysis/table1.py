@@ -14,8 +14,9 @@ Under the table: the seeds, episodes, env steps and code versions it rests on, a
 config key (``PLACEMENT_KEYS`` aside) on which its runs disagree, the number format each
 run used among them, since a reproduction may gather runs from several machines.
 
-Writes ``table1.md``, ``table1.csv`` (one row per model and scenario), ``table1.png``, and
-the models' learning curves over seeds as ``curves.png`` and ``curves.csv``
+Writes ``table1.md``, ``table1.json`` (the same as data, which the report reads: see
+:func:`summary`), ``table1.csv`` (one row per model and scenario), ``table1.png``, and the
+models' learning curves over seeds as ``curves.png`` and ``curves.csv``
 (:func:`vacm_analysis.curves.model_curves`).
 """
 
@@ -28,6 +29,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from vacm_analysis.curves import model_curves
 
 MODELS = ("sac", "vision", "cognition", "vacm")
 MODEL_NAMES = {
@@ -250,6 +253,63 @@ def _interval_cell(model: str, row: dict) -> str:
     return cell
 
 
+def summary(rows: list[dict], runs: list[EvaluatedRun]) -> dict:
+    """Table I as data (``table1.json``): per model its seeds and, per scenario, its row's
+    numbers (NaN as null); then what the table rests on, for :func:`notes`."""
+    models = [m for m in MODELS if any(r["model"] == m for r in rows)]
+    steps = sorted({r.env_steps for r in runs if r.env_steps is not None})
+    return {
+        "models": {
+            model: {
+                "seeds": sorted(r.seed for r in runs if r.model == model),
+                "scenarios": {
+                    row["scenario"]: {
+                        key: None if isinstance(value, float) and np.isnan(value) else value
+                        for key, value in row.items()
+                        if key not in ("model", "scenario")
+                    }
+                    for row in rows
+                    if row["model"] == model
+                },
+            }
+            for model in models
+        },
+        "episodes": min(r.episodes for r in runs),
+        "env_steps": {"min": steps[0], "max": steps[-1]} if steps else None,
+        "code_versions": sorted({r.code_version for r in runs}),
+        "config_differences": {
+            key: [json.loads(value) for value in values]
+            for key, values in config_differences(runs).items()
+        },
+    }
+
+
+def notes(table: dict) -> list[str]:
+    """The lines under the table, from its :func:`summary`: seeds, episodes, env steps and
+    code versions, then whether the runs' configs agree (the report shows them too)."""
+    steps = table["env_steps"]
+    differences = table["config_differences"]
+    return [
+        "Seeds per model: "
+        + ", ".join(
+            f"{MODEL_NAMES[m]} {len(v['seeds'])} ({', '.join(map(str, v['seeds']))})"
+            for m, v in table["models"].items()
+        )
+        + f"; {table['episodes']} evaluation episodes per run and scenario"
+        + (f"; training env steps {steps['min']}-{steps['max']}" if steps else "")
+        + f"; code version {', '.join(table['code_versions'])}.",
+        "Configs differ in: "
+        + "; ".join(
+            f"{key} ({', '.join(json.dumps(value) for value in values)})"
+            for key, values in differences.items()
+        )
+        + "."
+        if differences
+        else "Every run has the same config, but for its model, seed and placement"
+        " (workers, threads, device).",
+    ]
+
+
 def markdown(rows: list[dict], runs: list[EvaluatedRun]) -> str:
     models = [m for m in MODELS if any(r["model"] == m for r in rows)]
     lines = ["Success rate, mean +- std over seeds (Welch's p of VACM against the model):", ""]
@@ -261,29 +321,8 @@ def markdown(rows: list[dict], runs: list[EvaluatedRun]) -> str:
         "",
     ]
     lines += _table(rows, models, _interval_cell)
-    seeds = {m: sorted(r.seed for r in runs if r.model == m) for m in models}
-    steps = sorted({r.env_steps for r in runs if r.env_steps is not None})
-    versions = sorted({r.code_version for r in runs})
-    lines += [
-        "",
-        "Seeds per model: "
-        + ", ".join(
-            f"{MODEL_NAMES[m]} {len(s)} ({', '.join(map(str, s))})" for m, s in seeds.items()
-        )
-        + f"; {min(r.episodes for r in runs)} evaluation episodes per run and scenario"
-        + (f"; training env steps {steps[0]}-{steps[-1]}" if steps else "")
-        + f"; code version {', '.join(versions)}.",
-    ]
-    differences = config_differences(runs)
-    lines += [
-        "",
-        "Configs differ in: "
-        + "; ".join(f"{key} ({', '.join(values)})" for key, values in differences.items())
-        + "."
-        if differences
-        else "Every run has the same config, but for its model, seed and placement"
-        " (workers, threads, device).",
-    ]
+    for note in notes(summary(rows, runs)):
+        lines += ["", note]
     return "\n".join(lines) + "\n"
 
 
@@ -322,17 +361,18 @@ def table1(
     rows = statistics(scores(evaluated), reps)
     out.mkdir(parents=True, exist_ok=True)
     (out / "table1.md").write_text(markdown(rows, evaluated))
+    # Strict JSON (null, not NaN), so that any reader takes it.
+    data = json.dumps(summary(rows, evaluated), indent=2, allow_nan=False)
+    (out / "table1.json").write_text(data + "\n")
     with open(out / "table1.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
     figure(rows, out / "table1.png")
-    from vacm_analysis.curves import model_curves
-
     with_metrics = [run for run in runs if (run / "metrics.jsonl").is_file()]
     if with_metrics:
         model_curves(with_metrics, out / "curves.png")
-    print(f"wrote {out / 'table1.md'}, table1.csv, table1.png and curves.png")
+    print(f"wrote {out / 'table1.md'}, table1.json, table1.csv, table1.png and curves.png")
     return rows
 
 
@@ -343,9 +383,3 @@ def add_parser(commands) -> None:
     parser.add_argument("--policy", default="best", choices=("best", "last"))
     parser.add_argument("--reps", type=int, default=BOOTSTRAP_REPS, help="bootstrap resamples")
     parser.set_defaults(handler=lambda args: table1(args.runs, args.out, args.policy, args.reps))
-
-
-if __name__ == "__main__":
-    from vacm_analysis.curves import main
-
-    main(["table1", *__import__("sys").argv[1:]])

@@ -1,0 +1,29 @@
+"""``python -m vacm_analysis COMMAND ...``: ``curves`` (:mod:`vacm_analysis.curves`),
+``table1`` (:mod:`vacm_analysis.table1`) and ``report`` (:mod:`vacm_analysis.report`).
+
+Each module declares its own subcommand (``add_parser``); only this one gathers them, so
+that none of them imports another's command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from vacm_analysis import curves, report, table1
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m vacm_analysis``: every command of the package."""
+    # The description the command has always shown: the first line of curves' docstring.
+    parser = argparse.ArgumentParser(
+        prog="python -m vacm_analysis", description=curves.__doc__.split("\n\n")[0]
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+    curves.add_parser(commands)
+    table1.add_parser(commands)
+    report.add_parser(commands)
+    args = parser.parse_args(argv)
+    try:
+        args.handler(args)
+    except ValueError as error:
+        parser.error(str(error))
