@@ -52,7 +52,7 @@ fn main() {
         }
         let mut sac = vacm::sac::Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
         let mut rng = vacm::rng::stream(0, vacm::rng::Purpose::Learner, 0);
-        let replay = vacm::bench::filled_replay(sac.nets.replay_layout(), 40, &mut rng);
+        let replay = vacm::replay::fixtures::filled_replay(sac.nets.replay_layout(), 40, &mut rng);
         let prefix = config.prefix() as usize;
         time("replay sample", 10, || {
             let _ = replay.sample(&mut rng, b as usize, t as usize, prefix);

@@ -36,10 +36,11 @@ use tch::{Kind, Tensor};
 
 use crate::config::{Config, ModelKind};
 use crate::error::Result;
-use crate::model::Precision;
 use crate::nets::VALVE;
-use crate::replay::{Episode, Layout, Replay};
-use crate::rng::{normals, stream, uniforms, Purpose, Rng};
+use crate::platform::{cpu_name, has_amx_bf16, Precision};
+use crate::replay::fixtures::filled_replay;
+use crate::replay::Replay;
+use crate::rng::{stream, Purpose, Rng};
 use crate::sac::Sac;
 use crate::train::{self, TrainOptions};
 
@@ -62,32 +63,6 @@ pub struct BenchArgs {
     /// Also write every figure to this JSON file.
     #[arg(long)]
     pub json: Option<PathBuf>,
-}
-
-/// The CPU's model name (/proc/cpuinfo), or "unknown".
-pub fn cpu_name() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|info| {
-            info.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, name)| name.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown".into())
-}
-
-/// Whether the CPU has AMX with bfloat16 (read from its flags at run time, once: every
-/// network built asks, through `Precision::resolve`).
-pub fn has_amx_bf16() -> bool {
-    static AMX: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *AMX.get_or_init(|| {
-        std::fs::read_to_string("/proc/cpuinfo").is_ok_and(|info| {
-            info.lines()
-                .filter(|l| l.starts_with("flags"))
-                .any(|l| l.split_whitespace().any(|f| f == "amx_bf16"))
-        })
-    })
 }
 
 /// GFLOP/s of a 2048 x 2048 matmul in `kind` (median of `iterations`).
@@ -229,34 +204,6 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
     let accounted = sampling + encoder + memory + critics + actor + targets + optimizer;
     parts.insert("other".into(), (update_ms - accounted).max(0.0).into());
     parts
-}
-
-/// An 80-step episode of random valve-sized data in `layout`.
-pub fn random_episode(layout: Layout, rng: &mut Rng) -> Episode {
-    let n = 80;
-    let frames = n + 1;
-    let mut images = vec![0u8; frames * layout.image];
-    rand::RngCore::fill_bytes(rng, &mut images);
-    Episode {
-        images,
-        joints: normals(rng, frames * layout.joints),
-        privileged: normals(rng, frames * layout.privileged),
-        states: normals(rng, frames * layout.state)
-            .iter()
-            .map(|v| v * 0.1)
-            .collect(),
-        actions: uniforms(rng, n * layout.action, -1.0, 1.0),
-        rewards: normals(rng, n),
-        terminal: vec![false; n],
-    }
-}
-
-pub fn filled_replay(layout: Layout, episodes: usize, rng: &mut Rng) -> Replay {
-    let mut replay = Replay::new(layout, 100_000);
-    for _ in 0..episodes {
-        replay.push(&random_episode(layout, rng));
-    }
-    replay
 }
 
 /// A batch as the learner draws it: sampled, then randomly shifted.

@@ -239,7 +239,7 @@ pub struct RunConfig {
     /// Number format of the networks' matmuls and convolutions: "auto" (bfloat16 where the
     /// CPU has AMX, read from its flags at start; float32 elsewhere and on CUDA),
     /// "float32" or "bfloat16". Weights, gradients and the optimiser are float32 in all.
-    pub precision: crate::model::Precision,
+    pub precision: crate::platform::Precision,
 }
 
 impl Default for RunConfig {

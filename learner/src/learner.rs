@@ -485,7 +485,7 @@ mod tests {
             .unwrap();
         for _ in 0..3 {
             let finished = FinishedEpisode {
-                episode: crate::bench::random_episode(layout, &mut rng),
+                episode: crate::replay::fixtures::random_episode(layout, &mut rng),
                 success: 0.5,
                 ret: 1.0,
             };

@@ -18,6 +18,7 @@ pub mod learner;
 pub mod metrics;
 pub mod model;
 pub mod nets;
+pub mod platform;
 pub mod replay;
 pub mod report;
 pub mod reproduce;

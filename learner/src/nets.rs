@@ -365,6 +365,7 @@ pub fn bool_tensor(values: &[bool], shape: [i64; 2], device: Device) -> Tensor {
 mod tests {
     use super::*;
     use crate::config::ModelKind;
+    use crate::replay::{Episode, Replay};
 
     fn networks(kind: ModelKind) -> Networks {
         let mut config = Config::default();
@@ -419,7 +420,7 @@ mod tests {
             let mut nets = Networks::new(&config, &VALVE, Device::Cpu);
             nets.copy_from(&weights).unwrap();
             let mut rng = crate::rng::stream(4, crate::rng::Purpose::Learner, 0);
-            let replay = crate::bench::filled_replay(nets.replay_layout(), 2, &mut rng);
+            let replay = crate::replay::fixtures::filled_replay(nets.replay_layout(), 2, &mut rng);
             let batch = replay.sample(&mut rng, 2, 8, config.prefix() as usize);
             let features = nets.sequence_features(&batch);
             let mask = features.spatial_mask.as_ref().unwrap();
@@ -444,5 +445,42 @@ mod tests {
         // The memory still learns from the context states, and the same way: its input is
         // the same, whatever the encoder's gradient.
         assert!(lstm_full.allclose(&lstm_lean, 1e-5, 1e-6, false));
+    }
+
+    #[test]
+    fn valve_replay_of_1e6_fits_in_4_gb() {
+        // The layout the learner really builds for VACM on the valve env (the largest: LSTM
+        // state per frame), and a real replay of 4 chunks filled to capacity: what it
+        // allocates per slot, scaled to 1e6 slots.
+        let mut config = Config::default();
+        config.model.kind = ModelKind::Vacm;
+        let nets = Networks::new(&config, &VALVE, tch::Device::Cpu);
+        let layout = nets.replay_layout();
+        assert_eq!(layout.state, 2 * config.model.lstm_hidden as usize);
+        let capacity = 4 * crate::replay::CHUNK_SLOTS;
+        let mut replay = Replay::new(layout, capacity);
+        let frames = 81; // a valve episode: 80 steps
+
+        let episode = Episode {
+            images: vec![7; frames * layout.image],
+            joints: vec![0.5; frames * layout.joints],
+            privileged: vec![0.5; frames * layout.privileged],
+            states: vec![0.5; frames * layout.state],
+            actions: vec![0.5; (frames - 1) * layout.action],
+            rewards: vec![1.0; frames - 1],
+            terminal: vec![false; frames - 1],
+        };
+        for _ in 0..capacity / frames {
+            replay.push(&episode);
+        }
+        let per_slot = replay.allocated_bytes() as f64 / capacity as f64;
+        let projected = per_slot * 1e6;
+        assert!(
+            projected <= 4e9,
+            "{per_slot:.0} bytes a slot: 1e6 slots would take {:.2} GB",
+            projected / 1e9
+        );
+        // Most of it is the frames themselves.
+        assert!(per_slot >= layout.image as f64, "{per_slot}");
     }
 }

@@ -11,7 +11,7 @@ use std::collections::VecDeque;
 
 use rand::Rng;
 
-const CHUNK_SLOTS: usize = 16_384;
+pub(crate) const CHUNK_SLOTS: usize = 16_384;
 
 /// Fixed-width records in lazily allocated chunks.
 struct Chunked<T: Copy + Default> {
@@ -290,6 +290,40 @@ impl Replay {
     }
 }
 
+/// Random valve-sized episodes for tests and benchmarks: a fixture, not training data.
+pub mod fixtures {
+    use super::{Episode, Layout, Replay};
+    use crate::rng::{normals, uniforms, Rng};
+
+    /// An 80-step episode of random valve-sized data in `layout`.
+    pub fn random_episode(layout: Layout, rng: &mut Rng) -> Episode {
+        let n = 80;
+        let frames = n + 1;
+        let mut images = vec![0u8; frames * layout.image];
+        rand::RngCore::fill_bytes(rng, &mut images);
+        Episode {
+            images,
+            joints: normals(rng, frames * layout.joints),
+            privileged: normals(rng, frames * layout.privileged),
+            states: normals(rng, frames * layout.state)
+                .iter()
+                .map(|v| v * 0.1)
+                .collect(),
+            actions: uniforms(rng, n * layout.action, -1.0, 1.0),
+            rewards: normals(rng, n),
+            terminal: vec![false; n],
+        }
+    }
+
+    pub fn filled_replay(layout: Layout, episodes: usize, rng: &mut Rng) -> Replay {
+        let mut replay = Replay::new(layout, 100_000);
+        for _ in 0..episodes {
+            replay.push(&random_episode(layout, rng));
+        }
+        replay
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -372,42 +406,5 @@ mod tests {
         replay.push(&episode(1, 10));
         assert_eq!(replay.allocated_bytes(), one);
         assert_eq!(replay.transitions(), 20);
-    }
-
-    #[test]
-    fn valve_replay_of_1e6_fits_in_4_gb() {
-        // The layout the learner really builds for VACM on the valve env (the largest: LSTM
-        // state per frame), and a real replay of 4 chunks filled to capacity: what it
-        // allocates per slot, scaled to 1e6 slots.
-        let mut config = crate::config::Config::default();
-        config.model.kind = crate::config::ModelKind::Vacm;
-        let nets = crate::nets::Networks::new(&config, &crate::nets::VALVE, tch::Device::Cpu);
-        let layout = nets.replay_layout();
-        assert_eq!(layout.state, 2 * config.model.lstm_hidden as usize);
-        let capacity = 4 * CHUNK_SLOTS;
-        let mut replay = Replay::new(layout, capacity);
-        let frames = 81; // a valve episode: 80 steps
-
-        let episode = Episode {
-            images: vec![7; frames * layout.image],
-            joints: vec![0.5; frames * layout.joints],
-            privileged: vec![0.5; frames * layout.privileged],
-            states: vec![0.5; frames * layout.state],
-            actions: vec![0.5; (frames - 1) * layout.action],
-            rewards: vec![1.0; frames - 1],
-            terminal: vec![false; frames - 1],
-        };
-        for _ in 0..capacity / frames {
-            replay.push(&episode);
-        }
-        let per_slot = replay.allocated_bytes() as f64 / capacity as f64;
-        let projected = per_slot * 1e6;
-        assert!(
-            projected <= 4e9,
-            "{per_slot:.0} bytes a slot: 1e6 slots would take {:.2} GB",
-            projected / 1e9
-        );
-        // Most of it is the frames themselves.
-        assert!(per_slot >= layout.image as f64, "{per_slot}");
     }
 }

@@ -568,7 +568,7 @@ mod tests {
         config.sac.critic_lr = 1e-2;
         let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
         let mut rng = crate::rng::stream(3, crate::rng::Purpose::Learner, 0);
-        let replay = crate::bench::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+        let replay = crate::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
         let batch = replay.sample(&mut rng, 8, 4, 0);
         assert!(sac.nets.auxiliary.is_some());
         let first = sac.update(&batch).auxiliary_loss;
@@ -613,7 +613,7 @@ mod tests {
             0.0
         );
         let mut rng = crate::rng::stream(5, crate::rng::Purpose::Learner, 0);
-        let replay = crate::bench::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+        let replay = crate::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
         let batch = replay.sample(&mut rng, 4, 8, config.prefix() as usize);
         let before = target(&sac);
         let stats = sac.update(&batch);
@@ -669,7 +669,8 @@ mod tests {
                 .map(|(_, t)| t.copy())
                 .collect();
             let mut rng = crate::rng::stream(7, crate::rng::Purpose::Learner, 0);
-            let replay = crate::bench::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+            let replay =
+                crate::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
             let (sequences, steps) = config.sequence_shape();
             for _ in 0..3 {
                 let batch = replay.sample(&mut rng, sequences as usize, steps as usize, 19);

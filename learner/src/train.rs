@@ -86,7 +86,7 @@ fn record_run(out: &Path, config: &Config, resume: bool) -> Result<()> {
         "torch_threads": tch::get_num_threads(),
         // `run.precision = "auto"` decided on this machine.
         "precision": precision_name(config),
-        "cpu": crate::bench::cpu_name(),
+        "cpu": crate::platform::cpu_name(),
     });
     let mut runs = std::fs::OpenOptions::new()
         .create(true)

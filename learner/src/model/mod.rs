@@ -7,62 +7,10 @@ pub mod memory;
 pub mod policy;
 pub mod spatial_attention;
 
-use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Kind, Tensor};
 
-/// The number format of the networks' matmuls and convolutions. The weights, their
-/// gradients and the optimiser stay float32 either way ("master weights"); in bfloat16 each
-/// layer casts its input and weights on the way in and the result keeps bfloat16 until the
-/// layer's caller casts it back, which autograd follows in both directions.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Precision {
-    /// bfloat16 where the CPU has AMX (its `amx_bf16` flag), float32 elsewhere: without
-    /// AMX, bfloat16 runs emulated and several times slower than float32.
-    #[default]
-    Auto,
-    Float32,
-    Bfloat16,
-}
-
-impl Precision {
-    /// `Auto` decided for this machine; the others as they are.
-    pub fn resolve(self, device: tch::Device) -> Self {
-        match self {
-            Precision::Auto if device == tch::Device::Cpu && crate::bench::has_amx_bf16() => {
-                Precision::Bfloat16
-            }
-            Precision::Auto => Precision::Float32,
-            other => other,
-        }
-    }
-
-    /// The kind the matmuls compute in (`Auto` must be resolved first: it counts as float32).
-    pub fn kind(self) -> Kind {
-        match self {
-            Precision::Bfloat16 => Kind::BFloat16,
-            _ => Kind::Float,
-        }
-    }
-
-    /// `x` in the compute kind (a no-op in float32).
-    pub fn cast(self, x: &Tensor) -> Tensor {
-        if x.kind() == self.kind() {
-            x.shallow_clone()
-        } else {
-            x.to_kind(self.kind())
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Precision::Auto => "auto",
-            Precision::Float32 => "float32",
-            Precision::Bfloat16 => "bfloat16",
-        }
-    }
-}
+pub use crate::platform::Precision;
 
 /// A linear layer in `precision`; the result is in the compute kind.
 pub fn linear(layer: &nn::Linear, x: &Tensor, precision: Precision) -> Tensor {
