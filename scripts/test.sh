@@ -33,6 +33,7 @@ stage "ruff check"; $py -m ruff check "${python_code[@]}"
 stage "ruff format --check"; $py -m ruff format --check "${python_code[@]}"
 stage "proto stubs"; $py scripts/protogen.py --check
 stage "cargo fmt --check"; cargo fmt --all --check
+stage "learner layers"; $py scripts/check_layers.py --self-test && $py scripts/check_layers.py learner/src
 stage "cargo clippy"; cargo clippy --release --locked --all-targets --quiet -- -D warnings
 stage "pytest"; $py -m pytest envserver/tests analysis/tests -q
 # Two at a time: each integration test trains against its own worker processes.

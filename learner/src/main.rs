@@ -7,7 +7,7 @@ use clap::{Args, Parser, Subcommand};
 use tracing_subscriber::EnvFilter;
 
 use vacm::config::{Config, ModelKind};
-use vacm::train::{self, TrainOptions};
+use vacm::runtime::train::{self, TrainOptions};
 
 #[derive(Parser)]
 #[command(name = "vacm", version = vacm::CODE_VERSION, about = "SAC with the vision-aware cognition model, from pixels")]
@@ -21,17 +21,17 @@ enum Command {
     /// Train a model. By default on W local env workers it starts and stops itself.
     Train(Box<TrainArgs>),
     /// Evaluate a trained run's policy on each scenario, on held-out seeds.
-    Eval(vacm::heldout::EvalArgs),
+    Eval(vacm::cmd::eval::EvalArgs),
     /// Table I: train every (model, seed) not yet trained, evaluate each, write the table.
-    Reproduce(vacm::reproduce::ReproduceArgs),
+    Reproduce(vacm::cmd::reproduce::ReproduceArgs),
     /// Saliency maps of one episode: perturbation saliency (SAC, Cognition Model) or the
     /// model's own spatial attention (Vision Model, VACM), as a strip, a GIF and data.
-    Saliency(vacm::saliency::SaliencyArgs),
+    Saliency(vacm::cmd::saliency::SaliencyArgs),
     /// The reproduction as one static HTML page (Table I beside the paper's, statistics,
     /// curves, saliency, configs): `python -m vacm_analysis report`.
     Report(ReportArgs),
     /// Time updates (per model, and against naive re-encoding) and end-to-end env steps.
-    Bench(vacm::bench::BenchArgs),
+    Bench(vacm::cmd::bench::BenchArgs),
     /// Print the default config (every hyperparameter) as TOML.
     Config,
 }
@@ -130,7 +130,7 @@ fn build_config(args: &TrainArgs) -> anyhow::Result<(Config, PathBuf, bool)> {
     let resumable = args
         .out
         .clone()
-        .filter(|out| args.resume_if_present && vacm::checkpoint::has_checkpoint(out));
+        .filter(|out| args.resume_if_present && vacm::runtime::checkpoint::has_checkpoint(out));
     let (mut config, out, resume) = if let Some(run) = args.resume.as_ref().or(resumable.as_ref()) {
         let text = std::fs::read_to_string(run.join("config.toml"))
             .with_context(|| format!("{} has no config.toml to resume", run.display()))?;
@@ -199,13 +199,13 @@ async fn main() -> anyhow::Result<()> {
         .init();
     match Cli::parse().command {
         Command::Config => print!("{}", Config::default().to_toml()),
-        Command::Bench(args) => vacm::bench::run(args).await?,
+        Command::Bench(args) => vacm::cmd::bench::run(args).await?,
         Command::Eval(args) => {
-            vacm::heldout::run(args).await?;
+            vacm::cmd::eval::run(args).await?;
         }
-        Command::Reproduce(args) => vacm::reproduce::run(args).await?,
+        Command::Reproduce(args) => vacm::cmd::reproduce::run(args).await?,
         Command::Report(args) => {
-            let status = std::process::Command::new(vacm::workers::python())
+            let status = std::process::Command::new(vacm::runtime::local_worker::python())
                 .args(["-m", "vacm_analysis", "report", "--results"])
                 .arg(&args.results)
                 .arg("--runs")
@@ -221,7 +221,7 @@ async fn main() -> anyhow::Result<()> {
             );
         }
         Command::Saliency(args) => {
-            vacm::saliency::run(args).await?;
+            vacm::cmd::saliency::run(args).await?;
         }
         Command::Train(args) => {
             let (config, out, resume) = build_config(&args)?;

@@ -8,7 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::{Map, Value};
 use tracing::info;
 
-use crate::sac::UpdateStats;
+use crate::algo::sac::UpdateStats;
 
 /// Training episodes the reported success is averaged over.
 pub const RECENT_EPISODES: usize = 20;

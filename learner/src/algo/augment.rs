@@ -5,7 +5,7 @@
 
 use rand::Rng;
 
-use crate::replay::{Replay, Sampled};
+use crate::algo::replay::{Replay, Sampled};
 
 /// A batch as the learner trains on it: `sequences` x `steps` samples with `prefix`
 /// context frames drawn from `replay`, each sequence then shifted by up to `pad` pixels.

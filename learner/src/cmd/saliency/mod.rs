@@ -29,17 +29,17 @@ use clap::Args;
 use serde::Serialize;
 use tch::{Kind, Tensor};
 
-use crate::acting::{self, ActionBounds};
+use crate::algo::model::memory::Window;
+use crate::algo::model::Precision;
+use crate::algo::networks::Networks;
+use crate::cmd::eval::{check_scenarios, load_policy, read_run_config, Policy};
 use crate::config::Config;
 use crate::envclient::EnvClient;
 use crate::error::{LearnerError, Result};
-use crate::heldout::{check_scenarios, load_policy, read_run_config, Policy};
-use crate::model::memory::Window;
-use crate::model::Precision;
-use crate::nets::Networks;
 use crate::rng::{EnvSeeds, Purpose};
-use crate::train::dims_of;
-use crate::workers::{LocalWorker, WorkerCommand};
+use crate::runtime::action::{self, ActionBounds};
+use crate::runtime::local_worker::{LocalWorker, WorkerCommand};
+use crate::runtime::train::dims_of;
 
 #[derive(Args, Debug)]
 pub struct SaliencyArgs {
@@ -296,7 +296,7 @@ pub async fn explain_episode(
         MapKind::Perturbation
     };
     let [h, w, c] = nets.dims.image;
-    let mut window = acting::memory_window(&nets.model, 1);
+    let mut window = action::memory_window(&nets.model, 1);
     let mut batch = client.reset(&[seed], scenario).await?;
     let mut steps = vec![];
     loop {
@@ -455,8 +455,8 @@ async fn explain_run(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::algo::networks::VALVE;
     use crate::config::ModelKind;
-    use crate::nets::VALVE;
 
     fn networks(kind: ModelKind) -> Networks {
         let mut config = Config::default();
@@ -514,7 +514,7 @@ mod tests {
             // sees 4i-3..4i+3).
             read_only(&nets, Some((1..3, 5..7)));
             let (image, joints) = observation();
-            let mut window = acting::memory_window(&nets.model, 1);
+            let mut window = action::memory_window(&nets.model, 1);
             if let Some(window) = window.as_mut() {
                 // A past to start from: the perturbations must use it, not an empty one.
                 tch::no_grad(|| {
@@ -550,8 +550,8 @@ mod tests {
         let nets = networks(ModelKind::Vacm);
         let (image, joints) = observation();
         let second = Tensor::randint(255, [32, 32, 3], (Kind::Uint8, tch::Device::Cpu));
-        let mut explained_window = acting::memory_window(&nets.model, 1).unwrap();
-        let mut acting_window = acting::memory_window(&nets.model, 1).unwrap();
+        let mut explained_window = action::memory_window(&nets.model, 1).unwrap();
+        let mut acting_window = action::memory_window(&nets.model, 1).unwrap();
         for frame in [&image, &second] {
             let explained = explain_step(
                 &nets,

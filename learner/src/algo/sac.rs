@@ -5,11 +5,11 @@
 use tch::nn::{Module, VarStore};
 use tch::{Device, Kind, Tensor};
 
+use crate::algo::model::critic::TwinCritic;
+use crate::algo::networks::{build_critic, Dims, Networks};
+use crate::algo::replay::Sampled;
 use crate::config::Config;
 use crate::error::{LearnerError, Result};
-use crate::model::critic::TwinCritic;
-use crate::nets::{build_critic, Dims, Networks};
-use crate::replay::Sampled;
 
 /// Adam over a set of named parameters, with its state in plain tensors (checkpointable).
 pub struct Adam {
@@ -517,7 +517,7 @@ mod tests {
         // torch.optim.Adam's trajectory on the same problem, written by
         // scripts/adam_fixture.py with the .venv's torch.
         let fixture: serde_json::Value =
-            serde_json::from_str(include_str!("../fixtures/adam_torch.json")).unwrap();
+            serde_json::from_str(include_str!("../../fixtures/adam_torch.json")).unwrap();
         let floats = |v: &serde_json::Value| -> Vec<f32> {
             v.as_array()
                 .unwrap()
@@ -560,15 +560,16 @@ mod tests {
 
     #[test]
     fn auxiliary_head_trains_on_the_privileged_state() {
+        use crate::algo::networks::VALVE as dims;
         use crate::config::ModelKind;
-        use crate::nets::VALVE as dims;
         let mut config = Config::default();
         config.model.kind = ModelKind::Sac;
         config.sac.batch = 32;
         config.sac.critic_lr = 1e-2;
         let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
         let mut rng = crate::rng::stream(3, crate::rng::Purpose::Learner, 0);
-        let replay = crate::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+        let replay =
+            crate::algo::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
         let batch = replay.sample(&mut rng, 8, 4, 0);
         assert!(sac.nets.auxiliary.is_some());
         let first = sac.update(&batch).auxiliary_loss;
@@ -594,8 +595,8 @@ mod tests {
 
     #[test]
     fn a_target_representation_is_polyak_averaged_and_checkpointed() {
+        use crate::algo::networks::VALVE as dims;
         use crate::config::ModelKind;
-        use crate::nets::VALVE as dims;
         let mut config = Config::default();
         config.model.kind = ModelKind::Vacm;
         config.sac.target_representation = true;
@@ -613,7 +614,8 @@ mod tests {
             0.0
         );
         let mut rng = crate::rng::stream(5, crate::rng::Purpose::Learner, 0);
-        let replay = crate::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+        let replay =
+            crate::algo::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
         let batch = replay.sample(&mut rng, 4, 8, config.prefix() as usize);
         let before = target(&sac);
         let stats = sac.update(&batch);
@@ -636,8 +638,8 @@ mod tests {
 
     #[test]
     fn a_bfloat16_update_moves_the_weights_as_a_float32_one_does() {
-        use crate::model::Precision;
-        use crate::nets::VALVE as dims;
+        use crate::algo::model::Precision;
+        use crate::algo::networks::VALVE as dims;
         let config_in = |precision| {
             let mut config = Config::default();
             config.run.precision = precision;
@@ -670,7 +672,7 @@ mod tests {
                 .collect();
             let mut rng = crate::rng::stream(7, crate::rng::Purpose::Learner, 0);
             let replay =
-                crate::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+                crate::algo::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
             let (sequences, steps) = config.sequence_shape();
             for _ in 0..3 {
                 let batch = replay.sample(&mut rng, sequences as usize, steps as usize, 19);

@@ -8,14 +8,14 @@
 use tch::nn::{self, VarStore};
 use tch::{Device, Kind, Tensor};
 
+use crate::algo::model::actor::Actor;
+use crate::algo::model::critic::TwinCritic;
+use crate::algo::model::encoder::{Encoder, EncoderConfig};
+use crate::algo::model::memory::{Memory, State, Window};
+use crate::algo::model::Precision;
+use crate::algo::replay::{Layout, Sampled};
 use crate::config::{Config, ModelConfig};
 use crate::error::{LearnerError, Result};
-use crate::model::critic::TwinCritic;
-use crate::model::encoder::{Encoder, EncoderConfig};
-use crate::model::memory::{Memory, State, Window};
-use crate::model::policy::Actor;
-use crate::model::Precision;
-use crate::replay::{Layout, Sampled};
 
 /// Sizes the env dictates.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -364,8 +364,8 @@ pub fn bool_tensor(values: &[bool], shape: [i64; 2], device: Device) -> Tensor {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::algo::replay::{Episode, Replay};
     use crate::config::ModelKind;
-    use crate::replay::{Episode, Replay};
 
     fn networks(kind: ModelKind) -> Networks {
         let mut config = Config::default();
@@ -420,7 +420,8 @@ mod tests {
             let mut nets = Networks::new(&config, &VALVE, Device::Cpu);
             nets.copy_from(&weights).unwrap();
             let mut rng = crate::rng::stream(4, crate::rng::Purpose::Learner, 0);
-            let replay = crate::replay::fixtures::filled_replay(nets.replay_layout(), 2, &mut rng);
+            let replay =
+                crate::algo::replay::fixtures::filled_replay(nets.replay_layout(), 2, &mut rng);
             let batch = replay.sample(&mut rng, 2, 8, config.prefix() as usize);
             let features = nets.sequence_features(&batch);
             let mask = features.spatial_mask.as_ref().unwrap();
@@ -457,7 +458,7 @@ mod tests {
         let nets = Networks::new(&config, &VALVE, tch::Device::Cpu);
         let layout = nets.replay_layout();
         assert_eq!(layout.state, 2 * config.model.lstm_hidden as usize);
-        let capacity = 4 * crate::replay::CHUNK_SLOTS;
+        let capacity = 4 * crate::algo::replay::CHUNK_SLOTS;
         let mut replay = Replay::new(layout, capacity);
         let frames = 81; // a valve episode: 80 steps
 

@@ -13,10 +13,10 @@ use serde::{Deserialize, Serialize};
 use tch::Tensor;
 use tracing::warn;
 
+use crate::algo::networks::Networks;
+use crate::algo::sac::Sac;
 use crate::error::{LearnerError, Result};
-use crate::nets::Networks;
 use crate::rng::Rng;
-use crate::sac::Sac;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Counters {
@@ -212,8 +212,8 @@ pub fn load(run: &Path, sac: &mut Sac) -> Result<State> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::algo::networks::{Dims, VALVE};
     use crate::config::Config;
-    use crate::nets::{Dims, VALVE};
     use tch::{Device, Kind};
 
     #[test]

@@ -34,15 +34,15 @@ use clap::Args;
 use serde_json::{json, Map, Value};
 use tch::{Kind, Tensor};
 
+use crate::algo::networks::VALVE;
+use crate::algo::replay::fixtures::filled_replay;
+use crate::algo::replay::Replay;
+use crate::algo::sac::Sac;
 use crate::config::{Config, ModelKind};
 use crate::error::Result;
-use crate::nets::VALVE;
 use crate::platform::{cpu_name, has_amx_bf16, Precision};
-use crate::replay::fixtures::filled_replay;
-use crate::replay::Replay;
 use crate::rng::{stream, Purpose, Rng};
-use crate::sac::Sac;
-use crate::train::{self, TrainOptions};
+use crate::runtime::train::{self, TrainOptions};
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
@@ -169,7 +169,7 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
     };
     parts.insert("memory".into(), memory.into());
     let samples = sequences * steps;
-    let width = crate::nets::feature_width(&config.model, &dims) + dims.privileged;
+    let width = crate::algo::networks::feature_width(&config.model, &dims) + dims.privileged;
     let z = Tensor::randn([samples, width], (Kind::Float, tch::Device::Cpu));
     let actions = Tensor::rand([samples, dims.action], (Kind::Float, tch::Device::Cpu));
     let critics = time_ms(iterations, || {
@@ -198,7 +198,7 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
             adam.clip(10.0);
             adam.step();
         }
-        crate::sac::polyak(sac.target_store(), &sac.nets.representation, 0.005);
+        crate::algo::sac::polyak(sac.target_store(), &sac.nets.representation, 0.005);
     });
     parts.insert("optimizer".into(), optimizer.into());
     let accounted = sampling + encoder + memory + critics + actor + targets + optimizer;
@@ -214,8 +214,8 @@ fn sampled(
     sequences: usize,
     steps: usize,
     prefix: usize,
-) -> crate::replay::Sampled {
-    crate::augment::sample_shifted(
+) -> crate::algo::replay::Sampled {
+    crate::algo::augment::sample_shifted(
         replay,
         rng,
         [sequences, steps, prefix],
@@ -302,7 +302,7 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         let naive = kind
             .memory()
             .then(|| time_update(&config, 256, 1, prefix, args.iterations.min(5)));
-        let gflop = crate::flops::update(&config, &VALVE).total / 1e9;
+        let gflop = crate::algo::flops::update(&config, &VALVE).total / 1e9;
         let achieved = gflop / (ms / 1000.0);
         let cost = ms / 1000.0 * f32_rate;
         let parts = time_parts(&config, ms, args.iterations);

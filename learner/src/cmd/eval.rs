@@ -18,16 +18,16 @@ use clap::{Args, ValueEnum};
 use serde_json::json;
 use tracing::info;
 
-use crate::acting::{self, ActionBounds, Choice};
-use crate::checkpoint;
+use crate::algo::networks::Networks;
+use crate::algo::sac::Sac;
 use crate::config::Config;
 use crate::envclient::EnvClient;
 use crate::error::{LearnerError, Result};
-use crate::nets::Networks;
 use crate::rng::{EnvSeeds, Purpose};
-use crate::sac::Sac;
-use crate::train::dims_of;
-use crate::workers::{LocalWorker, WorkerCommand};
+use crate::runtime::action::{self, ActionBounds, Choice};
+use crate::runtime::checkpoint;
+use crate::runtime::local_worker::{LocalWorker, WorkerCommand};
+use crate::runtime::train::dims_of;
 
 /// Which weights of a run to evaluate.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -167,13 +167,13 @@ async fn evaluate(args: &EvalArgs, config: &Config, address: &str) -> Result<Vec
         let mut per_episode = vec![];
         for _ in 0..batches {
             let batch_seeds = seeds.take(k);
-            let window = acting::memory_window(&config.model, k);
-            let successes = acting::deterministic_episodes(
+            let window = action::memory_window(&config.model, k);
+            let successes = action::deterministic_episodes(
                 &mut client,
                 &batch_seeds,
                 scenario,
                 window,
-                |b, w| acting::act(&nets, b, w, Choice::Deterministic, &bounds),
+                |b, w| action::act(&nets, b, w, Choice::Deterministic, &bounds),
             )
             .await?;
             per_episode.extend(batch_seeds.into_iter().zip(successes));
@@ -196,7 +196,7 @@ pub fn load_policy(
     config: &Config,
     low: &[f32],
     high: &[f32],
-    dims: &crate::nets::Dims,
+    dims: &crate::algo::networks::Dims,
 ) -> Result<Networks> {
     match policy {
         Policy::Best => {
@@ -223,7 +223,7 @@ pub fn load_policy(
 
 fn summarise(scenario: &str, per_episode: Vec<(i64, f64)>) -> ScenarioResult {
     let successes: Vec<f64> = per_episode.iter().map(|(_, s)| *s).collect();
-    let (mean, std) = acting::mean_and_std(&successes);
+    let (mean, std) = action::mean_and_std(&successes);
     ScenarioResult {
         scenario: scenario.into(),
         success_mean: mean,

@@ -3,12 +3,12 @@
 
 use tch::{Kind, Tensor};
 
+use crate::algo::model::actor::to_bounds;
+use crate::algo::model::memory::Window;
+use crate::algo::networks::Networks;
 use crate::config::ModelConfig;
 use crate::envclient::{Batch, EnvClient};
 use crate::error::Result;
-use crate::model::memory::Window;
-use crate::model::policy::to_bounds;
-use crate::nets::Networks;
 use crate::rng::{normals, uniforms, Rng};
 
 /// How the policy picks actions.
@@ -37,7 +37,7 @@ impl ActionBounds {
     }
 
     /// Maps squashed actions (K, du) in [-1, 1] onto the bounds, as the actor's
-    /// log-probability assumes (`policy::to_bounds`).
+    /// log-probability assumes (`actor::to_bounds`).
     pub fn to_env(&self, squashed: &Tensor) -> Tensor {
         let bound = |values: &[f32]| Tensor::from_slice(values).to_device(squashed.device());
         to_bounds(squashed, &bound(&self.low), &bound(&self.high))
@@ -245,8 +245,8 @@ pub fn privileged_of(batch: &Batch, keys: &[(String, Feature)], env: usize) -> V
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::algo::networks::VALVE;
     use crate::config::{Config, ModelKind};
-    use crate::nets::VALVE;
     use crate::rng::{stream, Purpose};
 
     fn batch(k: usize) -> Batch {

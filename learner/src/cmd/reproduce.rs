@@ -337,7 +337,7 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
             failures.join("; ")
         )));
     }
-    let status = Command::new(crate::workers::python())
+    let status = Command::new(crate::runtime::local_worker::python())
         .args(["-m", "vacm_analysis", "table1"])
         .args(jobs.iter().map(|(m, s, _)| kept_dir(*m, *s)))
         .arg("--out")

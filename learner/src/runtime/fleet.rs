@@ -15,10 +15,10 @@ use std::time::{Duration, Instant};
 use tokio::task::JoinHandle;
 use tracing::{info, warn};
 
-use crate::actors::{self, ActorContext, ActorMessage, ActorTemplate, Shared};
 use crate::envclient;
 use crate::error::{LearnerError, Result};
-use crate::workers::LocalWorker;
+use crate::runtime::actor::{self, ActorContext, ActorMessage, ActorTemplate, Shared};
+use crate::runtime::local_worker::LocalWorker;
 
 struct Slot {
     address: String,
@@ -64,7 +64,7 @@ impl Fleet {
             }
             resets[worker].clone()
         };
-        let task = tokio::spawn(actors::run(ActorContext {
+        let task = tokio::spawn(actor::run(ActorContext {
             common: self.template.clone(),
             worker,
             address: address.into(),

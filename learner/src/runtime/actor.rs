@@ -12,17 +12,17 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::Sender;
 use tracing::{info, warn};
 
-use crate::acting::{self, privileged_of, Acted, ActionBounds, Choice, Feature, Noise};
-use crate::collector::{EpisodeCollector, FinishedEpisode, Frame, Transition};
+use crate::algo::model::memory::Window;
+use crate::algo::networks::{Dims, Networks};
+use crate::algo::replay::Layout;
 use crate::config::{Config, SacConfig};
 use crate::envclient::{Batch, EnvClient};
 use crate::error::{LearnerError, Result};
-use crate::model::memory::Window;
-use crate::nets::{Dims, Networks};
-use crate::replay::Layout;
 use crate::rng::{stream, EnvSeeds, Purpose, Rng};
-use crate::schedule::UpdateBudget;
-use crate::workers::LocalWorker;
+use crate::runtime::action::{self, privileged_of, Acted, ActionBounds, Choice, Feature, Noise};
+use crate::runtime::collector::{EpisodeCollector, FinishedEpisode, Frame, Transition};
+use crate::runtime::local_worker::LocalWorker;
+use crate::runtime::schedule::UpdateBudget;
 
 /// Counters and flags shared by the actors and the learner.
 pub struct Shared {
@@ -188,7 +188,7 @@ impl ActorContext {
                 &self.common.shared.policy
             };
             let nets = policy.lock().expect("policy lock");
-            acting::act(&nets, batch, window, choice, &self.common.bounds)
+            action::act(&nets, batch, window, choice, &self.common.bounds)
         })
     }
 
@@ -213,7 +213,7 @@ impl ActorContext {
 
     /// A memory window for `envs` envs (the memory models).
     fn window(&self, envs: usize) -> Option<Window> {
-        acting::memory_window(&self.common.config.model, envs)
+        action::memory_window(&self.common.config.model, envs)
     }
 
     fn evaluation_pending(&self, evaluations_done: u64) -> bool {
@@ -535,7 +535,7 @@ async fn evaluate(ctx: &ActorContext, client: &mut EnvClient, round: u64) -> Res
     let mut scores = Vec::with_capacity(batches * k);
     for _ in 0..batches {
         let (batch_seeds, window) = (seeds.take(k), ctx.window(k));
-        let played = acting::deterministic_episodes(client, &batch_seeds, "", window, |b, w| {
+        let played = action::deterministic_episodes(client, &batch_seeds, "", window, |b, w| {
             ctx.act(b, w, Choice::Deterministic)
         });
         scores.extend(played.await?);
@@ -552,7 +552,7 @@ async fn evaluate(ctx: &ActorContext, client: &mut EnvClient, round: u64) -> Res
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nets::VALVE;
+    use crate::algo::networks::VALVE;
 
     fn context() -> (ActorContext, crossbeam_channel::Receiver<ActorMessage>) {
         let config = Config::default(); // VACM: with memory, so states are recorded

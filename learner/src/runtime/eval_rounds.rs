@@ -6,10 +6,10 @@
 use std::collections::{BTreeSet, HashSet};
 use std::sync::atomic::Ordering;
 
-use crate::actors::Shared;
-use crate::checkpoint::BestEvaluation;
+use crate::algo::networks::Networks;
 use crate::error::Result;
-use crate::nets::Networks;
+use crate::runtime::actor::Shared;
+use crate::runtime::checkpoint::BestEvaluation;
 
 /// One round in progress.
 #[derive(Debug)]
@@ -89,7 +89,7 @@ impl EvaluationRound {
         if waiting || self.successes.is_empty() {
             return None;
         }
-        let (mean, std) = crate::acting::mean_and_std(&self.successes);
+        let (mean, std) = crate::runtime::action::mean_and_std(&self.successes);
         Some(EvaluationResult {
             env_steps: self.env_steps,
             updates: self.updates,

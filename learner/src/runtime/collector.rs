@@ -2,7 +2,7 @@
 //! LSTM state acting had before it, each transition's action, reward and termination. The
 //! learner gets the episode whole, when it ends.
 
-use crate::replay::{Episode, Layout};
+use crate::algo::replay::{Episode, Layout};
 
 /// One observed frame of one env.
 #[derive(Clone, Copy, Debug)]
@@ -103,7 +103,7 @@ impl EpisodeCollector {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::replay::Replay;
+    use crate::algo::replay::Replay;
 
     const LAYOUT: Layout = Layout {
         image: 4,

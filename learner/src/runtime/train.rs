@@ -16,21 +16,21 @@ use crossbeam_channel::bounded;
 use serde_json::json;
 use tracing::{info, warn};
 
-use crate::acting::{privileged_keys, ActionBounds, Feature};
-use crate::actors::{ActorMessage, ActorTemplate, Shared};
-use crate::checkpoint::{self, Counters};
+use crate::algo::networks::{Dims, Networks};
+use crate::algo::sac::Sac;
 use crate::config::Config;
 use crate::envclient::WorkerSpec;
 use crate::error::{LearnerError, Result};
-use crate::fleet::{self, Fleet};
-use crate::learner::{Learner, LearnerParts};
-use crate::nets::{Dims, Networks};
 use crate::rng::{stream, Purpose};
-use crate::sac::Sac;
-use crate::workers::{LocalWorker, WorkerCommand};
+use crate::runtime::action::{privileged_keys, ActionBounds, Feature};
+use crate::runtime::actor::{ActorMessage, ActorTemplate, Shared};
+use crate::runtime::checkpoint::{self, Counters};
+use crate::runtime::fleet::{self, Fleet};
+use crate::runtime::learner::{Learner, LearnerParts};
+use crate::runtime::local_worker::{LocalWorker, WorkerCommand};
 use crate::CODE_VERSION;
 
-pub use crate::learner::Summary;
+pub use crate::runtime::learner::Summary;
 
 /// Messages in flight between the actors and the learner.
 const CHANNEL_CAPACITY: usize = 64;

@@ -18,8 +18,8 @@
 //! `sac.target_representation` also the target encoder and memory), and the actor loss
 //! (actor and critics on B T samples, forward and backward).
 
+use crate::algo::networks::{feature_width, observation_width, Dims};
 use crate::config::Config;
-use crate::nets::{feature_width, observation_width, Dims};
 
 /// FLOPs of a linear layer per sample.
 fn linear(input: i64, output: i64) -> f64 {
@@ -136,8 +136,8 @@ pub fn update(config: &Config, dims: &Dims) -> UpdateFlops {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::algo::networks::VALVE;
     use crate::config::ModelKind;
-    use crate::nets::VALVE;
 
     #[test]
     fn layer_counts_match_a_hand_count() {

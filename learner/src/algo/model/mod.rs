@@ -1,10 +1,10 @@
 //! The paper's networks, one file each; parameters are named by path (`encoder.conv1.weight`,
 //! `memory.lstm.weight_ih_l0`, ...) so checkpoint keys stay stable.
 
+pub mod actor;
 pub mod critic;
 pub mod encoder;
 pub mod memory;
-pub mod policy;
 pub mod spatial_attention;
 
 use tch::nn;

@@ -12,18 +12,18 @@ use crossbeam_channel::{Receiver, RecvTimeoutError};
 use serde_json::{json, Map, Value};
 use tracing::{info, warn};
 
-use crate::actors::{ActorMessage, Shared};
-use crate::augment::sample_shifted;
-use crate::checkpoint;
-use crate::collector::FinishedEpisode;
+use crate::algo::augment::sample_shifted;
+use crate::algo::replay::Replay;
+use crate::algo::sac::{Sac, UpdateStats};
 use crate::config::Config;
 use crate::error::Result;
-use crate::evaluation::{EvaluationResult, EvaluationRound};
-use crate::metrics::Metrics;
-use crate::replay::Replay;
-use crate::report::Reporter;
-use crate::sac::{Sac, UpdateStats};
-use crate::schedule::{RunSchedule, StopReason};
+use crate::runtime::actor::{ActorMessage, Shared};
+use crate::runtime::checkpoint;
+use crate::runtime::collector::FinishedEpisode;
+use crate::runtime::eval_rounds::{EvaluationResult, EvaluationRound};
+use crate::runtime::metrics::Metrics;
+use crate::runtime::progress::Reporter;
+use crate::runtime::schedule::{RunSchedule, StopReason};
 use crate::CODE_VERSION;
 
 /// Updates between `train` metric records.
@@ -417,8 +417,8 @@ fn as_map(value: Value) -> Map<String, Value> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::algo::networks::{Dims, Networks, VALVE};
     use crate::config::ModelKind;
-    use crate::nets::{Dims, Networks, VALVE};
     use crate::rng::{stream, Purpose};
     use std::sync::atomic::AtomicU64;
 
@@ -475,7 +475,8 @@ mod tests {
         .unwrap();
         let thread = std::thread::spawn(move || learner.run());
         let mut rng = stream(1, Purpose::Learner, 0);
-        let layout = crate::nets::Networks::new(&config, &dims, tch::Device::Cpu).replay_layout();
+        let layout =
+            crate::algo::networks::Networks::new(&config, &dims, tch::Device::Cpu).replay_layout();
         sender
             .send(ActorMessage::Connected {
                 worker: 0,
@@ -485,7 +486,7 @@ mod tests {
             .unwrap();
         for _ in 0..3 {
             let finished = FinishedEpisode {
-                episode: crate::replay::fixtures::random_episode(layout, &mut rng),
+                episode: crate::algo::replay::fixtures::random_episode(layout, &mut rng),
                 success: 0.5,
                 ret: 1.0,
             };

@@ -1,0 +1,17 @@
+//! A training run: one actor task per env worker (`actor`, choosing actions with `action`,
+//! assembling episodes in `collector`, the set of them in `fleet`, local worker processes in
+//! `local_worker`), the update thread (`learner`) with its schedule, in-run evaluation rounds
+//! (`eval_rounds`), checkpoints, metrics and progress; `train` wires them together.
+
+pub mod action;
+pub mod actor;
+pub mod checkpoint;
+pub mod collector;
+pub mod eval_rounds;
+pub mod fleet;
+pub mod learner;
+pub mod local_worker;
+pub mod metrics;
+pub mod progress;
+pub mod schedule;
+pub mod train;
