@@ -42,6 +42,7 @@ use crate::config::{Config, ModelKind};
 use crate::error::Result;
 use crate::platform::{cpu_name, has_amx_bf16, Precision};
 use crate::rng::{stream, Purpose, Rng};
+use crate::runtime::run_dir::RunDir;
 use crate::runtime::train::{self, TrainOptions};
 
 #[derive(Args, Debug)]
@@ -439,7 +440,7 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         let summary = train::train(
             config,
             TrainOptions {
-                out: out.clone(),
+                run: RunDir::new(&out),
                 resume: false,
                 progress: false,
             },
@@ -447,7 +448,7 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         )
         .await?;
         let wall = started.elapsed().as_secs_f64();
-        let last_train = std::fs::read_to_string(out.join("metrics.jsonl"))?
+        let last_train = std::fs::read_to_string(RunDir::new(&out).metrics())?
             .lines()
             .filter_map(|l| serde_json::from_str::<Value>(l).ok())
             .rfind(|v| v["kind"] == "train");

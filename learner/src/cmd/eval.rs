@@ -7,53 +7,36 @@
 //! (the visual changes never alter the valve's trajectory). The same run, policy, seed and
 //! options give the same numbers. Results go to `RUN/eval/POLICY.json` and `.csv`.
 //!
-//! Table I uses `--policy best`: the weights a run kept for its best in-run evaluation on
-//! the base scene. That choice used the base scene's in-run seeds only, so the held-out
-//! numbers here are not selected on.
+//! `--policy best` loads the weights a run kept for its best in-run evaluation on the base
+//! scene, `--policy last` those it ended with. On the base scene a reset is deterministic:
+//! the held-out base episode is the very episode `best/` was chosen on, so `best/`'s base
+//! score is selected, not held out (its changed scenarios' scores are held out).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
-use clap::{Args, ValueEnum};
+use clap::Args;
 use serde_json::json;
-use tracing::info;
 
-use crate::algo::networks::Networks;
-use crate::algo::sac::Sac;
 use crate::config::Config;
 use crate::envclient::EnvClient;
 use crate::error::{LearnerError, Result};
 use crate::rng::{EnvSeeds, Purpose};
 use crate::runtime::action::{self, ActionBounds, Choice};
-use crate::runtime::checkpoint;
-use crate::runtime::local_worker::{LocalWorker, WorkerCommand};
-use crate::runtime::train::dims_of;
-
-/// Which weights of a run to evaluate.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum Policy {
-    /// `best/`: the best in-run evaluation's weights (Table I's choice).
-    Best,
-    /// The last checkpoint's weights.
-    Last,
-}
-
-impl Policy {
-    pub fn name(self) -> &'static str {
-        match self {
-            Policy::Best => "best",
-            Policy::Last => "last",
-        }
-    }
-}
+use crate::runtime::checkpoint::{self, Weights};
+use crate::runtime::env_shape::dims_of;
+use crate::runtime::eval_rounds::mean_and_std;
+use crate::runtime::local_worker::{LocalWorkers, WorkerCommand};
+use crate::runtime::run_dir::{RunDir, WorkerLogs};
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
     /// The run folder (its config.toml, best/ and checkpoint/).
     #[arg(long)]
     pub run: PathBuf,
-    #[arg(long, value_enum, default_value_t = Policy::Best)]
-    pub policy: Policy,
+    /// Which weights: best (selected on the in-run evaluations) or last.
+    #[arg(long, value_enum, default_value_t = Weights::Best)]
+    pub policy: Weights,
     /// Scenarios, comma-separated.
     #[arg(
         long,
@@ -90,67 +73,46 @@ pub struct ScenarioResult {
     pub per_episode: Vec<(i64, f64)>,
 }
 
-/// A trained run's config (`RUN/config.toml`); an error names the run when it has none.
-pub fn read_run_config(run: &Path) -> Result<Config> {
-    let text = std::fs::read_to_string(run.join("config.toml"))
-        .map_err(|e| LearnerError::Config(format!("{} has no config.toml: {e}", run.display())))?;
-    Config::from_toml(&text)
-}
-
-/// An error naming the first of `scenarios` the worker does not offer, and what it offers.
-pub fn check_scenarios<'a>(
-    spec: &crate::envclient::WorkerSpec,
-    scenarios: impl IntoIterator<Item = &'a String>,
-) -> Result<()> {
-    match scenarios.into_iter().find(|s| !spec.scenarios.contains(s)) {
-        Some(scenario) => Err(LearnerError::Config(format!(
-            "unknown scenario {scenario:?}; {} offers {:?}",
-            spec.env_id, spec.scenarios
-        ))),
-        None => Ok(()),
-    }
-}
-
 /// Runs `vacm eval`; returns each scenario's result (also written to disk).
 pub async fn run(args: EvalArgs) -> Result<Vec<ScenarioResult>> {
-    let config = read_run_config(&args.run)?;
+    let run = RunDir::new(&args.run);
+    let config = run.read_config()?;
     if args.episodes == 0 {
         return Err(LearnerError::Config("--episodes must be at least 1".into()));
     }
-    let local = match &args.env_addr {
-        Some(_) => None,
+    let workers = match &args.env_addr {
+        Some(_) => LocalWorkers::none(),
         None => {
-            let mut options = config.run.env_options.clone();
-            options.extend(args.env_option.iter().cloned());
-            let command = WorkerCommand {
-                env: config.run.env.clone(),
-                num_envs: args.envs.unwrap_or(config.run.envs_per_worker),
-                options,
-                log_dir: args.run.join("eval").join("workers"),
-            };
-            Some(LocalWorker::start(command, 0).await?)
+            let command = WorkerCommand::for_run(
+                &run,
+                &config.run,
+                args.envs,
+                &args.env_option,
+                WorkerLogs::Eval,
+            );
+            LocalWorkers::start(&command, 1).await?
         }
     };
-    let address = match (&args.env_addr, &local) {
-        (Some(address), _) => address.clone(),
-        (None, Some(worker)) => worker.address.clone(),
-        (None, None) => unreachable!("a local worker was started"),
+    let address = match &args.env_addr {
+        Some(address) => address.clone(),
+        None => workers.addresses().remove(0),
     };
-    let result = evaluate(&args, &config, &address).await;
-    if let Some(worker) = local {
-        worker.stop().await;
-    }
-    result
+    workers.run(evaluate(&args, &run, &config, &address)).await
 }
 
-async fn evaluate(args: &EvalArgs, config: &Config, address: &str) -> Result<Vec<ScenarioResult>> {
+async fn evaluate(
+    args: &EvalArgs,
+    run: &RunDir,
+    config: &Config,
+    address: &str,
+) -> Result<Vec<ScenarioResult>> {
     let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
     let mut client = EnvClient::connect(address, deadline).await?;
     let spec = client.spec.clone();
-    check_scenarios(&spec, &args.scenarios)?;
+    spec.check_scenarios(&args.scenarios)?;
     let (dims, _) = dims_of(&spec, config);
-    let nets = load_policy(
-        &args.run,
+    let nets = checkpoint::load_weights(
+        run,
         args.policy,
         config,
         &spec.action_low,
@@ -185,45 +147,13 @@ async fn evaluate(args: &EvalArgs, config: &Config, address: &str) -> Result<Vec
         );
         results.push(result);
     }
-    write(args, config, &spec.env_id, &results)?;
+    write(args, run, config, &spec.env_id, &results)?;
     Ok(results)
-}
-
-/// The networks of a run's `policy`, on the CPU.
-pub fn load_policy(
-    run: &Path,
-    policy: Policy,
-    config: &Config,
-    low: &[f32],
-    high: &[f32],
-    dims: &crate::algo::networks::Dims,
-) -> Result<Networks> {
-    match policy {
-        Policy::Best => {
-            let mut nets = Networks::new(config, dims, tch::Device::Cpu);
-            let best = checkpoint::load_best(run, &mut nets)?;
-            info!(
-                env_steps = best.env_steps,
-                success = best.success,
-                "evaluating best/"
-            );
-            Ok(nets)
-        }
-        Policy::Last => {
-            let mut sac = Sac::new(config, dims, low, high, tch::Device::Cpu);
-            let state = checkpoint::load(run, &mut sac)?;
-            info!(
-                env_steps = state.counters.env_steps,
-                "evaluating the last checkpoint"
-            );
-            Ok(sac.nets)
-        }
-    }
 }
 
 fn summarise(scenario: &str, per_episode: Vec<(i64, f64)>) -> ScenarioResult {
     let successes: Vec<f64> = per_episode.iter().map(|(_, s)| *s).collect();
-    let (mean, std) = action::mean_and_std(&successes);
+    let (mean, std) = mean_and_std(&successes);
     ScenarioResult {
         scenario: scenario.into(),
         success_mean: mean,
@@ -233,11 +163,17 @@ fn summarise(scenario: &str, per_episode: Vec<(i64, f64)>) -> ScenarioResult {
     }
 }
 
-fn write(args: &EvalArgs, config: &Config, env: &str, results: &[ScenarioResult]) -> Result<()> {
+fn write(
+    args: &EvalArgs,
+    run: &RunDir,
+    config: &Config,
+    env: &str,
+    results: &[ScenarioResult],
+) -> Result<()> {
     let base = args
         .out
         .clone()
-        .unwrap_or_else(|| args.run.join("eval").join(args.policy.name()));
+        .unwrap_or_else(|| run.eval(args.policy.name()));
     if let Some(parent) = base.parent() {
         std::fs::create_dir_all(parent)?;
     }

@@ -24,6 +24,8 @@ use tracing::info;
 
 use crate::config::ModelKind;
 use crate::error::{LearnerError, Result};
+use crate::runtime::checkpoint::{self, Weights};
+use crate::runtime::run_dir::RunDir;
 
 #[derive(Args, Debug)]
 pub struct ReproduceArgs {
@@ -61,24 +63,12 @@ pub struct ReproduceArgs {
     pub train_args: Vec<String>,
 }
 
-/// What is kept of an evaluated run, relative to its folder.
-pub const KEPT_FILES: [&str; 8] = [
-    "config.toml",
-    "summary.json",
-    "runs.jsonl",
-    "metrics.jsonl",
-    "eval/best.json",
-    "eval/best.csv",
-    "best/best.json",
-    "best/model.safetensors",
-];
-
-/// Copies a run's `KEPT_FILES` into `kept` (replacing an older copy whole: a partial copy
+/// Copies a run's `RunDir::KEPT` files into `kept` (replacing an older copy whole: a partial copy
 /// never looks done, as `eval/best.json` is written last).
 pub fn keep_run(run: &Path, kept: &Path) -> Result<()> {
     let staging = kept.with_extension("partial");
     let _ = std::fs::remove_dir_all(&staging);
-    for file in KEPT_FILES {
+    for file in RunDir::KEPT {
         let from = run.join(file);
         if !from.is_file() {
             return Err(LearnerError::Reproduce(format!(
@@ -97,7 +87,11 @@ pub fn keep_run(run: &Path, kept: &Path) -> Result<()> {
 
 /// Whether a (model, seed) is kept: trained and evaluated, here or elsewhere.
 pub fn is_kept(kept: &Path) -> bool {
-    kept.join("eval/best.json").is_file() && kept.join("best/model.safetensors").is_file()
+    let kept = RunDir::new(kept);
+    kept.eval(Weights::Best.name())
+        .with_extension("json")
+        .is_file()
+        && checkpoint::has_best(&kept)
 }
 
 /// Parses `0-9` or `0,3,5`.
@@ -140,12 +134,12 @@ pub fn run_state(run: &Path) -> RunState {
                 .map(|s| s as u64)
         }
     };
-    if !run.join("checkpoint/state.json").exists() {
+    if !checkpoint::has_checkpoint(&RunDir::new(run)) {
         return RunState::New;
     }
     match (
-        steps("summary.json", "/env_steps"),
-        steps("config.toml", ""),
+        steps(RunDir::SUMMARY, "/env_steps"),
+        steps(RunDir::CONFIG, ""),
     ) {
         (Some(done), Some(wanted)) if done >= wanted => RunState::Finished,
         _ => RunState::Unfinished,
@@ -373,7 +367,7 @@ mod tests {
         let root = std::env::temp_dir().join(format!("vacm-keep-{}", std::process::id()));
         let (run, kept) = (root.join("run"), root.join("kept/vacm-seed0"));
         let _ = std::fs::remove_dir_all(&root);
-        for file in KEPT_FILES {
+        for file in RunDir::KEPT {
             let path = run.join(file);
             std::fs::create_dir_all(path.parent().unwrap()).unwrap();
             std::fs::write(path, file).unwrap();

@@ -1,5 +1,5 @@
-//! Batched inference for K envs: the policy's actions, the exploration noise, and the
-//! privileged state the asymmetric critic reads from the env's info.
+//! Batched inference for K envs: the acting copy's actions, the exploration noise, and
+//! deterministic episodes (in-run evaluation and `vacm eval`).
 
 use tch::{Kind, Tensor};
 
@@ -114,14 +114,6 @@ pub fn memory_window(model: &ModelConfig, envs: usize) -> Option<Window> {
     })
 }
 
-/// Mean and population standard deviation of episode success rates.
-pub fn mean_and_std(successes: &[f64]) -> (f64, f64) {
-    let n = successes.len() as f64;
-    let mean = successes.iter().sum::<f64>() / n;
-    let variance = successes.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / n;
-    (mean, variance.sqrt())
-}
-
 /// One deterministic episode on each of a worker's K envs, reset with `seeds` (K of them)
 /// in `scenario` ("" for the worker's own): their success rates (eqs. 6-8; NaN for an env
 /// that reports none). `act` picks the K actions, advancing `window` (the memory models).
@@ -191,55 +183,6 @@ impl Noise {
         let fresh = normals(rng, self.action_dim);
         self.values[env * self.action_dim..(env + 1) * self.action_dim].copy_from_slice(&fresh);
     }
-}
-
-/// How a privileged entry is derived from an info scalar.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Feature {
-    Raw,
-    Cos,
-    Sin,
-    /// cos(3 x) and sin(3 x).
-    Cos3,
-    Sin3,
-}
-
-/// Privileged entries derived from the env's info scalars, for the asymmetric critic.
-pub fn privileged_keys(info_keys: &[String]) -> Vec<(String, Feature)> {
-    let has = |key: &str| info_keys.iter().any(|k| k == key);
-    let mut out = vec![];
-    if has("target_error") {
-        out.push(("target_error".into(), Feature::Raw));
-    }
-    for key in ["valve_angle", "target_angle"] {
-        if has(key) {
-            out.push((key.into(), Feature::Cos));
-            out.push((key.into(), Feature::Sin));
-        }
-    }
-    if has("valve_angle") {
-        // The 3-spoke valve looks the same every 2 pi / 3: what an image can tell.
-        out.push(("valve_angle".into(), Feature::Cos3));
-        out.push(("valve_angle".into(), Feature::Sin3));
-    }
-    out
-}
-
-/// Env `env`'s privileged entries in `batch` (0 for an absent or NaN value).
-pub fn privileged_of(batch: &Batch, keys: &[(String, Feature)], env: usize) -> Vec<f32> {
-    keys.iter()
-        .map(|(key, feature)| {
-            let value = batch.info(key).map_or(0.0, |v| v[env]);
-            let value = if value.is_nan() { 0.0 } else { value };
-            (match feature {
-                Feature::Raw => value,
-                Feature::Cos => value.cos(),
-                Feature::Sin => value.sin(),
-                Feature::Cos3 => (3.0 * value).cos(),
-                Feature::Sin3 => (3.0 * value).sin(),
-            }) as f32
-        })
-        .collect()
 }
 
 #[cfg(test)]
@@ -313,22 +256,5 @@ mod tests {
             / var;
         assert!(mean.abs() < 0.1 && (var - 1.0).abs() < 0.1, "{mean} {var}");
         assert!((lag - 0.8).abs() < 0.03, "lag-one correlation {lag}");
-    }
-
-    #[test]
-    fn privileged_entries_follow_the_info_keys() {
-        let keys = privileged_keys(&["valve_angle".into(), "success".into()]);
-        assert_eq!(keys.len(), 4);
-        let batch = Batch {
-            info: vec![(
-                "valve_angle".into(),
-                vec![std::f64::consts::PI / 3.0, f64::NAN],
-            )],
-            ..Default::default()
-        };
-        let first = privileged_of(&batch, &keys, 0);
-        assert!((first[0] - 0.5).abs() < 1e-6); // cos(pi/3)
-        assert!((first[2] + 1.0).abs() < 1e-6); // cos(3 pi/3)
-        assert_eq!(privileged_of(&batch, &keys, 1), [1.0, 0.0, 1.0, 0.0]); // NaN -> 0
     }
 }

@@ -19,8 +19,9 @@ use crate::config::{Config, SacConfig};
 use crate::envclient::{Batch, EnvClient};
 use crate::error::{LearnerError, Result};
 use crate::rng::{stream, EnvSeeds, Purpose, Rng};
-use crate::runtime::action::{self, privileged_of, Acted, ActionBounds, Choice, Feature, Noise};
+use crate::runtime::action::{self, Acted, ActionBounds, Choice, Noise};
 use crate::runtime::collector::{EpisodeCollector, FinishedEpisode, Frame, Transition};
+use crate::runtime::env_shape::{privileged_of, Feature};
 use crate::runtime::local_worker::LocalWorker;
 use crate::runtime::schedule::UpdateBudget;
 

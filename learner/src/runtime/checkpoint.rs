@@ -11,12 +11,14 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
-use tracing::warn;
+use tracing::{info, warn};
 
-use crate::algo::networks::Networks;
+use crate::algo::networks::{Dims, Networks};
 use crate::algo::sac::Sac;
+use crate::config::Config;
 use crate::error::{LearnerError, Result};
 use crate::rng::Rng;
+use crate::runtime::run_dir::RunDir;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Counters {
@@ -77,18 +79,71 @@ fn error(path: &Path, message: impl ToString) -> LearnerError {
     }
 }
 
-pub fn dir(run: &Path) -> PathBuf {
-    run.join("checkpoint")
-}
+/// The checkpoint's files inside its folder.
+const STATE: &str = "state.json";
+const TENSORS: &str = "model.safetensors";
+const BEST: &str = "best.json";
 
 /// Whether `run` holds a checkpoint to resume (one that a kill left moved aside counts:
 /// it is put back first).
-pub fn has_checkpoint(run: &Path) -> bool {
-    recover(&dir(run)).is_ok() && dir(run).join("state.json").exists()
+pub fn has_checkpoint(run: &RunDir) -> bool {
+    recover(&run.checkpoint()).is_ok() && run.checkpoint().join(STATE).exists()
 }
 
-pub fn best_dir(run: &Path) -> PathBuf {
-    run.join("best")
+/// Whether `run` has kept a best policy (its weights file is there).
+pub fn has_best(run: &RunDir) -> bool {
+    run.best().join(TENSORS).is_file()
+}
+
+/// Which weights of a run to load: "policy" in `vacm eval --policy` and `vacm saliency`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Weights {
+    /// `best/`: the weights of the run's best in-run evaluation (selected on those
+    /// evaluations' episodes).
+    Best,
+    /// The last checkpoint's weights.
+    Last,
+}
+
+impl Weights {
+    pub fn name(self) -> &'static str {
+        match self {
+            Weights::Best => "best",
+            Weights::Last => "last",
+        }
+    }
+}
+
+/// The networks of a run's `weights`, on the CPU, built with the run's config.
+pub fn load_weights(
+    run: &RunDir,
+    weights: Weights,
+    config: &Config,
+    action_low: &[f32],
+    action_high: &[f32],
+    dims: &Dims,
+) -> Result<Networks> {
+    match weights {
+        Weights::Best => {
+            let mut nets = Networks::new(config, dims, tch::Device::Cpu);
+            let best = load_best(run, &mut nets)?;
+            info!(
+                env_steps = best.env_steps,
+                success = best.success,
+                "loaded best/"
+            );
+            Ok(nets)
+        }
+        Weights::Last => {
+            let mut sac = Sac::new(config, dims, action_low, action_high, tch::Device::Cpu);
+            let state = load(run, &mut sac)?;
+            info!(
+                env_steps = state.counters.env_steps,
+                "loaded the last checkpoint"
+            );
+            Ok(sac.nets)
+        }
+    }
 }
 
 /// Where `publish` moves the folder it replaces while it renames the new one in.
@@ -134,8 +189,7 @@ fn publish(
     }
     std::fs::create_dir_all(&staging)?;
     let named: Vec<(&str, &Tensor)> = tensors.iter().map(|(n, t)| (n.as_str(), t)).collect();
-    Tensor::write_safetensors(&named, staging.join("model.safetensors"))
-        .map_err(|e| error(target, e))?;
+    Tensor::write_safetensors(&named, staging.join(TENSORS)).map_err(|e| error(target, e))?;
     std::fs::write(staging.join(json_name), json)?;
     recover(target)?;
     let previous = previous_of(target);
@@ -152,21 +206,22 @@ fn publish(
     Ok(())
 }
 
-pub fn save(run: &Path, sac: &Sac, state: &State) -> Result<()> {
-    let json = serde_json::to_string_pretty(state).map_err(|e| error(&dir(run), e))?;
-    publish(&dir(run), &sac.state_tensors(), "state.json", json)
+pub fn save(run: &RunDir, sac: &Sac, state: &State) -> Result<()> {
+    let target = run.checkpoint();
+    let json = serde_json::to_string_pretty(state).map_err(|e| error(&target, e))?;
+    publish(&target, &sac.state_tensors(), STATE, json)
 }
 
 /// Keeps `nets` (the weights an evaluation played) as the run's best policy.
-pub fn save_best(run: &Path, nets: &Networks, best: &BestEvaluation) -> Result<()> {
-    let json = serde_json::to_string_pretty(best).map_err(|e| error(&best_dir(run), e))?;
-    publish(&best_dir(run), &nets.named_variables(), "best.json", json)
+pub fn save_best(run: &RunDir, nets: &Networks, best: &BestEvaluation) -> Result<()> {
+    let json = serde_json::to_string_pretty(best).map_err(|e| error(&run.best(), e))?;
+    publish(&run.best(), &nets.named_variables(), BEST, json)
 }
 
 /// What a run's `best/` says about itself, if it has one.
-pub fn read_best(run: &Path) -> Result<Option<BestEvaluation>> {
-    recover(&best_dir(run))?;
-    let path = best_dir(run).join("best.json");
+pub fn read_best(run: &RunDir) -> Result<Option<BestEvaluation>> {
+    recover(&run.best())?;
+    let path = run.best().join(BEST);
     if !path.exists() {
         return Ok(None);
     }
@@ -176,15 +231,15 @@ pub fn read_best(run: &Path) -> Result<Option<BestEvaluation>> {
 }
 
 /// Loads a run's best policy into `nets` (built with the run's config).
-pub fn load_best(run: &Path, nets: &mut Networks) -> Result<BestEvaluation> {
-    let target = best_dir(run);
+pub fn load_best(run: &RunDir, nets: &mut Networks) -> Result<BestEvaluation> {
+    let target = run.best();
     let best = read_best(run)?.ok_or_else(|| {
         error(
             &target,
             "no best policy here (a run keeps one after its first evaluation)",
         )
     })?;
-    let saved = Tensor::read_safetensors(target.join("model.safetensors"))
+    let saved = Tensor::read_safetensors(target.join(TENSORS))
         .map_err(|e| error(&target, e))?
         .into_iter()
         .collect();
@@ -193,16 +248,15 @@ pub fn load_best(run: &Path, nets: &mut Networks) -> Result<BestEvaluation> {
     Ok(best)
 }
 
-pub fn load(run: &Path, sac: &mut Sac) -> Result<State> {
-    let target = dir(run);
+pub fn load(run: &RunDir, sac: &mut Sac) -> Result<State> {
+    let target = run.checkpoint();
     recover(&target)?;
-    if !target.join("state.json").exists() {
+    if !target.join(STATE).exists() {
         return Err(error(&target, "no checkpoint here (run with --out first)"));
     }
-    let state: State = serde_json::from_str(&std::fs::read_to_string(target.join("state.json"))?)
-        .map_err(|e| error(&target, format!("state.json: {e}")))?;
-    let tensors = Tensor::read_safetensors(target.join("model.safetensors"))
-        .map_err(|e| error(&target, e))?;
+    let state: State = serde_json::from_str(&std::fs::read_to_string(target.join(STATE))?)
+        .map_err(|e| error(&target, format!("{STATE}: {e}")))?;
+    let tensors = Tensor::read_safetensors(target.join(TENSORS)).map_err(|e| error(&target, e))?;
     sac.load_state_tensors(tensors)
         .map_err(|e| error(&target, e))?;
     sac.updates = state.counters.updates;
@@ -260,8 +314,9 @@ mod tests {
                 .double_value(&[])
                 > 0.0
         );
-        let run = std::env::temp_dir().join(format!("vacm-ckpt-{}", std::process::id()));
-        std::fs::create_dir_all(&run).unwrap();
+        let root = std::env::temp_dir().join(format!("vacm-ckpt-{}", std::process::id()));
+        std::fs::create_dir_all(&root).unwrap();
+        let run = RunDir::new(&root);
         let state = State {
             counters: Counters {
                 env_steps: 42,
@@ -291,14 +346,17 @@ mod tests {
         assert!((loaded.alpha() - saved.alpha()).abs() < 1e-12);
         // Killed between publish's renames: the old copy aside, the new one not yet in
         // place (and a killed process's staging folder left over). Resume finds the old.
-        std::fs::rename(dir(&run), previous_of(&dir(&run))).unwrap();
-        std::fs::create_dir_all(run.join(".checkpoint-99999")).unwrap();
-        assert!(!dir(&run).exists());
+        std::fs::rename(run.checkpoint(), previous_of(&run.checkpoint())).unwrap();
+        std::fs::create_dir_all(root.join(".checkpoint-99999")).unwrap();
+        assert!(!run.checkpoint().exists());
         let recovered = load(&run, &mut loaded).unwrap();
         assert_eq!(recovered.counters, state.counters);
-        assert!(dir(&run).join("state.json").exists() && !previous_of(&dir(&run)).exists());
+        assert!(
+            run.checkpoint().join("state.json").exists()
+                && !previous_of(&run.checkpoint()).exists()
+        );
         save(&run, &saved, &state).unwrap(); // and the next save goes through
-        std::fs::remove_dir_all(run).unwrap();
+        std::fs::remove_dir_all(root).unwrap();
     }
 
     #[test]
@@ -321,8 +379,9 @@ mod tests {
             |nets: &Networks| tch::no_grad(|| nets.observation_features(&images, &joints).0);
         let before = features(&saved);
         assert!((&before - features(&loaded)).abs().max().double_value(&[]) > 0.0);
-        let run = std::env::temp_dir().join(format!("vacm-best-{}", std::process::id()));
-        std::fs::create_dir_all(&run).unwrap();
+        let root = std::env::temp_dir().join(format!("vacm-best-{}", std::process::id()));
+        std::fs::create_dir_all(&root).unwrap();
+        let run = RunDir::new(&root);
         let best = BestEvaluation {
             success: 0.93,
             episodes: 4,
@@ -348,7 +407,7 @@ mod tests {
         let mut wrong = Networks::new(&other, &dims, Device::Cpu);
         let error = load_best(&run, &mut wrong).unwrap_err().to_string();
         assert!(error.contains("shape"), "{error}");
-        std::fs::remove_dir_all(run).unwrap();
+        std::fs::remove_dir_all(root).unwrap();
     }
 
     #[test]
@@ -371,7 +430,7 @@ mod tests {
             ..VALVE
         };
         let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
-        let error = load(Path::new("/nonexistent/run"), &mut sac).unwrap_err();
+        let error = load(&RunDir::new("/nonexistent/run"), &mut sac).unwrap_err();
         assert!(error.to_string().contains("no checkpoint"), "{error}");
     }
 }

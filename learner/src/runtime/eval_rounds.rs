@@ -89,7 +89,7 @@ impl EvaluationRound {
         if waiting || self.successes.is_empty() {
             return None;
         }
-        let (mean, std) = crate::runtime::action::mean_and_std(&self.successes);
+        let (mean, std) = mean_and_std(&self.successes);
         Some(EvaluationResult {
             env_steps: self.env_steps,
             updates: self.updates,
@@ -115,6 +115,14 @@ impl EvaluationResult {
             code_version: code_version.into(),
         }
     }
+}
+
+/// Mean and population standard deviation of episode success rates.
+pub fn mean_and_std(successes: &[f64]) -> (f64, f64) {
+    let n = successes.len() as f64;
+    let mean = successes.iter().sum::<f64>() / n;
+    let variance = successes.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / n;
+    (mean, variance.sqrt())
 }
 
 #[cfg(test)]

@@ -3,7 +3,6 @@
 //! files (metrics, checkpoints, `best/`, `summary.json`) on the run's schedule.
 
 use std::collections::BTreeSet;
-use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -23,6 +22,7 @@ use crate::runtime::collector::FinishedEpisode;
 use crate::runtime::eval_rounds::{EvaluationResult, EvaluationRound};
 use crate::runtime::metrics::Metrics;
 use crate::runtime::progress::Reporter;
+use crate::runtime::run_dir::RunDir;
 use crate::runtime::schedule::{RunSchedule, StopReason};
 use crate::CODE_VERSION;
 
@@ -55,7 +55,7 @@ pub struct LearnerParts {
     pub messages: Receiver<ActorMessage>,
     pub sac: Sac,
     pub state: checkpoint::State,
-    pub out: PathBuf,
+    pub run: RunDir,
     pub progress: bool,
 }
 
@@ -69,7 +69,7 @@ pub struct Learner {
     metrics: Metrics,
     reporter: Reporter,
     schedule: RunSchedule,
-    out: PathBuf,
+    run: RunDir,
     /// Worker slots with an open Session.
     connected: BTreeSet<usize>,
     evaluation: Option<EvaluationRound>,
@@ -85,13 +85,13 @@ impl Learner {
             messages,
             sac,
             state,
-            out,
+            run,
             progress,
         } = parts;
         let replay = Replay::new(sac.nets.replay_layout(), config.sac.replay_capacity);
         let env_steps = state.counters.env_steps;
         Ok(Self {
-            metrics: Metrics::open(&out)?,
+            metrics: Metrics::open(&run)?,
             reporter: Reporter::new(progress, config.run.steps, env_steps, sac.updates),
             schedule: RunSchedule::new(&config.run, env_steps, Instant::now()),
             connected: BTreeSet::new(),
@@ -101,7 +101,7 @@ impl Learner {
             sac,
             state,
             replay,
-            out,
+            run,
             evaluation: None,
             last_eval: None,
             last_stats: UpdateStats::default(),
@@ -359,7 +359,7 @@ impl Learner {
         if result.beats(self.state.best.as_ref()) {
             let best = result.as_best(CODE_VERSION);
             let nets = self.shared.eval_policy.lock().expect("eval policy lock");
-            checkpoint::save_best(&self.out, &nets, &best)?;
+            checkpoint::save_best(&self.run, &nets, &best)?;
             info!(
                 env_steps = result.env_steps,
                 success = result.mean,
@@ -382,7 +382,7 @@ impl Learner {
             .iter()
             .map(|r| r.load(Ordering::SeqCst))
             .collect();
-        checkpoint::save(&self.out, &self.sac, &self.state)?;
+        checkpoint::save(&self.run, &self.sac, &self.state)?;
         self.metrics.flush()
     }
 
@@ -400,7 +400,7 @@ impl Learner {
             best_eval: self.state.best.clone(),
         };
         std::fs::write(
-            self.out.join("summary.json"),
+            self.run.summary(),
             serde_json::to_string_pretty(&summary).unwrap_or_default(),
         )?;
         Ok(summary)
@@ -469,7 +469,7 @@ mod tests {
                 best: None,
             },
             sac,
-            out: out.clone(),
+            run: RunDir::new(&out),
             progress: false,
         })
         .unwrap();
@@ -528,7 +528,7 @@ mod tests {
         assert_eq!(summary.best_eval.as_ref().unwrap().success, 0.7);
         assert_eq!(summary.best_eval.unwrap().updates, 250);
         let saved: checkpoint::State = serde_json::from_str(
-            &std::fs::read_to_string(checkpoint::dir(&out).join("state.json")).unwrap(),
+            &std::fs::read_to_string(RunDir::new(&out).checkpoint().join("state.json")).unwrap(),
         )
         .unwrap();
         assert_eq!(saved.counters.updates, 250);

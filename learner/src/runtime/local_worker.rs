@@ -11,7 +11,9 @@ use tokio::process::{Child, Command};
 use tokio::sync::Mutex;
 use tracing::{info, warn};
 
+use crate::config::RunConfig;
 use crate::error::{LearnerError, Result};
+use crate::runtime::run_dir::{RunDir, WorkerLogs};
 
 /// The Python interpreter that runs `python -m envserver`: `$VACM_PYTHON`, else the
 /// repository's `.venv`, else `python3` on the PATH.
@@ -35,6 +37,80 @@ pub struct WorkerCommand {
     pub options: Vec<String>,
     /// Folder for the workers' logs.
     pub log_dir: PathBuf,
+}
+
+impl WorkerCommand {
+    /// Workers of a run's env with its env options, then `extra` options (they win), with
+    /// `num_envs` envs each (default: the run's envs per worker), logging into `job`'s folder.
+    pub fn for_run(
+        run: &RunDir,
+        config: &RunConfig,
+        num_envs: Option<usize>,
+        extra: &[String],
+        job: WorkerLogs,
+    ) -> Self {
+        Self {
+            env: config.env.clone(),
+            num_envs: num_envs.unwrap_or(config.envs_per_worker),
+            options: config.env_options.iter().chain(extra).cloned().collect(),
+            log_dir: run.worker_logs(job),
+        }
+    }
+}
+
+/// The local workers of one job (training, `vacm eval`, `vacm saliency`). `run` stops them
+/// when the job's future ends, however it ends; a guard dropped without that (a panic, a
+/// cancelled task) still kills them (`kill_on_drop`), and they die with the learner's
+/// process (`PR_SET_PDEATHSIG`).
+#[derive(Default)]
+pub struct LocalWorkers {
+    workers: Vec<Arc<LocalWorker>>,
+}
+
+impl LocalWorkers {
+    /// No local workers: the job uses running ones.
+    pub fn none() -> Self {
+        Self::default()
+    }
+
+    /// `count` workers of `command`, started side by side.
+    pub async fn start(command: &WorkerCommand, count: usize) -> Result<Self> {
+        let started = futures::future::join_all(
+            (0..count).map(|index| LocalWorker::start(command.clone(), index)),
+        )
+        .await;
+        let mut workers = Self::none();
+        for worker in started {
+            match worker {
+                Ok(worker) => workers.workers.push(Arc::new(worker)),
+                Err(e) => {
+                    workers.stop().await;
+                    return Err(e);
+                }
+            }
+        }
+        Ok(workers)
+    }
+
+    pub fn addresses(&self) -> Vec<String> {
+        self.workers.iter().map(|w| w.address.clone()).collect()
+    }
+
+    /// Worker `index`, to restart when its slot's actor finds it gone.
+    pub fn get(&self, index: usize) -> Option<Arc<LocalWorker>> {
+        self.workers.get(index).cloned()
+    }
+
+    /// Runs `job` while the workers serve, then stops them.
+    pub async fn run<T>(self, job: impl std::future::Future<Output = T>) -> T {
+        let result = job.await;
+        self.stop().await;
+        result
+    }
+
+    pub async fn stop(self) {
+        futures::future::join_all(self.workers.iter().map(|w| w.stop())).await;
+    }
 }
 
 /// One local env-server process, restarted on the same port if it dies.

@@ -18,6 +18,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use serde_json::{Map, Value};
 
 use crate::error::Result;
+use crate::runtime::run_dir::RunDir;
 
 pub struct Metrics {
     jsonl: BufWriter<File>,
@@ -25,12 +26,12 @@ pub struct Metrics {
 }
 
 impl Metrics {
-    pub fn open(dir: &Path) -> Result<Self> {
+    pub fn open(run: &RunDir) -> Result<Self> {
         let jsonl = OpenOptions::new()
             .create(true)
             .append(true)
-            .open(dir.join("metrics.jsonl"))?;
-        let events = EventWriter::create(&dir.join("tensorboard"))?;
+            .open(run.metrics())?;
+        let events = EventWriter::create(&run.tensorboard())?;
         Ok(Self {
             jsonl: BufWriter::new(jsonl),
             events,

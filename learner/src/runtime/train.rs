@@ -7,7 +7,6 @@
 //! Ctrl-C), after which the run checkpoints and ends.
 
 use std::future::Future;
-use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -16,18 +15,20 @@ use crossbeam_channel::bounded;
 use serde_json::json;
 use tracing::{info, warn};
 
-use crate::algo::networks::{Dims, Networks};
+use crate::algo::networks::Networks;
 use crate::algo::sac::Sac;
 use crate::config::Config;
 use crate::envclient::WorkerSpec;
 use crate::error::{LearnerError, Result};
 use crate::rng::{stream, Purpose};
-use crate::runtime::action::{privileged_keys, ActionBounds, Feature};
+use crate::runtime::action::ActionBounds;
 use crate::runtime::actor::{ActorMessage, ActorTemplate, Shared};
 use crate::runtime::checkpoint::{self, Counters};
+use crate::runtime::env_shape::dims_of;
 use crate::runtime::fleet::{self, Fleet};
 use crate::runtime::learner::{Learner, LearnerParts};
-use crate::runtime::local_worker::{LocalWorker, WorkerCommand};
+use crate::runtime::local_worker::{LocalWorkers, WorkerCommand};
+use crate::runtime::run_dir::{RunDir, WorkerLogs};
 use crate::CODE_VERSION;
 
 pub use crate::runtime::learner::Summary;
@@ -36,26 +37,12 @@ pub use crate::runtime::learner::Summary;
 const CHANNEL_CAPACITY: usize = 64;
 
 pub struct TrainOptions {
-    pub out: PathBuf,
+    /// The run's folder.
+    pub run: RunDir,
+    /// Continue the run there from its checkpoint.
     pub resume: bool,
+    /// Draw a progress bar (status lines are logged either way).
     pub progress: bool,
-}
-
-/// The learner's sizes from the first worker's spec, and the privileged entries the
-/// asymmetric critic reads.
-pub fn dims_of(spec: &WorkerSpec, config: &Config) -> (Dims, Vec<(String, Feature)>) {
-    let privileged = if config.sac.asymmetric_critic {
-        privileged_keys(&spec.info_keys)
-    } else {
-        vec![]
-    };
-    let dims = Dims {
-        image: spec.image_shape.map(|d| d as i64),
-        joints: spec.joints as i64,
-        action: spec.action_dim as i64,
-        privileged: privileged.len() as i64,
-    };
-    (dims, privileged)
 }
 
 /// The learner's device (`run.device`; CUDA when asked for and there).
@@ -72,10 +59,9 @@ fn precision_name(config: &Config) -> &'static str {
 }
 
 /// Writes the run's config and appends its seed, code version and command to `runs.jsonl`.
-fn record_run(out: &Path, config: &Config, resume: bool) -> Result<()> {
-    std::fs::create_dir_all(out)?;
-    std::fs::write(out.join("config.toml"), config.to_toml())?;
-    let run = json!({
+fn record_run(run: &RunDir, config: &Config, resume: bool) -> Result<()> {
+    run.write_config(config)?;
+    let record = json!({
         "code_version": CODE_VERSION,
         "seed": config.run.seed,
         "model": config.model.kind.name(),
@@ -91,9 +77,9 @@ fn record_run(out: &Path, config: &Config, resume: bool) -> Result<()> {
     let mut runs = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
-        .open(out.join("runs.jsonl"))?;
+        .open(run.runs_log())?;
     use std::io::Write;
-    writeln!(runs, "{run}")?;
+    writeln!(runs, "{record}")?;
     Ok(())
 }
 
@@ -105,50 +91,38 @@ pub async fn train(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<Summary> {
     config.validate()?;
-    let out = options.out.clone();
-    checkpoint::recover(&checkpoint::dir(&out))?;
-    if !options.resume && checkpoint::dir(&out).exists() {
+    let run = &options.run;
+    checkpoint::recover(&run.checkpoint())?;
+    if !options.resume && run.checkpoint().exists() {
         return Err(LearnerError::Config(format!(
             "{} already holds a run; use --resume to continue it or another --out",
-            out.display()
+            run.root().display()
         )));
     }
     // Before the record, which notes the threads torch will use.
     if config.run.torch_threads > 0 {
         tch::set_num_threads(config.run.torch_threads);
     }
-    record_run(&out, &config, options.resume)?;
+    record_run(run, &config, options.resume)?;
     info!(config = %serde_json::to_string(&config).unwrap_or_default(), "config");
     tch::manual_seed(config.run.seed as i64);
 
-    let mut locals: Vec<Arc<LocalWorker>> = vec![];
-    let addresses = if config.run.env_addr.is_empty() {
-        let command = WorkerCommand {
-            env: config.run.env.clone(),
-            num_envs: config.run.envs_per_worker,
-            options: config.run.env_options.clone(),
-            log_dir: out.join("workers"),
-        };
-        let started = futures::future::join_all(
-            (0..config.run.workers).map(|i| LocalWorker::start(command.clone(), i)),
-        )
-        .await;
-        for worker in started {
-            locals.push(Arc::new(worker?));
-        }
-        locals.iter().map(|w| w.address.clone()).collect()
+    let (locals, addresses) = if config.run.env_addr.is_empty() {
+        let command = WorkerCommand::for_run(run, &config.run, None, &[], WorkerLogs::Train);
+        let locals = LocalWorkers::start(&command, config.run.workers).await?;
+        let addresses = locals.addresses();
+        (locals, addresses)
     } else {
-        fleet::first_healthy(
+        let addresses = fleet::first_healthy(
             &config.run.env_addr,
             Duration::from_secs_f64(config.run.worker_wait_s),
             Duration::from_secs_f64(config.run.worker_deadline_s),
         )
-        .await?
+        .await?;
+        (LocalWorkers::none(), addresses)
     };
     let result = run_with_workers(&config, &options, &addresses, &locals, shutdown).await;
-    for worker in &locals {
-        worker.stop().await;
-    }
+    locals.stop().await;
     result
 }
 
@@ -170,9 +144,9 @@ fn learner_state(
             best: None,
         });
     }
-    let mut state = checkpoint::load(&options.out, sac)?;
+    let mut state = checkpoint::load(&options.run, sac)?;
     // best/ may be newer than the checkpoint (it is written when an evaluation ends).
-    if let Some(best) = checkpoint::read_best(&options.out)? {
+    if let Some(best) = checkpoint::read_best(&options.run)? {
         state.best = Some(best);
     }
     // Grown, never cut: slots beyond today's workers keep their counts for when they return.
@@ -205,7 +179,7 @@ async fn run_with_workers(
     config: &Config,
     options: &TrainOptions,
     addresses: &[String],
-    locals: &[Arc<LocalWorker>],
+    locals: &LocalWorkers,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<Summary> {
     let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
@@ -246,7 +220,7 @@ async fn run_with_workers(
         messages: receiver,
         sac,
         state,
-        out: options.out.clone(),
+        run: options.run.clone(),
         progress: options.progress,
     })?;
     let mut fleet = Fleet::new(ActorTemplate {
@@ -258,7 +232,7 @@ async fn run_with_workers(
         bounds: ActionBounds::new(&spec.action_low, &spec.action_high),
     });
     for (worker, address) in addresses.iter().enumerate() {
-        fleet.start(address, locals.get(worker).cloned());
+        fleet.start(address, locals.get(worker));
     }
     // One DNS name (a compose or swarm service): its replicas may come and go.
     let watched = fleet::watched_name(&config.run.env_addr).map(str::to_string);

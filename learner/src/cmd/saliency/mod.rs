@@ -32,14 +32,15 @@ use tch::{Kind, Tensor};
 use crate::algo::model::memory::Window;
 use crate::algo::model::Precision;
 use crate::algo::networks::Networks;
-use crate::cmd::eval::{check_scenarios, load_policy, read_run_config, Policy};
 use crate::config::Config;
 use crate::envclient::EnvClient;
 use crate::error::{LearnerError, Result};
 use crate::rng::{EnvSeeds, Purpose};
 use crate::runtime::action::{self, ActionBounds};
-use crate::runtime::local_worker::{LocalWorker, WorkerCommand};
-use crate::runtime::train::dims_of;
+use crate::runtime::checkpoint::{self, Weights};
+use crate::runtime::env_shape::dims_of;
+use crate::runtime::local_worker::{LocalWorkers, WorkerCommand};
+use crate::runtime::run_dir::{RunDir, WorkerLogs};
 
 #[derive(Args, Debug)]
 pub struct SaliencyArgs {
@@ -60,8 +61,8 @@ pub struct SaliencyArgs {
     /// Steps shown in the strip, comma-separated (default: 8 spread over the episode).
     #[arg(long, value_delimiter = ',')]
     pub steps: Vec<usize>,
-    #[arg(long, value_enum, default_value_t = Policy::Best)]
-    pub policy: Policy,
+    #[arg(long, value_enum, default_value_t = Weights::Best)]
+    pub policy: Weights,
     /// Pixels between the perturbation grid's points (1: every pixel).
     #[arg(long, default_value_t = 2)]
     pub stride: i64,
@@ -364,23 +365,28 @@ pub async fn run(args: SaliencyArgs) -> Result<Vec<Explained>> {
         .unwrap_or_else(|| EnvSeeds::new(0, Purpose::HeldOutResets, 0).take(1)[0]);
     let mut explained = vec![];
     for run in &runs {
-        let mut config = read_run_config(run)?;
+        let run_dir = RunDir::new(run);
+        let mut config = run_dir.read_config()?;
         config.run.precision = Precision::Float32;
-        let mut options = config.run.env_options.clone();
-        options.extend(args.env_option.iter().cloned());
-        let worker = LocalWorker::start(
-            WorkerCommand {
-                env: config.run.env.clone(),
-                num_envs: 1,
-                options,
-                log_dir: run.join("saliency-workers"),
-            },
-            0,
-        )
-        .await?;
-        let result = explain_run(run, &config, &worker.address, &args, seed, &perturbation).await;
-        worker.stop().await;
-        let (kind, frame_hw, steps) = result?;
+        let command = WorkerCommand::for_run(
+            &run_dir,
+            &config.run,
+            Some(1),
+            &args.env_option,
+            WorkerLogs::Saliency,
+        );
+        let workers = LocalWorkers::start(&command, 1).await?;
+        let address = workers.addresses().remove(0);
+        let (kind, frame_hw, steps) = workers
+            .run(explain_run(
+                &run_dir,
+                &config,
+                &address,
+                &args,
+                seed,
+                &perturbation,
+            ))
+            .await?;
         let episode = Explained {
             run: run.clone(),
             model: config.model.kind.name().into(),
@@ -399,7 +405,7 @@ pub async fn run(args: SaliencyArgs) -> Result<Vec<Explained>> {
         explained.push(episode);
     }
     let out = args.out.clone().unwrap_or_else(|| match &args.run {
-        Some(run) => run.join("saliency"),
+        Some(run) => RunDir::new(run).saliency(),
         None => PathBuf::from("saliency"),
     });
     std::fs::create_dir_all(&out)?;
@@ -427,7 +433,7 @@ pub async fn run(args: SaliencyArgs) -> Result<Vec<Explained>> {
 }
 
 async fn explain_run(
-    run: &std::path::Path,
+    run: &RunDir,
     config: &Config,
     address: &str,
     args: &SaliencyArgs,
@@ -437,9 +443,9 @@ async fn explain_run(
     let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
     let mut client = EnvClient::connect(address, deadline).await?;
     let spec = client.spec.clone();
-    check_scenarios(&spec, [&args.scenario])?;
+    spec.check_scenarios([&args.scenario])?;
     let (dims, _) = dims_of(&spec, config);
-    let nets = load_policy(
+    let nets = checkpoint::load_weights(
         run,
         args.policy,
         config,

@@ -1,0 +1,88 @@
+//! The proto's tensors, decoded and checked: a worker that sends the wrong dtype or byte
+//! count gets a `Protocol` error naming the field, not a panic.
+
+use crate::error::{LearnerError, Result};
+use crate::proto;
+
+/// Element types of the proto's Tensor.
+fn dtype_size(dtype: i32) -> Option<usize> {
+    match proto::DType::try_from(dtype).ok()? {
+        proto::DType::DtypeUint8 | proto::DType::DtypeBool => Some(1),
+        proto::DType::DtypeFloat32 | proto::DType::DtypeInt32 => Some(4),
+        proto::DType::DtypeFloat64 | proto::DType::DtypeInt64 => Some(8),
+        proto::DType::DtypeUnspecified => None,
+    }
+}
+
+pub(super) fn check_tensor(t: &proto::Tensor, dtype: proto::DType, what: &str) -> Result<()> {
+    if t.dtype != dtype as i32 {
+        return Err(LearnerError::Protocol(format!(
+            "{what}: dtype {} where {dtype:?} was expected",
+            t.dtype
+        )));
+    }
+    let count: i64 = t.shape.iter().product();
+    let size = dtype_size(t.dtype).unwrap_or(0);
+    if t.data.len() != count as usize * size {
+        return Err(LearnerError::Protocol(format!(
+            "{what}: {} bytes for shape {:?}",
+            t.data.len(),
+            t.shape
+        )));
+    }
+    Ok(())
+}
+
+pub fn f32s(t: &proto::Tensor, what: &str) -> Result<Vec<f32>> {
+    check_tensor(t, proto::DType::DtypeFloat32, what)?;
+    Ok(t.data
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect())
+}
+
+pub fn f64s(t: &proto::Tensor, what: &str) -> Result<Vec<f64>> {
+    check_tensor(t, proto::DType::DtypeFloat64, what)?;
+    Ok(t.data
+        .chunks_exact(8)
+        .map(|b| f64::from_le_bytes(b.try_into().expect("chunk of 8")))
+        .collect())
+}
+
+pub fn bools(t: &proto::Tensor, what: &str) -> Result<Vec<bool>> {
+    check_tensor(t, proto::DType::DtypeBool, what)?;
+    Ok(t.data.iter().map(|&b| b != 0).collect())
+}
+
+pub fn f32_tensor(values: &[f32], shape: &[i64]) -> proto::Tensor {
+    proto::Tensor {
+        dtype: proto::DType::DtypeFloat32 as i32,
+        shape: shape.to_vec(),
+        data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tensors_round_trip_and_bad_ones_are_named() {
+        let t = f32_tensor(&[1.5, -2.0, 3.25], &[3]);
+        assert_eq!(f32s(&t, "x").unwrap(), [1.5, -2.0, 3.25]);
+        let wrong_kind = f64s(&t, "reward").unwrap_err().to_string();
+        assert!(
+            wrong_kind.contains("reward") && wrong_kind.contains("dtype"),
+            "{wrong_kind}"
+        );
+        let short = proto::Tensor {
+            data: t.data[..8].to_vec(),
+            ..t
+        };
+        let error = f32s(&short, "joints").unwrap_err().to_string();
+        assert!(
+            error.contains("joints") && error.contains("8 bytes"),
+            "{error}"
+        );
+    }
+}
