@@ -5,86 +5,25 @@
 //! open episodes: the task reconnects with backoff (restarting a local worker process)
 //! while the others go on.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::Sender;
 use tracing::{info, warn};
 
 use crate::algo::model::memory::Window;
-use crate::algo::networks::{Dims, Networks};
+use crate::algo::networks::Dims;
 use crate::algo::replay::Layout;
-use crate::config::{Config, SacConfig};
+use crate::config::Config;
 use crate::envclient::{Batch, EnvClient};
 use crate::error::{LearnerError, Result};
 use crate::rng::{stream, EnvSeeds, Purpose, Rng};
 use crate::runtime::action::{self, Acted, ActionBounds, Choice, Noise};
 use crate::runtime::collector::{EpisodeCollector, FinishedEpisode, Frame, Transition};
+use crate::runtime::coordination::Coordination;
 use crate::runtime::env_shape::{privileged_of, Feature};
 use crate::runtime::local_worker::LocalWorker;
-use crate::runtime::schedule::UpdateBudget;
-
-/// Counters and flags shared by the actors and the learner.
-pub struct Shared {
-    /// The updates owed as env steps grow, from where this invocation started.
-    pub budget: UpdateBudget,
-    pub env_steps: AtomicU64,
-    pub updates: AtomicU64,
-    pub stop: AtomicBool,
-    /// Nanoseconds actors waited for the learner's update budget, and acted in all.
-    pub env_wait_ns: AtomicU64,
-    pub actor_ns: AtomicU64,
-    /// Whether the learner has data to update on (until then the actors never wait for it,
-    /// e.g. while a resumed run refills its replay).
-    pub learner_ready: AtomicBool,
-    /// Evaluation rounds requested; each actor runs one per round it has not run.
-    pub eval_round: AtomicU64,
-    /// The last round the learner has closed: an actor that joins later plays the rounds
-    /// after it (so a round in progress gets its episodes too).
-    pub eval_finished: AtomicU64,
-    /// Actors running now (the evaluation episodes are shared among them).
-    pub active_workers: AtomicU64,
-    /// Training resets per worker slot, counted by the actors (checkpointed); it grows as
-    /// workers join.
-    pub resets: Mutex<Vec<Arc<AtomicU64>>>,
-    /// The acting copy of the networks; the learner refreshes it every few updates.
-    pub policy: Mutex<Networks>,
-    /// The weights of the current evaluation round, copied when the learner asks for it, so
-    /// every episode of a round plays one policy while the learner keeps updating.
-    pub eval_policy: Mutex<Networks>,
-}
-
-impl Shared {
-    /// Counters at `env_steps` and `updates` (a resumed run's), both policies given.
-    pub fn new(
-        sac: &SacConfig,
-        env_steps: u64,
-        updates: u64,
-        policy: Networks,
-        eval_policy: Networks,
-    ) -> Self {
-        Self {
-            budget: UpdateBudget::new(sac, env_steps, updates),
-            env_steps: AtomicU64::new(env_steps),
-            updates: AtomicU64::new(updates),
-            stop: AtomicBool::new(false),
-            env_wait_ns: AtomicU64::new(0),
-            actor_ns: AtomicU64::new(0),
-            learner_ready: AtomicBool::new(false),
-            eval_round: AtomicU64::new(0),
-            eval_finished: AtomicU64::new(0),
-            active_workers: AtomicU64::new(0),
-            resets: Mutex::new(vec![]),
-            policy: Mutex::new(policy),
-            eval_policy: Mutex::new(eval_policy),
-        }
-    }
-
-    fn stopped(&self) -> bool {
-        self.stop.load(Ordering::SeqCst)
-    }
-}
 
 pub enum ActorMessage {
     Episode {
@@ -157,7 +96,7 @@ impl Default for Backoff {
 /// What every actor of the run shares.
 #[derive(Clone)]
 pub struct ActorTemplate {
-    pub shared: Arc<Shared>,
+    pub coordination: Arc<Coordination>,
     pub messages: Sender<ActorMessage>,
     pub config: Config,
     pub dims: Dims,
@@ -183,12 +122,12 @@ impl ActorContext {
     /// `Choice::Deterministic`, the evaluation round's copy), off the async executor.
     fn act(&self, batch: &Batch, window: Option<&mut Window>, choice: Choice) -> Acted {
         tokio::task::block_in_place(|| {
-            let policy = if matches!(choice, Choice::Deterministic) {
-                &self.common.shared.eval_policy
+            let coordination = &self.common.coordination;
+            let nets = if matches!(choice, Choice::Deterministic) {
+                coordination.evaluation_copy()
             } else {
-                &self.common.shared.policy
+                coordination.acting_copy()
             };
-            let nets = policy.lock().expect("policy lock");
             action::act(&nets, batch, window, choice, &self.common.bounds)
         })
     }
@@ -218,7 +157,7 @@ impl ActorContext {
     }
 
     fn evaluation_pending(&self, evaluations_done: u64) -> bool {
-        self.common.shared.eval_round.load(Ordering::SeqCst) > evaluations_done
+        self.common.coordination.evaluations_opened() > evaluations_done
     }
 
     fn check_spec(&self, client: &EnvClient) -> Result<()> {
@@ -253,7 +192,7 @@ struct ActorState {
     session: u64,
 }
 
-/// Runs until `shared.stop`: connects, acts, reconnects.
+/// Runs until the run stops: connects, acts, reconnects.
 pub async fn run(ctx: ActorContext) {
     let deadline = Duration::from_secs_f64(ctx.common.config.run.worker_deadline_s);
     let seed = ctx.common.config.run.seed;
@@ -263,11 +202,11 @@ pub async fn run(ctx: ActorContext) {
         // A resumed run continues the slot's seed sequence after its earlier resets, of K
         // seeds each (K is the worker's, known once connected).
         resets_to_skip: ctx.resets.load(Ordering::SeqCst),
-        evaluations_done: ctx.common.shared.eval_finished.load(Ordering::SeqCst),
+        evaluations_done: ctx.common.coordination.evaluations_closed(),
         session: 0,
     };
     let mut backoff = Backoff::new();
-    while !ctx.common.shared.stopped() {
+    while !ctx.common.coordination.stopping() {
         if let Some(local) = &ctx.local {
             if !local.ensure_running().await {
                 tokio::time::sleep(backoff.next_delay()).await;
@@ -288,7 +227,7 @@ pub async fn run(ctx: ActorContext) {
             Err(e) => Err(e),
         };
         let Err(error) = outcome else { return };
-        if ctx.common.shared.stopped() {
+        if ctx.common.coordination.stopping() {
             return;
         }
         warn!(worker = ctx.worker, address = %ctx.address, %error, "env worker dropped; its open episodes are discarded");
@@ -308,8 +247,8 @@ pub async fn run(ctx: ActorContext) {
 /// Ok when the run stops or the learner is gone; an error drops the worker.
 async fn serve(ctx: &ActorContext, client: &mut EnvClient, state: &mut ActorState) -> Result<()> {
     ctx.check_spec(client)?;
-    while !ctx.common.shared.stopped() {
-        let round = ctx.common.shared.eval_round.load(Ordering::SeqCst);
+    while !ctx.common.coordination.stopping() {
+        let round = ctx.common.coordination.evaluations_opened();
         if round > state.evaluations_done {
             let successes = evaluate(ctx, client, round).await?;
             state.evaluations_done = round;
@@ -449,21 +388,18 @@ async fn train(ctx: &ActorContext, client: &mut EnvClient, state: &mut ActorStat
     let mut batch = client.reset(&seeds, "").await?;
     let mut envs = TrainingEnvs::start(ctx, k, &batch, &mut state.rng);
     let sac = &ctx.common.config.sac;
-    while !ctx.common.shared.stopped() && !ctx.evaluation_pending(state.evaluations_done) {
+    while !ctx.common.coordination.stopping() && !ctx.evaluation_pending(state.evaluations_done) {
         let started = Instant::now();
         wait_for_learner(ctx, state.evaluations_done).await;
         envs.noise.advance(&mut state.rng);
-        let choice = if ctx.common.shared.env_steps.load(Ordering::SeqCst) < sac.warmup_steps {
+        let choice = if ctx.common.coordination.env_steps() < sac.warmup_steps {
             Choice::Random(&mut state.rng)
         } else {
             Choice::Explore(&envs.noise.values)
         };
         let acted = ctx.act(&batch, envs.window.as_mut(), choice);
         let next = client.step(&acted.actions).await?;
-        ctx.common
-            .shared
-            .env_steps
-            .fetch_add(k as u64, Ordering::SeqCst);
+        ctx.common.coordination.count_env_steps(k as u64);
         for finished in envs.after_step(ctx, &acted, &next, &mut state.rng)? {
             let message = ActorMessage::Episode {
                 worker: ctx.worker,
@@ -475,39 +411,19 @@ async fn train(ctx: &ActorContext, client: &mut EnvClient, state: &mut ActorStat
             }
         }
         batch = next;
-        ctx.common
-            .shared
-            .actor_ns
-            .fetch_add(started.elapsed().as_nanos() as u64, Ordering::SeqCst);
+        ctx.common.coordination.add_acting_time(started.elapsed());
     }
     Ok(true)
 }
 
-/// Holds the actors back while they are more than `max_lead_steps` ahead of the updates.
+/// Holds the actors back while they are too far ahead of the updates (the rule is
+/// `Coordination::actors_must_wait`), or until an evaluation round opens.
 async fn wait_for_learner(ctx: &ActorContext, evaluations_done: u64) {
-    let sac = &ctx.common.config.sac;
     let started = Instant::now();
-    loop {
-        let env_steps = ctx.common.shared.env_steps.load(Ordering::SeqCst);
-        let starved = !ctx.common.shared.learner_ready.load(Ordering::SeqCst);
-        if ctx.common.shared.budget.warming_up(env_steps)
-            || ctx.common.shared.stopped()
-            || ctx.evaluation_pending(evaluations_done)
-            || starved
-        {
-            break;
-        }
-        let done = ctx.common.shared.updates.load(Ordering::SeqCst) as f64;
-        let lead = ctx.common.config.run.max_lead_steps as f64 * sac.updates_per_step;
-        if ctx.common.shared.budget.owed(env_steps) - done <= lead {
-            break;
-        }
+    while ctx.common.coordination.actors_must_wait() && !ctx.evaluation_pending(evaluations_done) {
         tokio::time::sleep(Duration::from_millis(2)).await;
     }
-    ctx.common
-        .shared
-        .env_wait_ns
-        .fetch_add(started.elapsed().as_nanos() as u64, Ordering::SeqCst);
+    ctx.common.coordination.add_env_wait(started.elapsed());
 }
 
 /// This worker's share of `run.eval_episodes` (in whole batches of its K envs): the
@@ -515,12 +431,7 @@ async fn wait_for_learner(ctx: &ActorContext, evaluations_done: u64) {
 /// (the slot's evaluation stream), so rounds differ only in the weights they play.
 async fn evaluate(ctx: &ActorContext, client: &mut EnvClient, round: u64) -> Result<Vec<f64>> {
     let k = client.spec.num_envs;
-    let workers = ctx
-        .common
-        .shared
-        .active_workers
-        .load(Ordering::SeqCst)
-        .max(1) as usize;
+    let workers = ctx.common.coordination.active_workers();
     let batches = ctx
         .common
         .config
@@ -553,7 +464,7 @@ async fn evaluate(ctx: &ActorContext, client: &mut EnvClient, round: u64) -> Res
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::algo::networks::VALVE;
+    use crate::algo::networks::{Networks, VALVE};
 
     fn context() -> (ActorContext, crossbeam_channel::Receiver<ActorMessage>) {
         let config = Config::default(); // VACM: with memory, so states are recorded
@@ -565,7 +476,7 @@ mod tests {
         let (messages, received) = crossbeam_channel::bounded(4);
         let ctx = ActorContext {
             common: ActorTemplate {
-                shared: Arc::new(Shared::new(&config.sac, 0, 0, nets(), nets())),
+                coordination: Arc::new(Coordination::new(&config, 0, 0, &[], nets(), nets())),
                 messages,
                 config: config.clone(),
                 dims: dims.clone(),

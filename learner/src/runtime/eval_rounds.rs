@@ -4,12 +4,11 @@
 //! best.
 
 use std::collections::{BTreeSet, HashSet};
-use std::sync::atomic::Ordering;
 
 use crate::algo::networks::Networks;
 use crate::error::Result;
-use crate::runtime::actor::Shared;
 use crate::runtime::checkpoint::BestEvaluation;
+use crate::runtime::coordination::Coordination;
 
 /// One round in progress.
 #[derive(Debug)]
@@ -39,21 +38,16 @@ impl EvaluationRound {
     /// Freezes `nets` as the round's policy and asks every actor for one more round; the
     /// round waits for the `expected` workers.
     pub fn start(
-        shared: &Shared,
+        coordination: &Coordination,
         nets: &Networks,
         env_steps: u64,
         expected: BTreeSet<usize>,
     ) -> Result<Self> {
-        shared
-            .eval_policy
-            .lock()
-            .expect("eval policy lock")
-            .copy_from(nets)?;
-        let round = shared.eval_round.fetch_add(1, Ordering::SeqCst) + 1;
+        let round = coordination.open_evaluation(nets)?;
         Ok(Self::new(
             round,
             env_steps,
-            shared.updates.load(Ordering::SeqCst),
+            coordination.updates(),
             expected,
         ))
     }

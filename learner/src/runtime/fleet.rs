@@ -17,7 +17,8 @@ use tracing::{info, warn};
 
 use crate::envclient;
 use crate::error::{LearnerError, Result};
-use crate::runtime::actor::{self, ActorContext, ActorMessage, ActorTemplate, Shared};
+use crate::runtime::actor::{self, ActorContext, ActorMessage, ActorTemplate};
+use crate::runtime::coordination::Coordination;
 use crate::runtime::local_worker::LocalWorker;
 
 struct Slot {
@@ -56,14 +57,7 @@ impl Fleet {
         if self.slots[worker].task.is_some() {
             return worker;
         }
-        let shared = &self.template.shared;
-        let resets = {
-            let mut resets = shared.resets.lock().expect("resets lock");
-            if resets.len() <= worker {
-                resets.resize_with(worker + 1, || Arc::new(AtomicU64::new(0)));
-            }
-            resets[worker].clone()
-        };
+        let resets = self.template.coordination.reset_counter(worker);
         let task = tokio::spawn(actor::run(ActorContext {
             common: self.template.clone(),
             worker,
@@ -108,10 +102,7 @@ impl Fleet {
 
     fn publish_active(&self) {
         let active = self.slots.iter().filter(|s| s.task.is_some()).count();
-        self.template
-            .shared
-            .active_workers
-            .store(active as u64, Ordering::SeqCst);
+        self.template.coordination.set_active_workers(active);
     }
 
     /// Brings the running actors in line with `resolved`: new healthy addresses join,
@@ -133,7 +124,7 @@ impl Fleet {
         // A short check: a replica that does not answer now is asked again next round.
         let check = deadline.min(Duration::from_secs(5));
         for new in resolved.difference(&active) {
-            if self.template.shared.stop.load(Ordering::SeqCst) {
+            if self.template.coordination.stopping() {
                 return;
             }
             match envclient::health_of(new, check).await {
@@ -150,10 +141,10 @@ impl Fleet {
     /// should not cost episodes); a worker that dies is dropped by its actor's deadline
     /// in any case.
     pub async fn watch(&mut self, name: &str, every: Duration, deadline: Duration) {
-        let shared = self.template.shared.clone();
-        while !shared.stop.load(Ordering::SeqCst) {
-            sleep_unless_stopped(&shared, every).await;
-            if shared.stop.load(Ordering::SeqCst) {
+        let coordination = self.template.coordination.clone();
+        while !coordination.stopping() {
+            sleep_unless_stopped(&coordination, every).await;
+            if coordination.stopping() {
                 break;
             }
             match resolve_name(name).await {
@@ -165,8 +156,8 @@ impl Fleet {
 
     /// Returns when the run has been told to stop.
     pub async fn until_stopped(&self) {
-        let shared = &self.template.shared;
-        while !shared.stop.load(Ordering::SeqCst) {
+        let coordination = &self.template.coordination;
+        while !coordination.stopping() {
             tokio::time::sleep(Duration::from_millis(200)).await;
         }
     }
@@ -181,9 +172,9 @@ impl Fleet {
     }
 }
 
-async fn sleep_unless_stopped(shared: &Shared, total: Duration) {
+async fn sleep_unless_stopped(coordination: &Coordination, total: Duration) {
     let until = Instant::now() + total;
-    while Instant::now() < until && !shared.stop.load(Ordering::SeqCst) {
+    while Instant::now() < until && !coordination.stopping() {
         let left = until.saturating_duration_since(Instant::now());
         tokio::time::sleep(left.min(Duration::from_millis(200))).await;
     }

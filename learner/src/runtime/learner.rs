@@ -3,7 +3,6 @@
 //! files (metrics, checkpoints, `best/`, `summary.json`) on the run's schedule.
 
 use std::collections::BTreeSet;
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -16,9 +15,10 @@ use crate::algo::replay::Replay;
 use crate::algo::sac::{Sac, UpdateStats};
 use crate::config::Config;
 use crate::error::Result;
-use crate::runtime::actor::{ActorMessage, Shared};
+use crate::runtime::actor::ActorMessage;
 use crate::runtime::checkpoint;
 use crate::runtime::collector::FinishedEpisode;
+use crate::runtime::coordination::Coordination;
 use crate::runtime::eval_rounds::{EvaluationResult, EvaluationRound};
 use crate::runtime::metrics::Metrics;
 use crate::runtime::progress::Reporter;
@@ -51,7 +51,7 @@ pub struct Summary {
 /// Everything the update thread starts from.
 pub struct LearnerParts {
     pub config: Config,
-    pub shared: Arc<Shared>,
+    pub coordination: Arc<Coordination>,
     pub messages: Receiver<ActorMessage>,
     pub sac: Sac,
     pub state: checkpoint::State,
@@ -61,7 +61,7 @@ pub struct LearnerParts {
 
 pub struct Learner {
     config: Config,
-    shared: Arc<Shared>,
+    coordination: Arc<Coordination>,
     messages: Receiver<ActorMessage>,
     sac: Sac,
     state: checkpoint::State,
@@ -81,7 +81,7 @@ impl Learner {
     pub fn new(parts: LearnerParts) -> Result<Self> {
         let LearnerParts {
             config,
-            shared,
+            coordination,
             messages,
             sac,
             state,
@@ -96,7 +96,7 @@ impl Learner {
             schedule: RunSchedule::new(&config.run, env_steps, Instant::now()),
             connected: BTreeSet::new(),
             config,
-            shared,
+            coordination,
             messages,
             sac,
             state,
@@ -109,7 +109,7 @@ impl Learner {
     }
 
     fn env_steps(&self) -> u64 {
-        self.shared.env_steps.load(Ordering::SeqCst)
+        self.coordination.env_steps()
     }
 
     /// Runs until the schedule stops the run (with a final evaluation unless interrupted),
@@ -123,12 +123,12 @@ impl Learner {
             let env_steps = self.env_steps();
             match finishing {
                 None => {
-                    let interrupted = self.shared.stop.load(Ordering::SeqCst);
+                    let interrupted = self.coordination.stopping();
                     let elapsed = self.reporter.elapsed();
                     if let Some(reason) = self.schedule.stop_reason(env_steps, elapsed, interrupted)
                     {
                         self.begin_finishing(reason, env_steps)?;
-                        if self.evaluation.is_none() || self.shared.stop.load(Ordering::SeqCst) {
+                        if self.evaluation.is_none() || self.coordination.stopping() {
                             break; // no final evaluation to wait for
                         }
                         finishing = Some(Instant::now());
@@ -141,10 +141,7 @@ impl Learner {
                     if timed_out {
                         warn!("the final evaluation did not finish in time; stopping without it");
                     }
-                    if self.evaluation.is_none()
-                        || self.shared.stop.load(Ordering::SeqCst)
-                        || timed_out
-                    {
+                    if self.evaluation.is_none() || self.coordination.stopping() || timed_out {
                         break;
                     }
                 }
@@ -178,7 +175,7 @@ impl Learner {
 
     fn start_evaluation(&mut self, env_steps: u64) -> Result<()> {
         self.evaluation = Some(EvaluationRound::start(
-            &self.shared,
+            &self.coordination,
             &self.sac.nets,
             env_steps,
             self.connected.clone(),
@@ -190,8 +187,8 @@ impl Learner {
     fn update_due(&self, env_steps: u64) -> bool {
         let (_, steps) = self.config.sequence_shape();
         let ready = self.replay.can_sample(steps as usize);
-        self.shared.learner_ready.store(ready, Ordering::SeqCst);
-        ready && (self.sac.updates as f64) < self.shared.budget.owed(env_steps)
+        self.coordination
+            .update_owed(env_steps, self.sac.updates, ready)
     }
 
     fn update(&mut self, env_steps: u64) -> Result<()> {
@@ -206,14 +203,12 @@ impl Learner {
         );
         self.last_stats = self.sac.update(&batch);
         let updates = self.sac.updates;
-        self.shared.updates.store(updates, Ordering::SeqCst);
+        self.coordination.set_updates(updates);
         if updates.is_multiple_of(self.config.run.weight_sync_every) {
-            let mut policy = self.shared.policy.lock().expect("policy lock");
-            policy.copy_from(&self.sac.nets)?;
+            self.coordination.acting_copy().copy_from(&self.sac.nets)?;
         }
         if updates.is_multiple_of(LOG_EVERY_UPDATES) {
-            let actor_ns = self.shared.actor_ns.load(Ordering::SeqCst).max(1) as f64;
-            let env_wait_share = self.shared.env_wait_ns.load(Ordering::SeqCst) as f64 / actor_ns;
+            let env_wait_share = self.coordination.env_wait_share();
             let fields = self.reporter.train_fields(
                 &self.last_stats,
                 env_steps,
@@ -306,9 +301,7 @@ impl Learner {
 
     fn close_evaluation(&mut self, result: &EvaluationResult) -> Result<()> {
         if let Some(evaluation) = self.evaluation.take() {
-            self.shared
-                .eval_finished
-                .fetch_max(evaluation.round, Ordering::SeqCst);
+            self.coordination.close_evaluation(evaluation.round);
         }
         self.record_evaluation(result)
     }
@@ -358,7 +351,7 @@ impl Learner {
         self.last_eval = Some(result.mean);
         if result.beats(self.state.best.as_ref()) {
             let best = result.as_best(CODE_VERSION);
-            let nets = self.shared.eval_policy.lock().expect("eval policy lock");
+            let nets = self.coordination.evaluation_copy();
             checkpoint::save_best(&self.run, &nets, &best)?;
             info!(
                 env_steps = result.env_steps,
@@ -372,22 +365,15 @@ impl Learner {
 
     fn checkpoint(&mut self) -> Result<()> {
         let counters = &mut self.state.counters;
-        counters.env_steps = self.shared.env_steps.load(Ordering::SeqCst);
+        counters.env_steps = self.coordination.env_steps();
         counters.updates = self.sac.updates;
-        counters.resets = self
-            .shared
-            .resets
-            .lock()
-            .expect("resets lock")
-            .iter()
-            .map(|r| r.load(Ordering::SeqCst))
-            .collect();
+        counters.resets = self.coordination.reset_counts();
         checkpoint::save(&self.run, &self.sac, &self.state)?;
         self.metrics.flush()
     }
 
     fn finish(mut self) -> Result<Summary> {
-        self.shared.stop.store(true, Ordering::SeqCst);
+        self.coordination.request_stop();
         self.checkpoint()?;
         self.reporter.finish();
         let summary = Summary {
@@ -420,7 +406,6 @@ mod tests {
     use crate::algo::networks::{Dims, Networks, VALVE};
     use crate::config::ModelKind;
     use crate::rng::{stream, Purpose};
-    use std::sync::atomic::AtomicU64;
 
     fn wait_until(what: &str, condition: impl Fn() -> bool) {
         let started = Instant::now();
@@ -451,16 +436,11 @@ mod tests {
         std::fs::create_dir_all(&out).unwrap();
         let sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], tch::Device::Cpu);
         let nets = || Networks::new(&config, &dims, tch::Device::Cpu);
-        let shared = Arc::new(Shared::new(&config.sac, 0, 0, nets(), nets()));
-        shared
-            .resets
-            .lock()
-            .unwrap()
-            .push(Arc::new(AtomicU64::new(3)));
+        let coordination = Arc::new(Coordination::new(&config, 0, 0, &[3], nets(), nets()));
         let (sender, messages) = crossbeam_channel::bounded(16);
         let learner = Learner::new(LearnerParts {
             config: config.clone(),
-            shared: shared.clone(),
+            coordination: coordination.clone(),
             messages,
             state: checkpoint::State {
                 counters: Default::default(),
@@ -498,19 +478,13 @@ mod tests {
                 })
                 .unwrap();
         }
-        shared.env_steps.store(250, Ordering::SeqCst);
-        wait_until("250 updates", || {
-            shared.updates.load(Ordering::SeqCst) >= 250
-        });
+        coordination.count_env_steps(250);
+        wait_until("250 updates", || coordination.updates() >= 250);
         std::thread::sleep(Duration::from_millis(100));
-        assert_eq!(
-            shared.updates.load(Ordering::SeqCst),
-            250,
-            "no more than owed"
-        );
-        shared.env_steps.store(1000, Ordering::SeqCst);
+        assert_eq!(coordination.updates(), 250, "no more than owed");
+        coordination.count_env_steps(750);
         wait_until("the final evaluation round", || {
-            shared.eval_round.load(Ordering::SeqCst) == 1
+            coordination.evaluations_opened() == 1
         });
         sender
             .send(ActorMessage::Evaluation {

@@ -7,6 +7,7 @@ pub mod action;
 pub mod actor;
 pub mod checkpoint;
 pub mod collector;
+pub mod coordination;
 pub mod env_shape;
 pub mod eval_rounds;
 pub mod fleet;

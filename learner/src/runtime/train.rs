@@ -7,7 +7,6 @@
 //! Ctrl-C), after which the run checkpoints and ends.
 
 use std::future::Future;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -22,8 +21,9 @@ use crate::envclient::WorkerSpec;
 use crate::error::{LearnerError, Result};
 use crate::rng::{stream, Purpose};
 use crate::runtime::action::ActionBounds;
-use crate::runtime::actor::{ActorMessage, ActorTemplate, Shared};
+use crate::runtime::actor::{ActorMessage, ActorTemplate};
 use crate::runtime::checkpoint::{self, Counters};
+use crate::runtime::coordination::Coordination;
 use crate::runtime::env_shape::dims_of;
 use crate::runtime::fleet::{self, Fleet};
 use crate::runtime::learner::{Learner, LearnerParts};
@@ -199,24 +199,19 @@ async fn run_with_workers(
         nets.copy_from(&sac.nets)?;
         Ok(nets)
     };
-    let shared = Arc::new(Shared::new(
-        &config.sac,
+    let coordination = Arc::new(Coordination::new(
+        config,
         state.counters.env_steps,
         state.counters.updates,
+        &state.counters.resets,
         copy()?,
         copy()?,
     ));
     let (sender, receiver) = bounded::<ActorMessage>(CHANNEL_CAPACITY);
-    *shared.resets.lock().expect("resets lock") = state
-        .counters
-        .resets
-        .iter()
-        .map(|&r| Arc::new(AtomicU64::new(r)))
-        .collect();
     // Before any actor starts, so that a failure here (the run folder) leaves none behind.
     let learner = Learner::new(LearnerParts {
         config: config.clone(),
-        shared: shared.clone(),
+        coordination: coordination.clone(),
         messages: receiver,
         sac,
         state,
@@ -224,7 +219,7 @@ async fn run_with_workers(
         progress: options.progress,
     })?;
     let mut fleet = Fleet::new(ActorTemplate {
-        shared: shared.clone(),
+        coordination: coordination.clone(),
         messages: sender,
         config: config.clone(),
         dims: dims.clone(),
@@ -249,11 +244,11 @@ async fn run_with_workers(
     });
 
     let stopper = {
-        let shared = shared.clone();
+        let coordination = coordination.clone();
         tokio::spawn(async move {
             shutdown.await;
             warn!("shutting down: checkpointing and stopping");
-            shared.stop.store(true, Ordering::SeqCst);
+            coordination.request_stop();
         })
     };
     let summary = tokio::task::spawn_blocking(move || learner.run())
@@ -262,7 +257,7 @@ async fn run_with_workers(
             task: "the update thread",
             source,
         })?;
-    shared.stop.store(true, Ordering::SeqCst);
+    coordination.request_stop();
     stopper.abort();
     let _ = tokio::time::timeout(Duration::from_secs(30), fleet_task).await;
     summary
