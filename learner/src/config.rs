@@ -80,7 +80,7 @@ impl Default for ModelConfig {
 }
 
 /// SAC and its update.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SacConfig {
     /// Samples per update: trained time steps, over all sampled sequences (paper: 256).

@@ -1,7 +1,8 @@
 //! The algorithm, on tensors: the paper's networks (`model/`, assembled in `networks`),
-//! SAC's update (`sac`), the replay and its sampling (`replay`, `augment`), and the update's
+//! SAC's update (`sac`) and its optimiser (`adam`), the replay and its sampling (`replay`, `augment`), and the update's
 //! FLOP count (`flops`). Nothing here knows of env workers, files or threads.
 
+pub mod adam;
 pub mod augment;
 pub mod flops;
 pub mod model;
