@@ -7,7 +7,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, RecvTimeoutError};
-use serde_json::{json, Map, Value};
 use tracing::{info, warn};
 
 use crate::algo::augment::sample_shifted;
@@ -20,7 +19,7 @@ use crate::runtime::checkpoint;
 use crate::runtime::collector::FinishedEpisode;
 use crate::runtime::coordination::Coordination;
 use crate::runtime::eval_rounds::{EvaluationResult, EvaluationRound};
-use crate::runtime::metrics::Metrics;
+use crate::runtime::metrics::{EpisodeRecord, EvalRecord, Metrics, WorkerRecord};
 use crate::runtime::progress::Reporter;
 use crate::runtime::run_dir::RunDir;
 use crate::runtime::schedule::{RunSchedule, StopReason};
@@ -209,14 +208,14 @@ impl Learner {
         }
         if updates.is_multiple_of(LOG_EVERY_UPDATES) {
             let env_wait_share = self.coordination.env_wait_share();
-            let fields = self.reporter.train_fields(
+            let record = self.reporter.train_record(
                 &self.last_stats,
                 env_steps,
                 updates,
                 env_wait_share,
                 self.replay.transitions(),
             );
-            self.metrics.write("train", env_steps, fields)?;
+            self.metrics.write(&record)?;
         }
         Ok(())
     }
@@ -281,12 +280,22 @@ impl Learner {
         &mut self,
         worker: usize,
         session: u64,
-        event: &str,
+        event: &'static str,
         (key, detail): (&str, String),
     ) -> Result<()> {
-        let mut fields = as_map(json!({"worker": worker, "session": session, "event": event}));
-        fields.insert(key.into(), detail.into());
-        self.metrics.write("worker", self.env_steps(), fields)
+        let mut record = WorkerRecord {
+            env_steps: self.env_steps(),
+            worker,
+            session,
+            event,
+            ..Default::default()
+        };
+        *match key {
+            "address" => &mut record.address,
+            "dropped" => &mut record.dropped,
+            _ => &mut record.reason,
+        } = Some(detail);
+        self.metrics.write(&record)
     }
 
     /// A worker without a Session: an evaluation round no longer waits for it.
@@ -311,15 +320,14 @@ impl Learner {
         self.state.counters.episodes += 1;
         self.reporter.recent.push(finished.success);
         let env_steps = self.env_steps();
-        let fields = json!({
-            "env_steps": env_steps,
-            "return": finished.ret,
-            "success": finished.success,
-            "worker": worker,
-            "session": session,
-            "steps": finished.episode.transitions(),
-        });
-        self.metrics.write("episode", env_steps, as_map(fields))
+        self.metrics.write(&EpisodeRecord {
+            env_steps,
+            ret: finished.ret,
+            success: finished.success,
+            worker,
+            session,
+            steps: finished.episode.transitions(),
+        })
     }
 
     fn on_evaluation(&mut self, worker: usize, round: u64, successes: &[f64]) -> Result<()> {
@@ -333,14 +341,12 @@ impl Learner {
     }
 
     fn record_evaluation(&mut self, result: &EvaluationResult) -> Result<()> {
-        let fields = json!({
-            "env_steps": result.env_steps,
-            "success_mean": result.mean,
-            "success_std": result.std,
-            "episodes": result.episodes as f64,
-        });
-        self.metrics
-            .write("eval", result.env_steps, as_map(fields))?;
+        self.metrics.write(&EvalRecord {
+            env_steps: result.env_steps,
+            success_mean: result.mean,
+            success_std: result.std,
+            episodes: result.episodes,
+        })?;
         info!(
             env_steps = result.env_steps,
             success = result.mean,
@@ -390,13 +396,6 @@ impl Learner {
             serde_json::to_string_pretty(&summary).unwrap_or_default(),
         )?;
         Ok(summary)
-    }
-}
-
-fn as_map(value: Value) -> Map<String, Value> {
-    match value {
-        Value::Object(map) => map,
-        _ => Map::new(),
     }
 }
 
@@ -511,7 +510,7 @@ mod tests {
         let kinds: Vec<String> = metrics
             .lines()
             .map(|l| {
-                serde_json::from_str::<Value>(l).unwrap()["kind"]
+                serde_json::from_str::<serde_json::Value>(l).unwrap()["kind"]
                     .as_str()
                     .unwrap()
                     .to_string()

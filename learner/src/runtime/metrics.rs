@@ -1,21 +1,31 @@
 //! Run metrics: `metrics.jsonl` (one JSON object a line) and TensorBoard event files.
 //!
-//! Metric names (JSONL `kind` and fields; TensorBoard tags are `kind/field`):
-//! - `episode`: `env_steps`, `return` (sum of eq. 5 rewards), `success` (mean of eq. 6 over
-//!   the episode), `worker`.
-//! - `train`: `env_steps`, `updates`, `critic_loss`, `actor_loss`, `alpha`, `alpha_loss`,
-//!   `q_mean`, `entropy` (of the policy, nats), `critic_grad_norm`, `auxiliary_loss` (MSE of the
-//!   privileged-state head, `sac.auxiliary_weight`), `env_steps_per_s`,
-//!   `updates_per_s`, `learner_wait_share` (of wall time the learner waited for data),
-//!   `env_wait_share` (of actor time the envs waited for the learner), `replay`.
-//! - `eval`: `env_steps`, `success_mean`, `success_std`, `episodes` (deterministic policy).
+//! Each record kind is one struct below, so the schema is the code: a JSONL line holds the
+//! record's fields, `kind` and `time` (Unix seconds); TensorBoard tags are `kind/field` for
+//! its numeric fields.
+//! - `episode` (`EpisodeRecord`): `env_steps`, `return` (sum of eq. 5 rewards), `success`
+//!   (mean of eq. 6 over the episode), `worker` (slot), `session` (the slot's Session, 1,
+//!   2, ...), `steps` (transitions).
+//! - `train` (`TrainRecord`, every 100 updates): `env_steps`, `updates`, `critic_loss`,
+//!   `actor_loss`, `alpha`, `alpha_loss`, `q_mean`, `entropy` (of the policy, nats),
+//!   `critic_grad_norm` (before the clip at `sac.grad_clip`), `auxiliary_loss` (MSE of the
+//!   privileged-state head, `sac.auxiliary_weight`), `env_steps_per_s`, `updates_per_s`,
+//!   `learner_wait_share` (of wall time the learner waited for data), `env_wait_share` (of
+//!   actor time the envs waited for the learner), `replay` (transitions held).
+//! - `eval` (`EvalRecord`): `env_steps`, `success_mean`, `success_std`, `episodes`
+//!   (deterministic policy, in-run evaluation seeds).
+//! - `worker` (`WorkerRecord`): `worker`, `session`, `event` (`connected`, `dropped`,
+//!   `retired`) and its detail: `address`, `dropped` (the error) or `reason`.
 
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::Path;
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use serde_json::{Map, Value};
+use serde::Serialize;
+use serde_json::Value;
+
+use crate::algo::sac::UpdateStats;
 
 use crate::error::Result;
 use crate::runtime::run_dir::RunDir;
@@ -38,21 +48,25 @@ impl Metrics {
         })
     }
 
-    /// Writes one record; numeric fields also go to TensorBoard at `step`.
-    pub fn write(&mut self, kind: &str, step: u64, fields: Map<String, Value>) -> Result<()> {
-        let mut record = Map::new();
-        record.insert("kind".into(), kind.into());
-        record.insert("time".into(), now().into());
+    /// Writes one record; its numeric fields also go to TensorBoard at its env step.
+    pub fn write<R: Record>(&mut self, record: &R) -> Result<()> {
+        let Ok(Value::Object(fields)) = serde_json::to_value(record) else {
+            unreachable!("a record serialises to a JSON object");
+        };
+        let step = record.env_steps();
+        let mut line = serde_json::Map::new();
+        line.insert("kind".into(), R::KIND.into());
+        line.insert("time".into(), now().into());
         for (key, value) in &fields {
             if let Some(number) = value.as_f64() {
                 if key != "env_steps" {
                     self.events
-                        .scalar(&format!("{kind}/{key}"), step, number as f32)?;
+                        .scalar(&format!("{}/{key}", R::KIND), step, number as f32)?;
                 }
             }
         }
-        record.extend(fields);
-        writeln!(self.jsonl, "{}", Value::Object(record))?;
+        line.extend(fields);
+        writeln!(self.jsonl, "{}", Value::Object(line))?;
         // A record is on disk when it is written: people tail this file, and tests read it.
         self.jsonl.flush()?;
         Ok(())
@@ -63,6 +77,79 @@ impl Metrics {
         self.events.flush()
     }
 }
+
+/// A kind of `metrics.jsonl` record.
+pub trait Record: Serialize {
+    const KIND: &'static str;
+    /// The env step it is recorded at (TensorBoard's step).
+    fn env_steps(&self) -> u64;
+}
+
+macro_rules! record {
+    ($name:ident, $kind:literal) => {
+        impl Record for $name {
+            const KIND: &'static str = $kind;
+            fn env_steps(&self) -> u64 {
+                self.env_steps
+            }
+        }
+    };
+}
+
+/// A finished training episode.
+#[derive(Clone, Debug, Serialize)]
+pub struct EpisodeRecord {
+    pub env_steps: u64,
+    #[serde(rename = "return")]
+    pub ret: f64,
+    pub success: f64,
+    pub worker: usize,
+    pub session: u64,
+    pub steps: usize,
+}
+record!(EpisodeRecord, "episode");
+
+/// The last update's statistics and the run's rates.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainRecord {
+    pub env_steps: u64,
+    pub updates: u64,
+    #[serde(flatten)]
+    pub stats: UpdateStats,
+    pub env_steps_per_s: f64,
+    pub updates_per_s: f64,
+    pub learner_wait_share: f64,
+    pub env_wait_share: f64,
+    pub replay: usize,
+}
+record!(TrainRecord, "train");
+
+/// An in-run evaluation round.
+#[derive(Clone, Debug, Serialize)]
+pub struct EvalRecord {
+    pub env_steps: u64,
+    pub success_mean: f64,
+    pub success_std: f64,
+    pub episodes: usize,
+}
+record!(EvalRecord, "eval");
+
+/// A worker slot's Session began or ended.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct WorkerRecord {
+    pub env_steps: u64,
+    pub worker: usize,
+    pub session: u64,
+    pub event: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub address: Option<String>,
+    /// The error that ended the Session.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dropped: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+record!(WorkerRecord, "worker");
 
 fn now() -> f64 {
     SystemTime::now()

@@ -4,8 +4,8 @@
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
+use crate::runtime::metrics::TrainRecord;
 use indicatif::{ProgressBar, ProgressStyle};
-use serde_json::{Map, Value};
 use tracing::info;
 
 use crate::algo::sac::UpdateStats;
@@ -164,37 +164,28 @@ impl Reporter {
         );
     }
 
-    /// The fields of a `train` record (metric names in `metrics.rs`). `env_wait_share`
-    /// comes from the actors: the share of their time they waited for the learner.
-    pub fn train_fields(
+    /// A `train` record. `env_wait_share` comes from the actors: the share of their time
+    /// they waited for the learner.
+    pub fn train_record(
         &self,
         stats: &UpdateStats,
         env_steps: u64,
         updates: u64,
         env_wait_share: f64,
         replay: usize,
-    ) -> Map<String, Value> {
+    ) -> TrainRecord {
         let rates = self.rates(env_steps, updates);
-        let mut fields = match serde_json::to_value(stats) {
-            Ok(Value::Object(map)) => map,
-            _ => Map::new(),
-        };
         let wall = self.elapsed().as_secs_f64().max(1e-9);
-        for (key, value) in [
-            ("env_steps", Value::from(env_steps)),
-            ("updates", updates.into()),
-            ("env_steps_per_s", rates.env_steps_per_s.into()),
-            ("updates_per_s", rates.updates_per_s.into()),
-            (
-                "learner_wait_share",
-                (self.waited.as_secs_f64() / wall).into(),
-            ),
-            ("env_wait_share", env_wait_share.into()),
-            ("replay", replay.into()),
-        ] {
-            fields.insert(key.into(), value);
+        TrainRecord {
+            env_steps,
+            updates,
+            stats: stats.clone(),
+            env_steps_per_s: rates.env_steps_per_s,
+            updates_per_s: rates.updates_per_s,
+            learner_wait_share: self.waited.as_secs_f64() / wall,
+            env_wait_share,
+            replay,
         }
-        fields
     }
 
     pub fn finish(&self) {
@@ -243,13 +234,14 @@ mod tests {
     }
 
     #[test]
-    fn train_fields_carry_the_update_and_the_rates() {
+    fn train_records_carry_the_update_and_the_rates() {
         let reporter = Reporter::new(false, 100, 0, 0);
         let stats = UpdateStats {
             critic_loss: 1.5,
             ..Default::default()
         };
-        let fields = reporter.train_fields(&stats, 40, 10, 0.25, 123);
+        let record = reporter.train_record(&stats, 40, 10, 0.25, 123);
+        let fields = serde_json::to_value(&record).unwrap();
         assert_eq!(fields["critic_loss"], 1.5);
         assert_eq!(fields["env_steps"], 40);
         assert_eq!(fields["replay"], 123);
