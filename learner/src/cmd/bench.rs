@@ -27,11 +27,13 @@
 //! models), delayed_actor, bfloat16, defaults), `precision` (the defaults' one on
 //! this machine), `batch_scaling.MODEL.xK.{update_ms,samples_per_s_gain}`.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
-use serde_json::{json, Map, Value};
+use serde::Serialize;
+use serde_json::Value;
 use tch::{Kind, Tensor};
 
 use crate::algo::networks::VALVE;
@@ -108,7 +110,7 @@ fn time_ms(iterations: usize, mut work: impl FnMut()) -> f64 {
 /// `other` is the update's time the parts do not account for (dispatch, copies, sampling
 /// into tensors, losses); a part timed alone may run a little faster or slower than inside
 /// the update, so the shares are estimates.
-fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String, Value> {
+fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> BTreeMap<String, f64> {
     let dims = VALVE;
     let mut sac = Sac::new(config, &dims, &[0.0; 6], &[1.0; 6], tch::Device::Cpu);
     let mut rng = stream(1, Purpose::Learner, 0);
@@ -125,7 +127,7 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
     let [h, w, c] = dims.image;
     let images = Tensor::from_slice(&batch.images).view([frames, h, w, c]);
     let joints = Tensor::from_slice(&batch.joints).view([frames, dims.joints]);
-    let mut parts = Map::new();
+    let mut parts = BTreeMap::new();
     let sampling = time_ms(iterations, || {
         let _ = sampled(
             &replay,
@@ -136,7 +138,7 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
             config.prefix() as usize,
         );
     });
-    parts.insert("sampling".into(), sampling.into());
+    parts.insert("sampling".into(), sampling);
     // As the update encodes: the context frames without gradient (burn-in), unless
     // `sac.context_encoder_gradient`.
     let context = if config.model.kind.memory() && !config.sac.context_encoder_gradient {
@@ -160,7 +162,7 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
         );
         y.sum(Kind::Float).backward();
     });
-    parts.insert("encoder".into(), encoder.into());
+    parts.insert("encoder".into(), encoder);
     let features = || nets.sequence_features(&batch);
     let memory = if nets.memory.is_some() {
         let both = time_ms(iterations, || features().z.sum(Kind::Float).backward());
@@ -168,7 +170,7 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
     } else {
         0.0
     };
-    parts.insert("memory".into(), memory.into());
+    parts.insert("memory".into(), memory);
     let samples = sequences * steps;
     let width = crate::algo::networks::feature_width(&config.model, &dims) + dims.privileged;
     let z = Tensor::randn([samples, width], (Kind::Float, tch::Device::Cpu));
@@ -177,7 +179,7 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
         let (q1, q2) = nets.critic.forward(&z, &actions);
         (q1 + q2).sum(Kind::Float).backward();
     });
-    parts.insert("critics".into(), critics.into());
+    parts.insert("critics".into(), critics);
     let actor_input = z.narrow(1, 0, width - dims.privileged);
     let actor = time_ms(iterations, || {
         let sample = nets.actor.sample(&actor_input, 0.0);
@@ -186,14 +188,14 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
             .sum(Kind::Float)
             .backward();
     });
-    parts.insert("actor".into(), actor.into());
+    parts.insert("actor".into(), actor);
     let targets = time_ms(iterations, || {
         tch::no_grad(|| {
             let next = nets.actor.sample(&actor_input, 0.0);
             let _ = nets.critic.forward(&z, &next.squashed);
         })
     });
-    parts.insert("targets".into(), targets.into());
+    parts.insert("targets".into(), targets);
     let optimizer = time_ms(iterations, || {
         for adam in [&mut sac.critic_optimizer, &mut sac.actor_optimizer] {
             adam.clip(10.0);
@@ -201,9 +203,9 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> Map<String,
         }
         crate::algo::sac::polyak(sac.target_store(), &sac.nets.representation, 0.005);
     });
-    parts.insert("optimizer".into(), optimizer.into());
+    parts.insert("optimizer".into(), optimizer);
     let accounted = sampling + encoder + memory + critics + actor + targets + optimizer;
-    parts.insert("other".into(), (update_ms - accounted).max(0.0).into());
+    parts.insert("other".into(), (update_ms - accounted).max(0.0));
     parts
 }
 
@@ -262,17 +264,78 @@ fn time_config_update(config: &Config, iterations: usize) -> f64 {
     )
 }
 
+/// Every figure the bench prints, under the JSON keys the module's docs list.
+#[derive(Debug, Default, Serialize)]
+struct Figures {
+    code_version: &'static str,
+    threads: i32,
+    cpu: String,
+    matmul_gflops_f32: f64,
+    matmul_gflops_bf16: Option<f64>,
+    update_ms: BTreeMap<&'static str, f64>,
+    naive_ms: BTreeMap<&'static str, Option<f64>>,
+    gflop: BTreeMap<&'static str, f64>,
+    gflops: BTreeMap<&'static str, f64>,
+    cost_matmul_gflop: BTreeMap<&'static str, f64>,
+    shares: BTreeMap<&'static str, BTreeMap<String, f64>>,
+    levers: BTreeMap<&'static str, BTreeMap<&'static str, LeverFigures>>,
+    precision: &'static str,
+    batch_scaling: BTreeMap<&'static str, BTreeMap<String, ScalingFigures>>,
+    env_steps_per_s: Option<f64>,
+    updates_per_s: Option<f64>,
+}
+
+#[derive(Debug, Serialize)]
+struct LeverFigures {
+    update_ms: f64,
+    cost_matmul_gflop: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct ScalingFigures {
+    update_ms: f64,
+    samples_per_s_gain: f64,
+}
+
+const MODELS: [ModelKind; 4] = [
+    ModelKind::Sac,
+    ModelKind::Vision,
+    ModelKind::Cognition,
+    ModelKind::Vacm,
+];
+
 pub async fn run(args: BenchArgs) -> Result<()> {
-    let threads = tch::get_num_threads();
-    let cpu = cpu_name();
+    let mut figures = Figures {
+        code_version: crate::CODE_VERSION,
+        threads: tch::get_num_threads(),
+        cpu: cpu_name(),
+        precision: Precision::Auto.resolve(tch::Device::Cpu).name(),
+        ..Default::default()
+    };
     println!(
-        "vacm bench ({}), torch threads {threads}, {cpu}",
-        crate::CODE_VERSION
+        "vacm bench ({}), torch threads {}, {}",
+        figures.code_version, figures.threads, figures.cpu
     );
-    let mut figures = Map::new();
-    figures.insert("code_version".into(), crate::CODE_VERSION.into());
-    figures.insert("threads".into(), threads.into());
-    figures.insert("cpu".into(), cpu.into());
+    matmul_rates(&args, &mut figures);
+    update_costs(&args, &mut figures);
+    levers(&args, &mut figures);
+    threads(&args);
+    batch_scaling(&args, &mut figures);
+    if args.e2e_steps > 0 {
+        end_to_end(&args, &mut figures).await?;
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(
+            path,
+            serde_json::to_string_pretty(&figures).unwrap_or_default(),
+        )?;
+        println!("figures written to {}", path.display());
+    }
+    Ok(())
+}
+
+/// Section 0: The machine's matmul rates.
+fn matmul_rates(args: &BenchArgs, figures: &mut Figures) {
     let f32_rate = matmul_gflops(Kind::Float, args.iterations);
     let bf16_rate = has_amx_bf16().then(|| matmul_gflops(Kind::BFloat16, args.iterations));
     println!(
@@ -281,19 +344,18 @@ pub async fn run(args: BenchArgs) -> Result<()> {
             "{r:.0} GFLOP/s bfloat16 (AMX)"
         ))
     );
-    figures.insert("matmul_gflops_f32".into(), f32_rate.into());
-    figures.insert("matmul_gflops_bf16".into(), json!(bf16_rate));
+    figures.matmul_gflops_f32 = f32_rate;
+    figures.matmul_gflops_bf16 = bf16_rate;
+}
+
+/// Section 1: Each model's update: time, the naive re-encoding, FLOPs and time shares.
+fn update_costs(args: &BenchArgs, figures: &mut Figures) {
     println!("1. ms per 256-sample update on 32x32 valve-sized data");
     println!(
         "{:<10} {:>10} {:>12} {:>8} {:>7} {:>8} {:>10}   time shares",
         "model", "update ms", "naive ms", "speedup", "GFLOP", "GFLOP/s", "cost GFLOP"
     );
-    for kind in [
-        ModelKind::Sac,
-        ModelKind::Vision,
-        ModelKind::Cognition,
-        ModelKind::Vacm,
-    ] {
+    for kind in MODELS {
         let name = kind.name();
         let mut config = Config::default();
         config.model.kind = kind;
@@ -305,15 +367,14 @@ pub async fn run(args: BenchArgs) -> Result<()> {
             .then(|| time_update(&config, 256, 1, prefix, args.iterations.min(5)));
         let gflop = crate::algo::flops::update(&config, &VALVE).total / 1e9;
         let achieved = gflop / (ms / 1000.0);
-        let cost = ms / 1000.0 * f32_rate;
-        let parts = time_parts(&config, ms, args.iterations);
-        let shares: Map<String, Value> = parts
-            .iter()
-            .map(|(part, t)| (part.clone(), (t.as_f64().unwrap_or(0.0) / ms).into()))
+        let cost = ms / 1000.0 * figures.matmul_gflops_f32;
+        let shares: BTreeMap<String, f64> = time_parts(&config, ms, args.iterations)
+            .into_iter()
+            .map(|(part, t)| (part, t / ms))
             .collect();
         let shown: Vec<String> = shares
             .iter()
-            .map(|(part, share)| format!("{part} {:.0}%", 100.0 * share.as_f64().unwrap_or(0.0)))
+            .map(|(part, share)| format!("{part} {:.0}%", 100.0 * share))
             .collect();
         println!(
             "{name:<10} {ms:>10.1} {:>12} {:>8} {gflop:>7.2} {achieved:>8.1} {cost:>10.1}   {}",
@@ -321,29 +382,21 @@ pub async fn run(args: BenchArgs) -> Result<()> {
             naive.map_or("-".into(), |n| format!("{:.1}x", n / ms)),
             shown.join(", ")
         );
-        for (key, value) in [
-            ("update_ms", json!(ms)),
-            ("naive_ms", json!(naive)),
-            ("gflop", json!(gflop)),
-            ("gflops", json!(achieved)),
-            ("cost_matmul_gflop", json!(cost)),
-            ("shares", Value::Object(shares)),
-        ] {
-            // Each figure is an object keyed by model: `update_ms.vacm`, ...
-            let by_model = figures
-                .entry(key)
-                .or_insert_with(|| Value::Object(Map::new()));
-            if let Value::Object(by_model) = by_model {
-                by_model.insert(name.into(), value);
-            }
-        }
+        figures.update_ms.insert(name, ms);
+        figures.naive_ms.insert(name, naive);
+        figures.gflop.insert(name, gflop);
+        figures.gflops.insert(name, achieved);
+        figures.cost_matmul_gflop.insert(name, cost);
+        figures.shares.insert(name, shares);
     }
+}
+
+/// Section 2: The update's cost levers, turned on one after the other.
+fn levers(args: &BenchArgs, figures: &mut Figures) {
     println!(
         "2. levers of the update's cost (cumulative, top to bottom), ms and matmul-equivalent GFLOP"
     );
-    let mut levers = Map::new();
     for kind in [ModelKind::Sac, ModelKind::Vacm] {
-        let mut by_lever = Map::new();
         let mut config = Config::default();
         config.model.kind = kind;
         config.run.precision = Precision::Float32;
@@ -367,27 +420,29 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         defaults.model.kind = kind;
         steps.push(("defaults", "the defaults on this machine", defaults));
         let mut baseline = None;
+        let by_lever = figures.levers.entry(kind.name()).or_default();
         for (key, lever, config) in steps {
             let ms = time_config_update(&config, args.iterations);
             let base = *baseline.get_or_insert(ms);
-            let cost = ms / 1000.0 * f32_rate;
+            let cost = ms / 1000.0 * figures.matmul_gflops_f32;
             println!(
                 "   {:<10} {lever:<44} {ms:>7.1} ms {cost:>6.2} GFLOP  {:>5.2}x",
                 kind.name(),
                 base / ms
             );
             by_lever.insert(
-                key.into(),
-                json!({"update_ms": ms, "cost_matmul_gflop": cost}),
+                key,
+                LeverFigures {
+                    update_ms: ms,
+                    cost_matmul_gflop: cost,
+                },
             );
         }
-        levers.insert(kind.name().into(), Value::Object(by_lever));
     }
-    figures.insert("levers".into(), Value::Object(levers));
-    figures.insert(
-        "precision".into(),
-        Precision::Auto.resolve(tch::Device::Cpu).name().into(),
-    );
+}
+
+/// Section 3: The VACM update on 1 and 2 torch threads (printed only).
+fn threads(args: &BenchArgs) {
     println!("3. VACM update by torch threads");
     let default_threads = tch::get_num_threads();
     for threads in [1, 2] {
@@ -396,15 +451,18 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         println!("   {threads} thread(s): {ms:.1} ms");
     }
     tch::set_num_threads(default_threads);
-    // Several seeds in one process would stack their members along a leading dimension;
-    // one network at k times the batch does the same arithmetic with fewer, larger ops
-    // and shares its weights, so its gain bounds what stacking k seeds could gain.
+}
+
+/// Section 4: One update at k x 256 samples. Several seeds in one process would stack their
+/// members along a leading dimension; one network at k times the batch does the same
+/// arithmetic with fewer, larger ops and shares its weights, so its gain bounds what
+/// stacking k seeds could gain.
+fn batch_scaling(args: &BenchArgs, figures: &mut Figures) {
     println!(
         "4. batch scaling: one update at k x 256 samples, and its samples/s over k = 1 (bounds stacking k seeds)"
     );
-    let mut scaling = Map::new();
     for kind in [ModelKind::Sac, ModelKind::Vacm] {
-        let mut by_k = Map::new();
+        let by_k = figures.batch_scaling.entry(kind.name()).or_default();
         let mut single = None;
         for k in [1, 2, 4] {
             let mut config = Config::default();
@@ -416,69 +474,63 @@ pub async fn run(args: BenchArgs) -> Result<()> {
             println!("   {:<10} k = {k}: {ms:>7.1} ms  {gain:>5.2}x", kind.name());
             by_k.insert(
                 format!("x{k}"),
-                json!({"update_ms": ms, "samples_per_s_gain": gain}),
+                ScalingFigures {
+                    update_ms: ms,
+                    samples_per_s_gain: gain,
+                },
             );
         }
-        scaling.insert(kind.name().into(), Value::Object(by_k));
     }
-    figures.insert("batch_scaling".into(), Value::Object(scaling));
-    if args.e2e_steps > 0 {
+}
+
+/// Section 5: A short training run on local workers: env steps and updates per second.
+async fn end_to_end(args: &BenchArgs, figures: &mut Figures) -> Result<()> {
+    println!(
+        "5. end to end: {} x {} envs of {}, {} env steps",
+        args.workers, args.envs_per_worker, args.env, args.e2e_steps
+    );
+    let out = std::env::temp_dir().join(format!("vacm-bench-{}", std::process::id()));
+    let mut config = Config::default();
+    config.run.env = args.env.clone();
+    config.run.workers = args.workers;
+    config.run.envs_per_worker = args.envs_per_worker;
+    config.run.steps = args.e2e_steps;
+    config.run.eval_every = 0;
+    config.run.eval_episodes = 0;
+    config.sac.warmup_steps = args.e2e_steps / 3;
+    let started = Instant::now();
+    let run = RunDir::new(&out);
+    let summary = train::train(
+        config,
+        TrainOptions {
+            run: run.clone(),
+            resume: false,
+            progress: false,
+        },
+        std::future::pending(),
+    )
+    .await?;
+    let wall = started.elapsed().as_secs_f64();
+    let last_train = std::fs::read_to_string(run.metrics())?
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .rfind(|v| v["kind"] == "train");
+    let (env_rate, update_rate) = (
+        summary.env_steps as f64 / wall,
+        summary.updates as f64 / wall,
+    );
+    println!(
+        "   {env_rate:.1} env steps/s, {update_rate:.1} updates/s over {wall:.0} s (start-up included)"
+    );
+    figures.env_steps_per_s = Some(env_rate);
+    figures.updates_per_s = Some(update_rate);
+    if let Some(t) = last_train {
         println!(
-            "5. end to end: {} x {} envs of {}, {} env steps",
-            args.workers, args.envs_per_worker, args.env, args.e2e_steps
+            "   learner waited for envs {:.0}% of wall time; envs waited for the learner {:.0}% of acting time",
+            100.0 * t["learner_wait_share"].as_f64().unwrap_or(f64::NAN),
+            100.0 * t["env_wait_share"].as_f64().unwrap_or(f64::NAN)
         );
-        let out = std::env::temp_dir().join(format!("vacm-bench-{}", std::process::id()));
-        let mut config = Config::default();
-        config.run.env = args.env.clone();
-        config.run.workers = args.workers;
-        config.run.envs_per_worker = args.envs_per_worker;
-        config.run.steps = args.e2e_steps;
-        config.run.eval_every = 0;
-        config.run.eval_episodes = 0;
-        config.sac.warmup_steps = args.e2e_steps / 3;
-        let started = Instant::now();
-        let summary = train::train(
-            config,
-            TrainOptions {
-                run: RunDir::new(&out),
-                resume: false,
-                progress: false,
-            },
-            std::future::pending(),
-        )
-        .await?;
-        let wall = started.elapsed().as_secs_f64();
-        let last_train = std::fs::read_to_string(RunDir::new(&out).metrics())?
-            .lines()
-            .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-            .rfind(|v| v["kind"] == "train");
-        let (env_rate, update_rate) = (
-            summary.env_steps as f64 / wall,
-            summary.updates as f64 / wall,
-        );
-        println!(
-            "   {env_rate:.1} env steps/s, {update_rate:.1} updates/s over {wall:.0} s (start-up included)"
-        );
-        figures.insert("env_steps_per_s".into(), env_rate.into());
-        figures.insert("updates_per_s".into(), update_rate.into());
-        if let Some(t) = last_train {
-            println!(
-                "   learner waited for envs {:.0}% of wall time; envs waited for the learner {:.0}% of acting time",
-                100.0 * t["learner_wait_share"].as_f64().unwrap_or(f64::NAN),
-                100.0 * t["env_wait_share"].as_f64().unwrap_or(f64::NAN)
-            );
-        }
-        let _ = std::fs::remove_dir_all(out);
     }
-    for key in ["env_steps_per_s", "updates_per_s"] {
-        figures.entry(key).or_insert(Value::Null);
-    }
-    if let Some(path) = &args.json {
-        std::fs::write(
-            path,
-            serde_json::to_string_pretty(&Value::Object(figures)).unwrap_or_default(),
-        )?;
-        println!("figures written to {}", path.display());
-    }
+    let _ = std::fs::remove_dir_all(out);
     Ok(())
 }
