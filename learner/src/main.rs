@@ -29,6 +29,10 @@ enum Command {
     Report(cmd::report::ReportArgs),
     /// Time updates (per model, and against naive re-encoding) and end-to-end env steps.
     Bench(cmd::bench::BenchArgs),
+    /// What a policy does on one deterministic episode and the state of its networks
+    /// (actions and their saturation, Q against observed returns, the auxiliary head's
+    /// error, dormant units), for one set of weights or every kept checkpoint.
+    Diagnose(cmd::diagnose::DiagnoseArgs),
     /// Print the default config (every hyperparameter) as TOML.
     Config,
 }
@@ -55,6 +59,9 @@ async fn main() -> anyhow::Result<()> {
             cmd::saliency::run(args).await?;
         }
         Command::Train(args) => cmd::train::run(*args).await?,
+        Command::Diagnose(args) => {
+            cmd::diagnose::run(args).await?;
+        }
     }
     Ok(())
 }

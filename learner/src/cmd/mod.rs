@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod config;
+pub mod diagnose;
 pub mod eval;
 pub mod report;
 pub mod reproduce;

@@ -251,6 +251,13 @@ pub fn load_best(run: &RunDir, nets: &mut Networks) -> Result<BestEvaluation> {
 pub fn load(run: &RunDir, sac: &mut Sac) -> Result<State> {
     let target = run.checkpoint();
     recover(&target)?;
+    load_from(&target, sac)
+}
+
+/// Loads a checkpoint folder that may lie outside its run (a copy kept aside, e.g. one per
+/// evaluation for `vacm diagnose --snapshots`).
+pub fn load_from(target: &Path, sac: &mut Sac) -> Result<State> {
+    let target = target.to_path_buf();
     if !target.join(STATE).exists() {
         return Err(error(&target, "no checkpoint here (run with --out first)"));
     }

@@ -63,6 +63,11 @@ impl Actor {
         self.sample_with(z, &mean.randn_like(), log_scale)
     }
 
+    /// The hidden layers' outputs (inspection only).
+    pub fn hidden(&self, z: &Tensor) -> Vec<Tensor> {
+        self.net.hidden(z)
+    }
+
     pub fn deterministic(&self, z: &Tensor) -> Tensor {
         self.distribution(z).0.tanh()
     }

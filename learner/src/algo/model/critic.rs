@@ -66,6 +66,12 @@ impl TwinCritic {
         (q.get(0), q.get(1))
     }
 
+    /// Each critic's hidden layers' outputs (inspection only): Q1's, then Q2's.
+    pub fn hidden(&self, features: &Tensor, action: &Tensor) -> (Vec<Tensor>, Vec<Tensor>) {
+        let x = Tensor::cat(&[features.shallow_clone(), action.shallow_clone()], -1);
+        (self.q1.hidden(&x), self.q2.hidden(&x))
+    }
+
     /// The two critics one after the other, each as its own network: the reference the
     /// batched forward is tested against.
     pub fn forward_separately(&self, features: &Tensor, action: &Tensor) -> (Tensor, Tensor) {

@@ -69,6 +69,12 @@ impl Encoder {
     /// The CNN's feature map (N, C, h, w) of (N, H, W, 3) uint8 images, before attention,
     /// in float32.
     pub fn feature_map(&self, images: &Tensor) -> Tensor {
+        self.conv_maps(images).1
+    }
+
+    /// Both convolutions' outputs (after their ReLUs), the second in float32: the feature
+    /// map, and the first layer's for inspection (dormant units).
+    pub fn conv_maps(&self, images: &Tensor) -> (Tensor, Tensor) {
         // The env sends rows first (H, W, C); convolutions want (C, H, W).
         let p = self.precision;
         // The first layer sees x / 255 - 0.5. That normalisation folds into its weights:
@@ -95,9 +101,10 @@ impl Encoder {
                 1,
             )
             .relu();
-        conv2d(&self.conv2, &first, 2, 1, p)
+        let second = conv2d(&self.conv2, &first, 2, 1, p)
             .relu()
-            .to_kind(Kind::Float)
+            .to_kind(Kind::Float);
+        (first, second)
     }
 
     /// `images`: (N, H, W, 3) uint8, as the env sends them.

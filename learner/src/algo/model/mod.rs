@@ -84,4 +84,17 @@ impl Mlp {
     pub fn layers(&self) -> &[nn::Linear] {
         &self.layers
     }
+
+    /// Each hidden layer's output (after its ReLU), in float32: for inspection (dormant
+    /// units), not for training.
+    pub fn hidden(&self, x: &Tensor) -> Vec<Tensor> {
+        let hidden = &self.layers[..self.layers.len() - 1];
+        let mut out = Vec::with_capacity(hidden.len());
+        let mut h = x.to_kind(Kind::Float);
+        for layer in hidden {
+            h = h.apply(layer).relu();
+            out.push(h.shallow_clone());
+        }
+        out
+    }
 }
