@@ -156,6 +156,15 @@ pub struct SacConfig {
     /// Critic updates per actor and entropy-coefficient update (1: every update, SAC's
     /// own; 2: TD3's delayed policy update; not in the paper).
     pub actor_every: u64,
+    /// Updates between resets of the actor and the critic heads to fresh initial weights,
+    /// their optimiser state with them and the target critics re-synced, keeping the replay
+    /// and the representation (Nikishin et al. 2022, "The Primacy Bias in Deep RL"; a
+    /// training aid against an early commitment that later data cannot undo, not in the
+    /// paper). 0: never (the default until evidence adopts it).
+    pub reset_every: u64,
+    /// With `reset_every`: reset the encoder, the memory and the auxiliary head too (all of
+    /// the networks, as D'Oro et al. 2023 do), not only the heads.
+    pub reset_representation: bool,
 }
 
 impl Default for SacConfig {
@@ -184,6 +193,8 @@ impl Default for SacConfig {
             target_representation: false,
             context_encoder_gradient: false,
             actor_every: 2,
+            reset_every: 0,
+            reset_representation: false,
         }
     }
 }

@@ -105,6 +105,25 @@ impl Adam {
         });
     }
 
+    /// Forgets the moments of the parameters `which` names (they were re-initialised); when
+    /// that is all of them, the step count too, so the bias correction starts anew.
+    pub fn reset(&mut self, which: impl Fn(&str) -> bool) {
+        let mut all = true;
+        tch::no_grad(|| {
+            for (((name, _), m), v) in self.params.iter().zip(&mut self.m).zip(&mut self.v) {
+                if which(name) {
+                    let _ = m.zero_();
+                    let _ = v.zero_();
+                } else {
+                    all = false;
+                }
+            }
+        });
+        if all {
+            self.steps = 0;
+        }
+    }
+
     /// State tensors by name, under `prefix`.
     pub fn state(&self, prefix: &str) -> Vec<(String, Tensor)> {
         let mut out = vec![(format!("{prefix}.steps"), Tensor::from_slice(&[self.steps]))];

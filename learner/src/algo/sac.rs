@@ -104,6 +104,8 @@ pub struct Sac {
     pub log_scale: f64,
     target_entropy: f64,
     pub updates: u64,
+    /// The updates at which the networks were reset (`sac.reset_every`), checkpointed.
+    pub resets: Vec<u64>,
     /// The last actor update's (actor loss, alpha loss, entropy), reported by the critic
     /// updates in between (`sac.actor_every`).
     last_actor: (f64, f64, f64),
@@ -160,6 +162,7 @@ impl Sac {
             log_scale,
             target_entropy: config.sac.target_entropy_per_dim * dims.action as f64,
             updates: 0,
+            resets: vec![],
             last_actor: (0.0, 0.0, 0.0),
         }
     }
@@ -185,6 +188,16 @@ impl Sac {
         noise: Option<[&Tensor; 2]>,
     ) -> UpdateStats {
         let sac = self.config;
+        let reset_due = sac.reset_every > 0
+            && self.updates > 0
+            && self.updates.is_multiple_of(sac.reset_every)
+            && self.resets.last() != Some(&self.updates);
+        if reset_due {
+            // A reset failing (a copy between stores of the same shapes) is a bug, not data.
+            self.reset_networks(sac.reset_representation)
+                .expect("resetting networks of identical shapes");
+            self.resets.push(self.updates);
+        }
         let device = self.nets.device();
         let (b, t) = (batch.sequences as i64, batch.steps as i64);
         let du = self.nets.dims.action;
@@ -295,6 +308,43 @@ impl Sac {
         )
     }
 
+    /// Re-initialises the actor and the critic heads (and with `representation` the
+    /// encoder, memory and auxiliary head), forgets their optimiser moments and copies the
+    /// fresh critic into the targets (`sac.reset_every`). The temperature and the replay
+    /// stay. Draws the fresh weights from torch's generator.
+    pub fn reset_networks(&mut self, representation: bool) -> Result<()> {
+        let config = Config {
+            model: self.nets.model.clone(),
+            sac: self.config,
+            run: crate::config::RunConfig {
+                precision: self.nets.precision,
+                ..Default::default()
+            },
+        };
+        let fresh = Networks::new(&config, &self.nets.dims, self.nets.device());
+        let reset = |name: &str| representation || name.starts_with("critic.");
+        tch::no_grad(|| -> Result<()> {
+            let fresh_vars = fresh.representation.variables();
+            for (name, mut t) in self.nets.representation.variables() {
+                if reset(&name) {
+                    t.copy_(&fresh_vars[&name]);
+                }
+            }
+            self.nets.actor_store.copy(&fresh.actor_store)?;
+            // The targets restart from the fresh online weights they average.
+            let online = self.nets.representation.variables();
+            for (name, mut t) in self.target.store().variables() {
+                if reset(&name) {
+                    t.copy_(&online[&name]);
+                }
+            }
+            Ok(())
+        })?;
+        self.critic_optimizer.reset(reset);
+        self.actor_optimizer.reset(|_| true);
+        Ok(())
+    }
+
     /// Everything a checkpoint needs, by stable name.
     pub fn state_tensors(&self) -> Vec<(String, Tensor)> {
         let mut out: Vec<(String, Tensor)> = self
@@ -379,6 +429,61 @@ mod tests {
         polyak(&target, &online, 0.25);
         assert!((t.mean(Kind::Float).double_value(&[]) - 0.4375).abs() < 1e-6);
         assert!((o.mean(Kind::Float).double_value(&[]) - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_reset_renews_the_heads_keeps_the_encoder_and_resyncs_the_targets() {
+        use crate::algo::networks::VALVE as dims;
+        use crate::config::ModelKind;
+        let mut config = Config::default();
+        config.model.kind = ModelKind::Sac;
+        config.sac.batch = 32;
+        config.sac.actor_every = 1;
+        config.sac.reset_every = 3;
+        let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        let mut rng = crate::rng::stream(4, crate::rng::Purpose::Learner, 0);
+        let replay =
+            crate::algo::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+        let batch = replay.sample(&mut rng, 8, 4, 0);
+        for _ in 0..3 {
+            sac.update(&batch);
+        }
+        assert!(
+            sac.resets.is_empty(),
+            "the reset comes before the 4th update"
+        );
+        let snapshot = |store: &VarStore| -> std::collections::HashMap<String, Tensor> {
+            store
+                .variables()
+                .into_iter()
+                .map(|(n, t)| (n, t.detach().copy()))
+                .collect()
+        };
+        let before = snapshot(&sac.nets.representation);
+        let actor_before = snapshot(&sac.nets.actor_store);
+        sac.reset_networks(false).unwrap();
+        let differs = |a: &Tensor, b: &Tensor| (a - b).abs().max().double_value(&[]) > 0.0;
+        for (name, t) in sac.nets.representation.variables() {
+            let changed = differs(&t, &before[&name]);
+            assert_eq!(changed, name.starts_with("critic."), "{name}");
+        }
+        assert!(sac
+            .nets
+            .actor_store
+            .variables()
+            .iter()
+            .all(|(n, t)| differs(t, &actor_before[n])));
+        let online = sac.nets.representation.variables();
+        for (name, t) in sac.target_store().variables() {
+            assert!(!differs(&t, &online[&name]), "{name}: target not re-synced");
+        }
+        assert_eq!(sac.actor_optimizer.steps, 0);
+        // Through the schedule: the 4th update resets once, and a 5th does not again.
+        let mut scheduled = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        for _ in 0..5 {
+            scheduled.update(&batch);
+        }
+        assert_eq!(scheduled.resets, [3]);
     }
 
     #[test]

@@ -39,6 +39,10 @@ pub struct State {
     /// The best deterministic evaluation so far (what `best/` holds); none before the first.
     #[serde(default)]
     pub best: Option<BestEvaluation>,
+    /// The updates at which the networks were reset (`sac.reset_every`; none in runs
+    /// written before resets existed).
+    #[serde(default)]
+    pub network_resets: Vec<u64>,
 }
 
 /// When the networks in `best/` were evaluated, and how they scored.
@@ -208,7 +212,11 @@ fn publish(
 
 pub fn save(run: &RunDir, sac: &Sac, state: &State) -> Result<()> {
     let target = run.checkpoint();
-    let json = serde_json::to_string_pretty(state).map_err(|e| error(&target, e))?;
+    let state = State {
+        network_resets: sac.resets.clone(),
+        ..state.clone()
+    };
+    let json = serde_json::to_string_pretty(&state).map_err(|e| error(&target, e))?;
     publish(&target, &sac.state_tensors(), STATE, json)
 }
 
@@ -267,6 +275,7 @@ pub fn load_from(target: &Path, sac: &mut Sac) -> Result<State> {
     sac.load_state_tensors(tensors)
         .map_err(|e| error(&target, e))?;
     sac.updates = state.counters.updates;
+    sac.resets = state.network_resets.clone();
     Ok(state)
 }
 
@@ -282,7 +291,8 @@ mod tests {
         let config = Config::default();
         let dims = VALVE;
         tch::manual_seed(1);
-        let saved = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        let mut saved = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        saved.resets = vec![7, 14];
         tch::manual_seed(2);
         let mut loaded = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
         let images = Tensor::randint(255, [3, 32, 32, 3], (Kind::Uint8, Device::Cpu));
@@ -334,10 +344,13 @@ mod tests {
             rng: crate::rng::stream(5, crate::rng::Purpose::Learner, 0),
             code_version: "test".into(),
             best: None,
+            network_resets: vec![],
         };
         save(&run, &saved, &state).unwrap();
         save(&run, &saved, &state).unwrap(); // over an existing checkpoint
         let restored = load(&run, &mut loaded).unwrap();
+        assert_eq!(loaded.resets, [7, 14], "the resets so far are checkpointed");
+        assert_eq!(restored.network_resets, [7, 14]);
         assert_eq!(restored.counters, state.counters);
         assert_eq!(restored.rng, state.rng);
         assert_eq!(loaded.updates, 7);

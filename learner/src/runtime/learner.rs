@@ -19,7 +19,7 @@ use crate::runtime::checkpoint;
 use crate::runtime::collector::FinishedEpisode;
 use crate::runtime::coordination::Coordination;
 use crate::runtime::eval_rounds::{EvaluationResult, EvaluationRound};
-use crate::runtime::metrics::{EpisodeRecord, EvalRecord, Metrics, WorkerRecord};
+use crate::runtime::metrics::{EpisodeRecord, EvalRecord, Metrics, ResetRecord, WorkerRecord};
 use crate::runtime::progress::Reporter;
 use crate::runtime::run_dir::RunDir;
 use crate::runtime::schedule::{RunSchedule, StopReason};
@@ -200,7 +200,22 @@ impl Learner {
             self.sac.nets.dims.image.map(|d| d as usize),
             self.config.sac.random_shift,
         );
+        let resets_before = self.sac.resets.len();
         self.last_stats = self.sac.update(&batch);
+        if self.sac.resets.len() > resets_before {
+            let representation = self.config.sac.reset_representation;
+            info!(
+                env_steps,
+                updates = self.sac.updates,
+                representation,
+                "networks reset"
+            );
+            self.metrics.write(&ResetRecord {
+                env_steps,
+                updates: self.sac.resets.last().copied().unwrap_or_default(),
+                representation,
+            })?;
+        }
         let updates = self.sac.updates;
         self.coordination.set_updates(updates);
         if updates.is_multiple_of(self.config.run.weight_sync_every) {
@@ -446,6 +461,7 @@ mod tests {
                 rng: stream(0, Purpose::Learner, 0),
                 code_version: "test".into(),
                 best: None,
+                network_resets: vec![],
             },
             sac,
             run: RunDir::new(&out),

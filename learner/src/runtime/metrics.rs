@@ -14,6 +14,9 @@
 //!   actor time the envs waited for the learner), `replay` (transitions held).
 //! - `eval` (`EvalRecord`): `env_steps`, `success_mean`, `success_std`, `episodes`
 //!   (deterministic policy, in-run evaluation seeds).
+//! - `reset` (`ResetRecord`, with `sac.reset_every`): `env_steps`, `updates` (the reset
+//!   came after this many), `representation` (1 when the encoder and memory were reset
+//!   too).
 //! - `worker` (`WorkerRecord`): `worker`, `session`, `event` (`connected`, `dropped`,
 //!   `retired`) and its detail: `address`, `dropped` (the error) or `reason`.
 
@@ -133,6 +136,15 @@ pub struct EvalRecord {
     pub episodes: usize,
 }
 record!(EvalRecord, "eval");
+
+/// The networks were reset (`sac.reset_every`).
+#[derive(Clone, Debug, Serialize)]
+pub struct ResetRecord {
+    pub env_steps: u64,
+    pub updates: u64,
+    pub representation: bool,
+}
+record!(ResetRecord, "reset");
 
 /// A worker slot's Session began or ended.
 #[derive(Clone, Debug, Default, Serialize)]

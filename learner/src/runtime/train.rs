@@ -142,6 +142,7 @@ fn learner_state(
             rng: stream(config.run.seed, Purpose::Learner, 0),
             code_version: CODE_VERSION.into(),
             best: None,
+            network_resets: vec![],
         });
     }
     let mut state = checkpoint::load(&options.run, sac)?;
