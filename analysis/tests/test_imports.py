@@ -34,7 +34,7 @@ def imports(package: Path = PACKAGE) -> dict[str, set[str]]:
 
 def test_no_import_cycle():
     graph = imports()
-    assert graph["cli"] >= {"curves", "report", "table1"}
+    assert graph["cli"] >= {"curves", "diagnosis", "report", "table1"}
     done, path = set(), []
 
     def visit(name):

@@ -1,5 +1,6 @@
 """``python -m vacm_analysis COMMAND ...``: ``curves`` (:mod:`vacm_analysis.curves`),
-``table1`` (:mod:`vacm_analysis.table1`) and ``report`` (:mod:`vacm_analysis.report`).
+``table1`` (:mod:`vacm_analysis.table1`), ``report`` (:mod:`vacm_analysis.report`) and
+``diagnosis`` (:mod:`vacm_analysis.diagnosis`).
 
 Each module declares its own subcommand (``add_parser``); only this one gathers them, so
 that none of them imports another's command line.
@@ -9,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from vacm_analysis import curves, report, table1
+from vacm_analysis import curves, diagnosis, report, table1
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -22,6 +23,7 @@ def main(argv: list[str] | None = None) -> None:
     curves.add_parser(commands)
     table1.add_parser(commands)
     report.add_parser(commands)
+    diagnosis.add_parser(commands)
     args = parser.parse_args(argv)
     try:
         args.handler(args)
