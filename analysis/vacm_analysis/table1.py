@@ -253,7 +253,16 @@ def _interval_cell(model: str, row: dict) -> str:
     return cell
 
 
-def summary(rows: list[dict], runs: list[EvaluatedRun]) -> dict:
+POLICY_NOTES = {
+    "best": "Scored weights: best/ of each run, selected on its in-run evaluations; on the base"
+    " scene a reset is deterministic, so the base column scores the very episode best/ was"
+    " chosen on (selected, not held out); the changed scenarios are held out.",
+    "last": "Scored weights: last/ of each run, the weights it ended its budget with (chosen"
+    " on nothing).",
+}
+
+
+def summary(rows: list[dict], runs: list[EvaluatedRun], policy: str = "best") -> dict:
     """Table I as data (``table1.json``): per model its seeds and, per scenario, its row's
     numbers (NaN as null); then what the table rests on, for :func:`notes`."""
     models = [m for m in MODELS if any(r["model"] == m for r in rows)]
@@ -274,6 +283,7 @@ def summary(rows: list[dict], runs: list[EvaluatedRun]) -> dict:
             }
             for model in models
         },
+        "policy": policy,
         "episodes": min(r.episodes for r in runs),
         "env_steps": {"min": steps[0], "max": steps[-1]} if steps else None,
         "code_versions": sorted({r.code_version for r in runs}),
@@ -298,6 +308,7 @@ def notes(table: dict) -> list[str]:
         + f"; {table['episodes']} evaluation episodes per run and scenario"
         + (f"; training env steps {steps['min']}-{steps['max']}" if steps else "")
         + f"; code version {', '.join(table['code_versions'])}.",
+        POLICY_NOTES[table.get("policy", "best")],
         "Configs differ in: "
         + "; ".join(
             f"{key} ({', '.join(json.dumps(value) for value in values)})"
@@ -310,7 +321,7 @@ def notes(table: dict) -> list[str]:
     ]
 
 
-def markdown(rows: list[dict], runs: list[EvaluatedRun]) -> str:
+def markdown(rows: list[dict], runs: list[EvaluatedRun], policy: str = "best") -> str:
     models = [m for m in MODELS if any(r["model"] == m for r in rows)]
     lines = ["Success rate, mean +- std over seeds (Welch's p of VACM against the model):", ""]
     lines += _table(rows, models, _mean_cell)
@@ -321,7 +332,7 @@ def markdown(rows: list[dict], runs: list[EvaluatedRun]) -> str:
         "",
     ]
     lines += _table(rows, models, _interval_cell)
-    for note in notes(summary(rows, runs)):
+    for note in notes(summary(rows, runs, policy)):
         lines += ["", note]
     return "\n".join(lines) + "\n"
 
@@ -360,9 +371,9 @@ def table1(
     evaluated = [read_run(run, policy) for run in runs]
     rows = statistics(scores(evaluated), reps)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "table1.md").write_text(markdown(rows, evaluated))
+    (out / "table1.md").write_text(markdown(rows, evaluated, policy))
     # Strict JSON (null, not NaN), so that any reader takes it.
-    data = json.dumps(summary(rows, evaluated), indent=2, allow_nan=False)
+    data = json.dumps(summary(rows, evaluated, policy), indent=2, allow_nan=False)
     (out / "table1.json").write_text(data + "\n")
     with open(out / "table1.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))

@@ -208,7 +208,7 @@ fn train_args(args: &ReproduceArgs, model: ModelKind, seed: u64, run: &Path) -> 
 }
 
 /// One (model, seed): trains it unless `train` is false (finished before), evaluates its
-/// `best/` on the scenarios and keeps its small outputs in `kept`.
+/// last and its `best/` weights on the scenarios and keeps its small outputs in `kept`.
 async fn train_evaluate_keep(
     args: &ReproduceArgs,
     model: ModelKind,
@@ -235,14 +235,21 @@ async fn train_evaluate_keep(
     let log = args
         .runs
         .join(format!("{}-seed{seed}.eval.log", model.name()));
-    let command: Vec<String> = vec![
-        "eval".into(),
-        "--run".into(),
-        run.display().to_string(),
-        "--episodes".into(),
-        args.episodes.to_string(),
-    ];
-    vacm(&command, &log).await?;
+    let log_of = |weights: Weights| log.with_extension(format!("{}.log", weights.name()));
+    // Both: the weights the run ended with (what a table should score) and best/ (selected
+    // on the in-run evaluations, whose base episode is the held-out base episode).
+    for weights in [Weights::Last, Weights::Best] {
+        let command: Vec<String> = vec![
+            "eval".into(),
+            "--run".into(),
+            run.display().to_string(),
+            "--policy".into(),
+            weights.name().into(),
+            "--episodes".into(),
+            args.episodes.to_string(),
+        ];
+        vacm(&command, &log_of(weights)).await?;
+    }
     keep_run(run, kept)
 }
 
@@ -331,9 +338,26 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
             failures.join("; ")
         )));
     }
+    // The weights each run ended with where every run kept them; runs kept before last/
+    // existed have only best/ (selected), and a table never mixes the two.
+    let all_last = jobs.iter().all(|(m, s, _)| {
+        RunDir::new(kept_dir(*m, *s))
+            .eval(Weights::Last.name())
+            .with_extension("json")
+            .is_file()
+    });
+    let weights = if all_last {
+        Weights::Last
+    } else {
+        Weights::Best
+    };
+    if !all_last {
+        tracing::warn!("some kept runs have no last weights: Table I scores best/ (selected)");
+    }
     let status = Command::new(crate::runtime::local_worker::python())
         .args(["-m", "vacm_analysis", "table1"])
         .args(jobs.iter().map(|(m, s, _)| kept_dir(*m, *s)))
+        .args(["--policy", weights.name()])
         .arg("--out")
         .arg(&args.out)
         .status()

@@ -87,6 +87,7 @@ fn error(path: &Path, message: impl ToString) -> LearnerError {
 const STATE: &str = "state.json";
 const TENSORS: &str = "model.safetensors";
 const BEST: &str = "best.json";
+const LAST: &str = "last.json";
 
 /// Whether `run` holds a checkpoint to resume (one that a kill left moved aside counts:
 /// it is put back first).
@@ -105,7 +106,8 @@ pub enum Weights {
     /// `best/`: the weights of the run's best in-run evaluation (selected on those
     /// evaluations' episodes).
     Best,
-    /// The last checkpoint's weights.
+    /// The weights the run ended with: `last/`, or its last checkpoint's where a run has
+    /// no `last/` (one still training, or one kept before `last/` existed).
     Last,
 }
 
@@ -136,6 +138,12 @@ pub fn load_weights(
                 success = best.success,
                 "loaded best/"
             );
+            Ok(nets)
+        }
+        Weights::Last if run.last().join(TENSORS).is_file() => {
+            let mut nets = Networks::new(config, dims, tch::Device::Cpu);
+            let last = load_tensors(&run.last(), &mut nets)?;
+            info!(env_steps = last.env_steps, "loaded last/");
             Ok(nets)
         }
         Weights::Last => {
@@ -218,6 +226,34 @@ pub fn save(run: &RunDir, sac: &Sac, state: &State) -> Result<()> {
     };
     let json = serde_json::to_string_pretty(&state).map_err(|e| error(&target, e))?;
     publish(&target, &sac.state_tensors(), STATE, json)
+}
+
+/// Where a run's weights ended: `last/last.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LastWeights {
+    pub env_steps: u64,
+    pub updates: u64,
+    pub code_version: String,
+}
+
+/// Keeps the networks a run ends with in `last/` (small: no optimiser, no targets), so
+/// that a kept run's final policy can be scored after its checkpoint is gone.
+pub fn save_last(run: &RunDir, nets: &Networks, last: &LastWeights) -> Result<()> {
+    let json = serde_json::to_string_pretty(last).map_err(|e| error(&run.last(), e))?;
+    publish(&run.last(), &nets.named_variables(), LAST, json)
+}
+
+fn load_tensors(target: &Path, nets: &mut Networks) -> Result<LastWeights> {
+    recover(target)?;
+    let last: LastWeights = serde_json::from_str(&std::fs::read_to_string(target.join(LAST))?)
+        .map_err(|e| error(target, format!("{LAST}: {e}")))?;
+    let saved = Tensor::read_safetensors(target.join(TENSORS))
+        .map_err(|e| error(target, e))?
+        .into_iter()
+        .collect();
+    nets.load_variables(&saved, "")
+        .map_err(|e| error(target, e))?;
+    Ok(last)
 }
 
 /// Keeps `nets` (the weights an evaluation played) as the run's best policy.

@@ -396,6 +396,15 @@ impl Learner {
     fn finish(mut self) -> Result<Summary> {
         self.coordination.request_stop();
         self.checkpoint()?;
+        checkpoint::save_last(
+            &self.run,
+            &self.sac.nets,
+            &checkpoint::LastWeights {
+                env_steps: self.state.counters.env_steps,
+                updates: self.sac.updates,
+                code_version: CODE_VERSION.into(),
+            },
+        )?;
         self.reporter.finish();
         let summary = Summary {
             env_steps: self.env_steps(),
@@ -536,6 +545,10 @@ mod tests {
         assert_eq!(kinds.iter().filter(|k| *k == "train").count(), 2); // every 100 updates
         assert_eq!(kinds.iter().filter(|k| *k == "eval").count(), 1);
         assert!(out.join("best/model.safetensors").exists() && out.join("summary.json").exists());
+        assert!(
+            out.join("last/model.safetensors").exists(),
+            "the final weights are kept"
+        );
         std::fs::remove_dir_all(out).unwrap();
     }
 }

@@ -7,6 +7,7 @@
 //! RUN/summary.json       the last invocation's summary
 //! RUN/checkpoint/        networks, optimisers, counters, generator (`checkpoint`)
 //! RUN/best/              the weights of the best in-run evaluation (selected on it)
+//! RUN/last/              the weights the run ended with (its last checkpoint's networks)
 //! RUN/eval/WEIGHTS.json  `vacm eval`'s results (and .csv), WEIGHTS = best | last
 //! RUN/saliency/          `vacm saliency --run`'s strip, GIF and maps
 //! RUN/workers/, RUN/eval/workers/, RUN/saliency-workers/   local workers' logs
@@ -39,10 +40,11 @@ impl RunDir {
     pub const SUMMARY: &'static str = "summary.json";
     pub const CHECKPOINT: &'static str = "checkpoint";
     pub const BEST: &'static str = "best";
+    pub const LAST: &'static str = "last";
     pub const EVAL: &'static str = "eval";
     pub const SALIENCY: &'static str = "saliency";
     /// What `vacm reproduce` keeps of an evaluated run, relative to its folder.
-    pub const KEPT: [&'static str; 8] = [
+    pub const KEPT: [&'static str; 12] = [
         "config.toml",
         "summary.json",
         "runs.jsonl",
@@ -51,6 +53,10 @@ impl RunDir {
         "eval/best.csv",
         "best/best.json",
         "best/model.safetensors",
+        "eval/last.json",
+        "eval/last.csv",
+        "last/last.json",
+        "last/model.safetensors",
     ];
 
     pub fn new(root: impl Into<PathBuf>) -> Self {
@@ -105,6 +111,10 @@ impl RunDir {
 
     pub fn best(&self) -> PathBuf {
         self.root.join(Self::BEST)
+    }
+
+    pub fn last(&self) -> PathBuf {
+        self.root.join(Self::LAST)
     }
 
     /// `vacm eval`'s results of `weights` (without extension: `.json` and `.csv` go beside).
