@@ -156,6 +156,11 @@ pub struct SacConfig {
     /// Critic updates per actor and entropy-coefficient update (1: every update, SAC's
     /// own; 2: TD3's delayed policy update; not in the paper).
     pub actor_every: u64,
+    /// The lowest temperature the losses use (0: none, SAC's own). The learned coefficient
+    /// still follows the entropy target below it; the floor only keeps the policy from
+    /// narrowing further while the entropy is at its target (a training aid: the temperature
+    /// fell to ~0.02 by 20k env steps in every run, before any run had found the turning gait).
+    pub alpha_floor: f64,
     /// Updates between resets of the actor and the critic heads to fresh initial weights,
     /// their optimiser state with them and the target critics re-synced, keeping the replay
     /// and the representation (Nikishin et al. 2022, "The Primacy Bias in Deep RL"; a
@@ -193,6 +198,7 @@ impl Default for SacConfig {
             target_representation: false,
             context_encoder_gradient: false,
             actor_every: 2,
+            alpha_floor: 0.0,
             reset_every: 0,
             reset_representation: false,
         }
@@ -336,6 +342,9 @@ impl Config {
                 "sac.batch ({}) must be a positive multiple of the sequence length ({steps})",
                 self.sac.batch
             ));
+        }
+        if !(self.sac.alpha_floor >= 0.0 && self.sac.alpha_floor.is_finite()) {
+            return bad("sac.alpha_floor must be a finite number >= 0".into());
         }
         if !(0.0..1.0).contains(&self.sac.noise_correlation) {
             return bad("sac.noise_correlation must lie in [0, 1)".into());

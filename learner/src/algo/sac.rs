@@ -172,8 +172,12 @@ impl Sac {
         self.target.store()
     }
 
+    /// The temperature the losses use: the learned one, never below `sac.alpha_floor`.
     pub fn alpha(&self) -> f64 {
-        self.log_alpha.exp().double_value(&[0])
+        self.log_alpha
+            .exp()
+            .double_value(&[0])
+            .max(self.config.alpha_floor)
     }
 
     pub fn update(&mut self, batch: &Sampled) -> UpdateStats {
@@ -215,7 +219,7 @@ impl Sac {
         let terminal = Tensor::from_slice(&batch.terminal)
             .view([b, t])
             .to_device(device);
-        let alpha = self.log_alpha.exp().detach();
+        let alpha = self.log_alpha.exp().detach().clamp_min(sac.alpha_floor);
 
         let target = tch::no_grad(|| {
             // The next action comes from the online actor on online features, as in DrQ;
@@ -429,6 +433,29 @@ mod tests {
         polyak(&target, &online, 0.25);
         assert!((t.mean(Kind::Float).double_value(&[]) - 0.4375).abs() < 1e-6);
         assert!((o.mean(Kind::Float).double_value(&[]) - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_temperature_never_goes_below_its_floor() {
+        use crate::algo::networks::VALVE as dims;
+        let mut config = Config::default();
+        config.model.kind = crate::config::ModelKind::Sac;
+        config.sac.batch = 32;
+        config.sac.init_alpha = 0.01;
+        config.sac.alpha_floor = 0.2;
+        let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        assert_eq!(sac.alpha(), 0.2);
+        let mut rng = crate::rng::stream(5, crate::rng::Purpose::Learner, 0);
+        let replay =
+            crate::algo::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+        let batch = replay.sample(&mut rng, 8, 4, 0);
+        assert_eq!(sac.update(&batch).alpha, 0.2);
+        config.sac.alpha_floor = -1.0;
+        assert!(config
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("alpha_floor"));
     }
 
     #[test]
