@@ -36,7 +36,7 @@ for spec in ${RUNS:-sac:0 vacm:0}; do
     args=(train --model "$model" --seed "$seed" --steps 200000 --workers 1 --envs-per-worker 4
       --out "$run" --env-option action_mode="${ACTION_MODE:-paper}"
       --set run.torch_threads=1 --set run.eval_every=5000 --set run.eval_episodes=4
-      --set run.checkpoint_every=5000 ${EXTRA:-} "${common[@]}")
+      --set run.checkpoint_every=5000 --set run.keep_checkpoints=true ${EXTRA:-} "${common[@]}")
   fi
   ${VACM_BIN:-target/release/vacm} "${args[@]}" >"$run.log" 2>&1 &
   pids+=($!)

@@ -234,6 +234,9 @@ pub struct RunConfig {
     pub max_lead_steps: u64,
     /// Env steps between checkpoints.
     pub checkpoint_every: u64,
+    /// Keep a copy of every checkpoint in `RUN/snapshots/ENV_STEPS/` (3-4 MB each for SAC
+    /// on the valve env), for `vacm diagnose --snapshots` (off: only the latest is kept).
+    pub keep_checkpoints: bool,
     /// Env steps between deterministic evaluations (0: none).
     pub eval_every: u64,
     /// Episodes per evaluation, shared by the workers and rounded up to whole batches of
@@ -273,6 +276,7 @@ impl Default for RunConfig {
             weight_sync_every: 10,
             max_lead_steps: 2_000,
             checkpoint_every: 10_000,
+            keep_checkpoints: false,
             eval_every: 10_000,
             eval_episodes: 8,
             worker_deadline_s: 30.0,

@@ -228,6 +228,17 @@ pub fn save(run: &RunDir, sac: &Sac, state: &State) -> Result<()> {
     publish(&target, &sac.state_tensors(), STATE, json)
 }
 
+/// Copies the checkpoint just written to `RUN/snapshots/ENV_STEPS/` (`run.keep_checkpoints`),
+/// for `vacm diagnose --snapshots RUN/snapshots`.
+pub fn keep_copy(run: &RunDir, env_steps: u64) -> Result<()> {
+    let target = run.snapshots().join(env_steps.to_string());
+    std::fs::create_dir_all(&target)?;
+    for name in [STATE, TENSORS] {
+        std::fs::copy(run.checkpoint().join(name), target.join(name))?;
+    }
+    Ok(())
+}
+
 /// Where a run's weights ended: `last/last.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LastWeights {

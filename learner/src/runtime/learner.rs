@@ -390,6 +390,9 @@ impl Learner {
         counters.updates = self.sac.updates;
         counters.resets = self.coordination.reset_counts();
         checkpoint::save(&self.run, &self.sac, &self.state)?;
+        if self.config.run.keep_checkpoints {
+            checkpoint::keep_copy(&self.run, self.state.counters.env_steps)?;
+        }
         self.metrics.flush()
     }
 
@@ -450,6 +453,7 @@ mod tests {
         config.run.steps = 1000;
         config.run.eval_every = 0;
         config.run.eval_episodes = 2;
+        config.run.keep_checkpoints = true;
         let dims = Dims {
             privileged: 0,
             ..VALVE

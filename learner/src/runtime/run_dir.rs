@@ -8,6 +8,7 @@
 //! RUN/checkpoint/        networks, optimisers, counters, generator (`checkpoint`)
 //! RUN/best/              the weights of the best in-run evaluation (selected on it)
 //! RUN/last/              the weights the run ended with (its last checkpoint's networks)
+//! RUN/snapshots/STEPS/   a copy of every checkpoint, with `run.keep_checkpoints`
 //! RUN/eval/WEIGHTS.json  `vacm eval`'s results (and .csv), WEIGHTS = best | last
 //! RUN/saliency/          `vacm saliency --run`'s strip, GIF and maps
 //! RUN/workers/, RUN/eval/workers/, RUN/saliency-workers/   local workers' logs
@@ -41,6 +42,7 @@ impl RunDir {
     pub const CHECKPOINT: &'static str = "checkpoint";
     pub const BEST: &'static str = "best";
     pub const LAST: &'static str = "last";
+    pub const SNAPSHOTS: &'static str = "snapshots";
     pub const EVAL: &'static str = "eval";
     pub const SALIENCY: &'static str = "saliency";
     /// What `vacm reproduce` keeps of an evaluated run, relative to its folder.
@@ -115,6 +117,10 @@ impl RunDir {
 
     pub fn last(&self) -> PathBuf {
         self.root.join(Self::LAST)
+    }
+
+    pub fn snapshots(&self) -> PathBuf {
+        self.root.join(Self::SNAPSHOTS)
     }
 
     /// `vacm eval`'s results of `weights` (without extension: `.json` and `.csv` go beside).
