@@ -13,18 +13,15 @@
 //! score is selected, not held out (its changed scenarios' scores are held out).
 
 use std::path::PathBuf;
-use std::time::Duration;
 
 use clap::Args;
 use serde_json::json;
 
 use crate::config::Config;
-use crate::envclient::EnvClient;
 use crate::error::{LearnerError, Result};
 use crate::rng::{EnvSeeds, Purpose};
 use crate::runtime::action::{self, ActionBounds, Choice};
-use crate::runtime::checkpoint::{self, Weights};
-use crate::runtime::env_shape::dims_of;
+use crate::runtime::checkpoint::Weights;
 use crate::runtime::eval_rounds::mean_and_std;
 use crate::runtime::local_worker::{LocalWorkers, WorkerCommand};
 use crate::runtime::run_dir::{RunDir, WorkerLogs};
@@ -106,19 +103,9 @@ async fn evaluate(
     config: &Config,
     address: &str,
 ) -> Result<Vec<ScenarioResult>> {
-    let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
-    let mut client = EnvClient::connect(address, deadline).await?;
+    let (mut client, _, nets) =
+        super::connect_with_weights(address, run, config, args.policy, &args.scenarios).await?;
     let spec = client.spec.clone();
-    spec.check_scenarios(&args.scenarios)?;
-    let (dims, _) = dims_of(&spec, config);
-    let nets = checkpoint::load_weights(
-        run,
-        args.policy,
-        config,
-        &spec.action_low,
-        &spec.action_high,
-        &dims,
-    )?;
     let bounds = ActionBounds::new(&spec.action_low, &spec.action_high);
     let k = spec.num_envs;
     let batches = args.episodes.div_ceil(k);

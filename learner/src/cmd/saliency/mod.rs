@@ -23,7 +23,6 @@ pub mod draw;
 pub mod font;
 
 use std::path::PathBuf;
-use std::time::Duration;
 
 use clap::Args;
 use serde::Serialize;
@@ -37,8 +36,7 @@ use crate::envclient::EnvClient;
 use crate::error::{LearnerError, Result};
 use crate::rng::{EnvSeeds, Purpose};
 use crate::runtime::action::{self, ActionBounds};
-use crate::runtime::checkpoint::{self, Weights};
-use crate::runtime::env_shape::dims_of;
+use crate::runtime::checkpoint::Weights;
 use crate::runtime::local_worker::{LocalWorkers, WorkerCommand};
 use crate::runtime::run_dir::{RunDir, WorkerLogs};
 
@@ -440,19 +438,9 @@ async fn explain_run(
     seed: i64,
     perturbation: &Perturbation,
 ) -> Result<(MapKind, [u32; 2], Vec<StepRecord>)> {
-    let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
-    let mut client = EnvClient::connect(address, deadline).await?;
-    let spec = client.spec.clone();
-    spec.check_scenarios([&args.scenario])?;
-    let (dims, _) = dims_of(&spec, config);
-    let nets = checkpoint::load_weights(
-        run,
-        args.policy,
-        config,
-        &spec.action_low,
-        &spec.action_high,
-        &dims,
-    )?;
+    let (mut client, dims, nets) =
+        crate::cmd::connect_with_weights(address, run, config, args.policy, [&args.scenario])
+            .await?;
     let (kind, steps) =
         explain_episode(&nets, &mut client, seed, &args.scenario, perturbation).await?;
     Ok((kind, [dims.image[0] as u32, dims.image[1] as u32], steps))
