@@ -22,7 +22,7 @@
 //! Output: one JSON (`--out`, default `RUN/diagnose.json`) with a summary and the per-step
 //! records of each set of weights; `python -m vacm_analysis diagnosis` draws them.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Args;
@@ -30,8 +30,7 @@ use serde::Serialize;
 use tch::{Kind, Tensor};
 use tracing::info;
 
-use crate::algo::networks::{Dims, Networks};
-use crate::algo::sac::Sac;
+use crate::algo::networks::Networks;
 use crate::config::Config;
 use crate::envclient::{Batch, EnvClient};
 use crate::error::{LearnerError, Result};
@@ -202,10 +201,20 @@ async fn diagnose_all(
     // The critics read the privileged state whatever `asymmetric_critic` says here, as
     // they were trained: the run's own config decides.
     let (dims, privileged) = dims_of(&spec, config);
+    let seed = EnvSeeds::new(config.run.seed, Purpose::EvaluationResets, 0).take(1);
     let mut out = vec![];
     for (label, env_steps, path) in sources {
         let nets = match path {
-            Some(path) => load_snapshot(path, config, &dims, &spec)?,
+            Some(path) => {
+                checkpoint::checkpoint_networks(
+                    path,
+                    config,
+                    &spec.action_low,
+                    &spec.action_high,
+                    &dims,
+                )?
+                .0
+            }
             None => checkpoint::load_weights(
                 run,
                 args.policy,
@@ -215,7 +224,6 @@ async fn diagnose_all(
                 &dims,
             )?,
         };
-        let seed = EnvSeeds::new(config.run.seed, Purpose::EvaluationResets, 0).take(1);
         let episode = play(
             &nets,
             &mut client,
@@ -245,23 +253,6 @@ async fn diagnose_all(
         out.push(diagnosis);
     }
     Ok(out)
-}
-
-fn load_snapshot(
-    path: &Path,
-    config: &Config,
-    dims: &Dims,
-    spec: &crate::envclient::WorkerSpec,
-) -> Result<Networks> {
-    let mut sac = Sac::new(
-        config,
-        dims,
-        &spec.action_low,
-        &spec.action_high,
-        tch::Device::Cpu,
-    );
-    checkpoint::load_from(path, &mut sac)?;
-    Ok(sac.nets)
 }
 
 /// One episode's observations and what happened.

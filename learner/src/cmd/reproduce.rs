@@ -88,10 +88,7 @@ pub fn keep_run(run: &Path, kept: &Path) -> Result<()> {
 /// Whether a (model, seed) is kept: trained and evaluated, here or elsewhere.
 pub fn is_kept(kept: &Path) -> bool {
     let kept = RunDir::new(kept);
-    kept.eval(Weights::Best.name())
-        .with_extension("json")
-        .is_file()
-        && checkpoint::has_best(&kept)
+    kept.has_eval(Weights::Best.name()) && checkpoint::has_best(&kept)
 }
 
 /// Parses `0-9` or `0,3,5`.
@@ -340,12 +337,9 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
     }
     // The weights each run ended with where every run kept them; runs kept before last/
     // existed have only best/ (selected), and a table never mixes the two.
-    let all_last = jobs.iter().all(|(m, s, _)| {
-        RunDir::new(kept_dir(*m, *s))
-            .eval(Weights::Last.name())
-            .with_extension("json")
-            .is_file()
-    });
+    let all_last = jobs
+        .iter()
+        .all(|(m, s, _)| RunDir::new(kept_dir(*m, *s)).has_eval(Weights::Last.name()));
     let weights = if all_last {
         Weights::Last
     } else {

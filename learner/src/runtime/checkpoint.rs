@@ -142,18 +142,19 @@ pub fn load_weights(
         }
         Weights::Last if run.last().join(TENSORS).is_file() => {
             let mut nets = Networks::new(config, dims, tch::Device::Cpu);
-            let last = load_tensors(&run.last(), &mut nets)?;
+            let last = load_last(run, &mut nets)?;
             info!(env_steps = last.env_steps, "loaded last/");
             Ok(nets)
         }
         Weights::Last => {
-            let mut sac = Sac::new(config, dims, action_low, action_high, tch::Device::Cpu);
-            let state = load(run, &mut sac)?;
+            recover(&run.checkpoint())?;
+            let (nets, state) =
+                checkpoint_networks(&run.checkpoint(), config, action_low, action_high, dims)?;
             info!(
                 env_steps = state.counters.env_steps,
                 "loaded the last checkpoint"
             );
-            Ok(sac.nets)
+            Ok(nets)
         }
     }
 }
@@ -254,17 +255,24 @@ pub fn save_last(run: &RunDir, nets: &Networks, last: &LastWeights) -> Result<()
     publish(&run.last(), &nets.named_variables(), LAST, json)
 }
 
-fn load_tensors(target: &Path, nets: &mut Networks) -> Result<LastWeights> {
-    recover(target)?;
+/// Loads a run's `last/` into `nets` (built with the run's config).
+fn load_last(run: &RunDir, nets: &mut Networks) -> Result<LastWeights> {
+    let target = run.last();
+    recover(&target)?;
     let last: LastWeights = serde_json::from_str(&std::fs::read_to_string(target.join(LAST))?)
-        .map_err(|e| error(target, format!("{LAST}: {e}")))?;
+        .map_err(|e| error(&target, format!("{LAST}: {e}")))?;
+    load_networks(&target, nets)?;
+    Ok(last)
+}
+
+/// Copies the weights file of a published folder (`best/`, `last/`) into `nets`.
+fn load_networks(target: &Path, nets: &mut Networks) -> Result<()> {
     let saved = Tensor::read_safetensors(target.join(TENSORS))
         .map_err(|e| error(target, e))?
         .into_iter()
         .collect();
     nets.load_variables(&saved, "")
-        .map_err(|e| error(target, e))?;
-    Ok(last)
+        .map_err(|e| error(target, e))
 }
 
 /// Keeps `nets` (the weights an evaluation played) as the run's best policy.
@@ -294,12 +302,7 @@ pub fn load_best(run: &RunDir, nets: &mut Networks) -> Result<BestEvaluation> {
             "no best policy here (a run keeps one after its first evaluation)",
         )
     })?;
-    let saved = Tensor::read_safetensors(target.join(TENSORS))
-        .map_err(|e| error(&target, e))?
-        .into_iter()
-        .collect();
-    nets.load_variables(&saved, "")
-        .map_err(|e| error(&target, e))?;
+    load_networks(&target, nets)?;
     Ok(best)
 }
 
@@ -312,18 +315,30 @@ pub fn load(run: &RunDir, sac: &mut Sac) -> Result<State> {
 /// Loads a checkpoint folder that may lie outside its run (a copy kept aside, e.g. one per
 /// evaluation for `vacm diagnose --snapshots`).
 pub fn load_from(target: &Path, sac: &mut Sac) -> Result<State> {
-    let target = target.to_path_buf();
     if !target.join(STATE).exists() {
-        return Err(error(&target, "no checkpoint here (run with --out first)"));
+        return Err(error(target, "no checkpoint here (run with --out first)"));
     }
     let state: State = serde_json::from_str(&std::fs::read_to_string(target.join(STATE))?)
-        .map_err(|e| error(&target, format!("{STATE}: {e}")))?;
-    let tensors = Tensor::read_safetensors(target.join(TENSORS)).map_err(|e| error(&target, e))?;
+        .map_err(|e| error(target, format!("{STATE}: {e}")))?;
+    let tensors = Tensor::read_safetensors(target.join(TENSORS)).map_err(|e| error(target, e))?;
     sac.load_state_tensors(tensors)
-        .map_err(|e| error(&target, e))?;
+        .map_err(|e| error(target, e))?;
     sac.updates = state.counters.updates;
     sac.resets = state.network_resets.clone();
     Ok(state)
+}
+
+/// The online networks of the checkpoint folder `target`, on the CPU, with its state.
+pub fn checkpoint_networks(
+    target: &Path,
+    config: &Config,
+    action_low: &[f32],
+    action_high: &[f32],
+    dims: &Dims,
+) -> Result<(Networks, State)> {
+    let mut sac = Sac::new(config, dims, action_low, action_high, tch::Device::Cpu);
+    let state = load_from(target, &mut sac)?;
+    Ok((sac.nets, state))
 }
 
 #[cfg(test)]

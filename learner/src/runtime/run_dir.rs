@@ -128,6 +128,11 @@ impl RunDir {
         self.root.join(Self::EVAL).join(weights)
     }
 
+    /// Whether `vacm eval` has scored `weights` here (its JSON is written last).
+    pub fn has_eval(&self, weights: &str) -> bool {
+        self.eval(weights).with_extension("json").is_file()
+    }
+
     pub fn saliency(&self) -> PathBuf {
         self.root.join(Self::SALIENCY)
     }
