@@ -69,7 +69,7 @@ def train_sb3(args: argparse.Namespace) -> Path:
     import numpy as np
     import torch
     from envserver.registration import VALVE_SCREW_ID
-    from envserver.sb3 import SMALL_IMAGE_POLICY
+    from envserver.sb3 import small_image_policy
     from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -132,7 +132,7 @@ def train_sb3(args: argparse.Namespace) -> Path:
                 evaluate(self.model, self.num_timesteps)
             return True
 
-    model = SAC("MultiInputPolicy", env, policy_kwargs=SMALL_IMAGE_POLICY, **settings)
+    model = SAC("MultiInputPolicy", env, policy_kwargs=small_image_policy(), **settings)
     record(kind="start", env_steps=0)
     model.learn(args.steps, callback=Progress())
     if args.steps % args.eval_every:

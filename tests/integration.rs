@@ -323,6 +323,119 @@ fn vacm_learns_the_mock() {
     trains_and_reads_pixels("vacm");
 }
 
+/// The learner reads whatever shape the env serves: the mock's square as a plain image Box
+/// (no vector) and as a plain vector Box (no image, its position in the first two
+/// entries), each learnt from only that input (the blind optimum holds for every shape);
+/// rendered and stacked frames (C = 9); an env without scenarios or success; and a model
+/// that needs an image is refused on an env without one.
+#[test]
+fn the_learner_trains_every_shape_the_server_serves() {
+    for (observation, steps, model) in [("image", 2500, "sac"), ("vector", 2000, "cognition")] {
+        let out = scratch(&format!("shape-{observation}"));
+        let option = format!("observation={observation}");
+        let output = train_on_mock(
+            model,
+            steps,
+            &out,
+            &["--seed", "1", "--env-option", option.as_str()],
+        );
+        let success = summary(&output)["eval_success"]
+            .as_f64()
+            .expect("a final evaluation");
+        eprintln!("{model} on the {observation}-only mock: deterministic success {success:.3}");
+        assert!(
+            success > BLIND_OPTIMUM + SEEING_MARGIN,
+            "{model} on the {observation}-only mock: success {success:.3} does not clear the \
+             blind optimum ({BLIND_OPTIMUM}) by {SEEING_MARGIN}"
+        );
+        let _ = std::fs::remove_dir_all(out);
+    }
+    // The server renders, stacks and repeats by env options: the vector mock served from
+    // its rendered frames, three stacked (C = 9), trains and evaluates end to end.
+    let out = scratch("shape-stacked");
+    let stacked = train_on_mock(
+        "vision",
+        600,
+        &out,
+        &[
+            "--env-option",
+            "observation=vector",
+            "--env-option",
+            "pixels=32",
+            "--env-option",
+            "frame_stack=3",
+        ],
+    );
+    let success = summary(&stacked)["eval_success"].as_f64();
+    assert!(
+        success.is_some_and(|s| (0.0..=1.0).contains(&s)),
+        "{success:?}"
+    );
+    let stderr = String::from_utf8_lossy(&stacked.stderr);
+    assert!(
+        stderr.contains("[32, 32, 9]"),
+        "the learner saw another image: {stderr}"
+    );
+    let _ = std::fs::remove_dir_all(out);
+    // An env with neither scenarios nor success (Pendulum-v1, from states): trained, then
+    // scored by episode return on its one scene.
+    let out = scratch("shape-pendulum");
+    let run = out.to_str().unwrap();
+    let trained = vacm(&[
+        "train",
+        "--env",
+        "Pendulum-v1",
+        "--model",
+        "sac",
+        "--steps",
+        "400",
+        "--workers",
+        "1",
+        "--envs-per-worker",
+        "2",
+        "--out",
+        run,
+        "--set",
+        "sac.warmup_steps=200",
+        "--set",
+        "run.eval_every=0",
+        "--set",
+        "run.eval_episodes=2",
+        "--no-progress",
+    ]);
+    let final_return = summary(&trained)["eval_success"].as_f64().unwrap();
+    assert!((-2000.0..0.0).contains(&final_return), "{final_return}");
+    let scored = vacm(&["eval", "--run", run, "--policy", "last", "--episodes", "2"]);
+    assert!(
+        scored.status.success(),
+        "{}",
+        String::from_utf8_lossy(&scored.stderr)
+    );
+    let table = String::from_utf8_lossy(&scored.stdout);
+    assert!(
+        table.contains("default") && table.contains("return"),
+        "{table}"
+    );
+    let last: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval/last.json")).unwrap())
+            .unwrap();
+    assert_eq!(last["measure"], "return");
+    assert!(
+        last["scenarios"]["default"]["success_mean"]
+            .as_f64()
+            .unwrap()
+            < 0.0
+    );
+    let _ = std::fs::remove_dir_all(out);
+    // A model that attends over an image is refused clearly on an env that has none.
+    let out = scratch("shape-vision-refused");
+    let refused = train_on_mock("vision", 100, &out, &["--env-option", "observation=vector"]);
+    assert!(!refused.status.success());
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(stderr.contains("observes none"), "{stderr}");
+    let _ = std::fs::remove_dir_all(out);
+}
+
 /// A child process killed and reaped when dropped, so a failing assertion leaves no
 /// worker or learner behind to compete with the next test for the cores.
 struct Reaped(Child);

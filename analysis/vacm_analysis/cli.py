@@ -1,6 +1,7 @@
 """``python -m vacm_analysis COMMAND ...``: ``curves`` (:mod:`vacm_analysis.curves`),
-``table1`` (:mod:`vacm_analysis.table1`), ``report`` (:mod:`vacm_analysis.report`) and
-``diagnosis`` (:mod:`vacm_analysis.diagnosis`).
+``table1`` (:mod:`vacm_analysis.table1`), ``report`` (:mod:`vacm_analysis.report`),
+``diagnosis`` (:mod:`vacm_analysis.diagnosis`) and ``calibration``
+(:mod:`vacm_analysis.calibration`).
 
 Each module declares its own subcommand (``add_parser``); only this one gathers them, so
 that none of them imports another's command line.
@@ -10,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from vacm_analysis import curves, diagnosis, report, table1
+from vacm_analysis import calibration, curves, diagnosis, report, table1
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -24,6 +25,7 @@ def main(argv: list[str] | None = None) -> None:
     table1.add_parser(commands)
     report.add_parser(commands)
     diagnosis.add_parser(commands)
+    calibration.add_parser(commands)
     args = parser.parse_args(argv)
     try:
         args.handler(args)

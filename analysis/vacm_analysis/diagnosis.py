@@ -52,6 +52,12 @@ GRAD_CLIP = 10.0
 TRAIN_METRICS = ("entropy", "alpha", "critic_grad_norm", "q_mean", "auxiliary_loss")
 
 
+def _info(step: dict, key: str) -> float:
+    """A step's info scalar, NaN where the env reports none (or JSON's null for NaN)."""
+    value = step.get(key)
+    return float("nan") if value is None else float(value)
+
+
 @dataclass
 class Episode:
     """One ``--episodes`` argument: a diagnose JSON and the diagnosis chosen from it."""
@@ -152,8 +158,9 @@ def episode_figure(episodes: list[Episode], out: Path) -> list[dict]:
     for column, episode in enumerate(episodes):
         steps = episode.entry["steps"]
         t = np.array([s["t"] for s in steps])
-        valve = np.array([s["valve_angle"] for s in steps])
-        target = np.array([s["target_angle"] for s in steps])
+        # Info scalars are the env's own (the valve env's angles); absent ones are NaN.
+        valve = np.array([_info(s, "valve_angle") for s in steps])
+        target = np.array([_info(s, "target_angle") for s in steps])
         action = np.array([s["action"] for s in steps]).reshape(len(steps), -1)
         q_min = np.minimum([s["q1"] for s in steps], [s["q2"] for s in steps])
         boot = np.array([s["return_boot"] for s in steps])
@@ -202,10 +209,10 @@ def episode_figure(episodes: list[Episode], out: Path) -> list[dict]:
                 "seed": episode.document["seed"],
                 "label": episode.entry["label"],
                 "t": s["t"],
-                "valve_angle": s["valve_angle"],
-                "target_angle": s["target_angle"],
+                "valve_angle": _info(s, "valve_angle"),
+                "target_angle": _info(s, "target_angle"),
                 "reward": s["reward"],
-                "success": s["success"],
+                "success": _info(s, "success"),
                 "q1": s["q1"],
                 "q2": s["q2"],
                 "q_min": float(q_min[i]),

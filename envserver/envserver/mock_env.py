@@ -27,6 +27,7 @@ JOINT_WAVE_PERIOD = 16  # steps; the joints are a clock, independent of the squa
 # per coordinate), and of uniformly random actions (E max(0, 1 - |a0-p0| - |a1-p1|)).
 BLIND_OPTIMUM = 0.5
 RANDOM_SUCCESS = 11 / 30  # exact, for independent uniform a and p
+OBSERVATIONS = ("dict", "image", "vector")
 
 
 class MockEnv(gym.Env):
@@ -38,10 +39,18 @@ class MockEnv(gym.Env):
     ``ValueError``.
 
     ## Observation space
-    ``Dict(image=Box(0, 255, (32, 32, 3), uint8), joints=Box(-pi, pi, (9,), float32))``.
-    The image shows a white 6x6 square on a grey background, at a position ``p`` in
-    [0, 1]^2 drawn afresh every step. The joints are a clock (a sine of the step), which
-    says nothing about ``p``.
+    By ``observation`` (one mock per shape a learner must read):
+
+    - ``"dict"`` (default): ``Dict(image=Box(0, 255, (32, 32, 3), uint8),
+      joints=Box(-pi, pi, (9,), float32))``, the valve env's spaces. The image shows a white
+      6x6 square on a grey background, at a position ``p`` in [0, 1]^2 drawn afresh every
+      step. The joints are a clock (a sine of the step), which says nothing about ``p``.
+    - ``"image"``: the image alone, a plain ``Box(0, 255, (32, 32, 3), uint8)``.
+    - ``"vector"``: a plain ``Box(-1, 1, (4,), float32)``: ``2 p - 1`` (p scaled to
+      [-1, 1]) and two clock entries; no image.
+
+    Only the square (or ``p``) says where to point, so the blind optimum below holds for
+    every shape.
 
     ## Rewards
     ``r = 1 - |a0 - px| - |a1 - py|``: 1 for an action that points at the square.
@@ -57,6 +66,7 @@ class MockEnv(gym.Env):
     ## Arguments
     - ``scenario``: ``"base"`` | ``"object_change"`` (the square's colour, per episode) |
       ``"env_dynamics"`` (the background's colour, per step). They never change ``p``.
+    - ``observation``: ``"dict"`` | ``"image"`` | ``"vector"`` (see Observation space).
     - ``episode_steps``: steps before truncation.
     - ``step_delay``: seconds each step sleeps (to test slow workers); default 0.
     - ``fail_at_step``: step number at which ``step`` raises ``RuntimeError`` (to test env
@@ -72,8 +82,11 @@ class MockEnv(gym.Env):
         step_delay: float = 0.0,
         fail_at_step: int | None = None,
         render_mode: str | None = None,
+        observation: str = "dict",
     ) -> None:
         check_scenario(scenario)
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"unknown observation {observation!r}; expected one of {OBSERVATIONS}")
         if int(episode_steps) < 1:
             raise ValueError(f"episode_steps must be >= 1, got {episode_steps!r}")
         if render_mode not in (None, "rgb_array"):
@@ -83,17 +96,22 @@ class MockEnv(gym.Env):
         self.step_delay = float(step_delay)
         self.fail_at_step = fail_at_step
         self.render_mode = render_mode
-        self.observation_space = spaces.Dict(
-            image=spaces.Box(0, 255, (IMAGE_SIZE, IMAGE_SIZE, 3), np.uint8),
-            joints=spaces.Box(-np.pi, np.pi, (9,), np.float32),
-        )
+        self.observation = observation
+        image_space = spaces.Box(0, 255, (IMAGE_SIZE, IMAGE_SIZE, 3), np.uint8)
+        self.observation_space = {
+            "dict": spaces.Dict(
+                image=image_space, joints=spaces.Box(-np.pi, np.pi, (9,), np.float32)
+            ),
+            "image": image_space,
+            "vector": spaces.Box(-1.0, 1.0, (4,), np.float32),
+        }[observation]
         self.action_space = spaces.Box(0.0, 1.0, (6,), np.float32)
         self._steps: int | None = None
         self._square_rgb = np.full(3, 255, np.uint8)
         self._position = np.zeros(2)
         self._frame = None
 
-    def _draw(self) -> dict[str, np.ndarray]:
+    def _draw(self):
         if self.scenario == "env_dynamics":
             background = self.np_random.integers(0, 256, 3).astype(np.uint8)
         else:
@@ -105,6 +123,11 @@ class MockEnv(gym.Env):
         image[row : row + SQUARE, col : col + SQUARE] = self._square_rgb
         self._frame = image
         phase = 2 * np.pi * self._steps / JOINT_WAVE_PERIOD
+        if self.observation == "image":
+            return image.copy()
+        if self.observation == "vector":
+            clock = [np.sin(phase), np.cos(phase)]
+            return np.concatenate([2 * self._position - 1, clock]).astype(np.float32)
         joints = (RESET_POSE + 0.3 * np.sin(phase + np.arange(9))).astype(np.float32)
         return {"image": image.copy(), "joints": joints}
 

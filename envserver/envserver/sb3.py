@@ -1,10 +1,10 @@
 """Stable-Baselines3 on the env service, and a feature extractor for its 32 x 32 frames.
 
     from stable_baselines3 import PPO
-    from envserver.sb3 import RemoteVecEnv, SMALL_IMAGE_POLICY
+    from envserver.sb3 import RemoteVecEnv, small_image_policy
 
     envs = RemoteVecEnv("127.0.0.1:50051")           # the K envs of one running worker
-    model = PPO("MultiInputPolicy", envs, policy_kwargs=SMALL_IMAGE_POLICY)
+    model = PPO("MultiInputPolicy", envs, policy_kwargs=small_image_policy())
     model.learn(10_000)
 
 SB3 wants its own ``VecEnv``, not a gymnasium vector env: :class:`RemoteVecEnv` adapts
@@ -142,5 +142,8 @@ class SmallImageExtractor(BaseFeaturesExtractor):
         return torch.cat(parts, dim=1)
 
 
-# policy_kwargs for SB3's MultiInputPolicy on this project's envs.
-SMALL_IMAGE_POLICY = {"features_extractor_class": SmallImageExtractor}
+def small_image_policy() -> dict[str, Any]:
+    """``policy_kwargs`` for SB3's MultiInputPolicy on this project's envs: a fresh dict
+    each call, since SB3's SAC writes ``use_sde`` into the one it is given (a shared dict
+    would then break the next model, a PPO say)."""
+    return {"features_extractor_class": SmallImageExtractor}

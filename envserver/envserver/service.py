@@ -22,6 +22,7 @@ from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 import envserver
 from envserver.security import ServerSecurity
 from envserver.tensors import TensorError, from_tensor, proto_dtype, to_tensor
+from envserver.wrappers import make_env
 from vacm.env.v1 import env_service_pb2 as pb
 from vacm.env.v1 import env_service_pb2_grpc as pb_grpc
 
@@ -107,7 +108,7 @@ class EnvService(pb_grpc.EnvServiceServicer):
         # thread only, and gRPC serves each Session from whichever pool thread is free.
         self._env_thread = futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="envs")
         self.envs = self._on_env_thread(
-            lambda: [gym.make(env_id, **self.env_kwargs) for _ in range(num_envs)]
+            lambda: [make_env(env_id, self.env_kwargs) for _ in range(num_envs)]
         )
         first = self.envs[0]
         self.observation = observation_entries(first.observation_space)
@@ -120,6 +121,14 @@ class EnvService(pb_grpc.EnvServiceServicer):
         # that the env works before the worker says it is serving.
         _, info = self._on_env_thread(first.reset, seed=0)
         self.info_keys = sorted(_scalar_info(info))
+        # The env's privileged state (for an asymmetric critic): its own to declare.
+        self.critic_info_keys = list(first.unwrapped.metadata.get("critic_info_keys", ()))
+        undeclared = [key for key in self.critic_info_keys if key not in self.info_keys]
+        if undeclared:
+            raise SpaceError(
+                f"critic_info_keys {undeclared} are not numeric scalars of the env's info "
+                f"(it has {self.info_keys})"
+            )
         self._session_lock = threading.Lock()
         self._env_lock = threading.Lock()
         self._shutting_down = threading.Event()
@@ -134,6 +143,9 @@ class EnvService(pb_grpc.EnvServiceServicer):
     def spec(self) -> pb.Spec:
         limit = self.envs[0].spec.max_episode_steps if self.envs[0].spec else None
         limit = limit or getattr(self.envs[0].unwrapped, "episode_steps", 0)
+        # With action_repeat, a served step is that many of the env's own.
+        repeat = int(self.env_kwargs.get("action_repeat", 1))
+        limit = -(-int(limit or 0) // repeat)
         return pb.Spec(
             env_id=self.env_id,
             num_envs=len(self.envs),
@@ -147,6 +159,7 @@ class EnvService(pb_grpc.EnvServiceServicer):
             server_version=envserver.__version__,
             env_kwargs_json=json.dumps(self.env_kwargs, sort_keys=True),
             info_keys=self.info_keys,
+            critic_info_keys=self.critic_info_keys,
         )
 
     def GetSpec(self, request, context):  # noqa: N802 (gRPC's method name)
@@ -345,7 +358,7 @@ class EnvService(pb_grpc.EnvServiceServicer):
         except Exception as error:
             log.error("env %d failed to reset (%r); making a new one", index, error)
             with_errors_closed(self.envs[index])
-            self.envs[index] = gym.make(self.env_id, **self.env_kwargs)
+            self.envs[index] = make_env(self.env_id, self.env_kwargs)
             return self.envs[index].reset()
 
     def _result(self, observations, rewards, terminated, truncated, infos, finals, failures):

@@ -59,6 +59,33 @@ ACTION_MODES = ("paper", "robel")
 PAPER_ACTION_DIM = 2 * 3  # per finger: abduction, flexion
 
 
+# The privileged state an asymmetric critic reads (Spec.critic_info_keys), in its order:
+# the wrapped error, both angles as (cos, sin) so that a full turn is continuous, and the
+# valve's angle modulo its 3-fold symmetry (cos 3x, sin 3x), which is what an image can tell.
+CRITIC_INFO_KEYS = (
+    "target_error",
+    "valve_angle_cos",
+    "valve_angle_sin",
+    "target_angle_cos",
+    "target_angle_sin",
+    "valve_angle_cos3",
+    "valve_angle_sin3",
+)
+
+
+def privileged_state(valve: float, target: float, error: float) -> dict[str, float]:
+    """The info scalars of ``CRITIC_INFO_KEYS`` for the valve and target angles (rad)."""
+    return {
+        "target_error": float(error),
+        "valve_angle_cos": float(np.cos(valve)),
+        "valve_angle_sin": float(np.sin(valve)),
+        "target_angle_cos": float(np.cos(target)),
+        "target_angle_sin": float(np.sin(target)),
+        "valve_angle_cos3": float(np.cos(3 * valve)),
+        "valve_angle_sin3": float(np.sin(3 * valve)),
+    }
+
+
 def wrap_angle(angle):
     """Maps an angle (rad) to [-pi, pi)."""
     return np.mod(np.asarray(angle) + np.pi, 2 * np.pi) - np.pi
@@ -205,8 +232,11 @@ class ValveScrewEnv(gym.Env):
     ## Info
 
     Every ``reset`` and ``step``: ``success`` (the step's success rate), ``valve_angle``,
-    ``target_angle`` (unbounded, rad), ``target_error`` (wrapped, rad), ``step``,
-    ``scenario`` and ``visual``, the visual-change parameters drawn for this frame.
+    ``target_angle`` (unbounded, rad), ``target_error`` (wrapped, rad), the privileged
+    state's derived scalars (``CRITIC_INFO_KEYS``: cos and sin of both angles, and of three
+    times the valve's), ``step``, ``scenario`` and ``visual``, the visual-change parameters
+    drawn for this frame. ``metadata["critic_info_keys"]`` declares the privileged state to
+    the service (``Spec.critic_info_keys``).
 
     ## Arguments
 
@@ -228,6 +258,7 @@ class ValveScrewEnv(gym.Env):
         "render_modes": ["rgb_array"],
         "render_fps": int(round(1 / CONTROL_DT)),
         "scenarios": SCENARIOS,
+        "critic_info_keys": CRITIC_INFO_KEYS,
     }
 
     def __init__(
@@ -405,11 +436,13 @@ class ValveScrewEnv(gym.Env):
 
     def _info(self) -> dict[str, Any]:
         error = self.target_error
+        valve, target = self.valve_angle, self._target_angle
         return {
             "success": success_rate(error),
-            "valve_angle": self.valve_angle,
-            "target_angle": self._target_angle,
+            "valve_angle": valve,
+            "target_angle": target,
             "target_error": error,
+            **privileged_state(valve, target, error),
             "step": self._steps,
             "scenario": self.scenario,
             "visual": self._visual_params,

@@ -101,3 +101,34 @@ def test_bad_input_and_fault_injection():
         env.step(np.full(6, 0.5))
     with pytest.raises(ValueError, match="unknown scenario"):
         gym.make(MOCK_ID, scenario="fog")
+
+
+@pytest.mark.parametrize("observation", mock_env.OBSERVATIONS)
+def test_every_observation_shape_passes_check_env(observation):
+    env = gym.make(MOCK_ID, observation=observation)
+    check_env(env.unwrapped)
+    env.close()
+
+
+def test_each_shape_shows_the_square_and_only_there():
+    """The image-only mock's frame and the vector mock's first two entries carry p, and the
+    vector's clock entries say nothing about it: each shape is solvable only by its input."""
+    image_env = gym.make(MOCK_ID, observation="image")
+    vector_env = gym.make(MOCK_ID, observation="vector")
+    dict_env = gym.make(MOCK_ID)
+    frame, _ = image_env.reset(seed=3)
+    vector, _ = vector_env.reset(seed=3)
+    full, _ = dict_env.reset(seed=3)
+    np.testing.assert_array_equal(frame, full["image"])
+    np.testing.assert_allclose((vector[:2] + 1) / 2, square_position(frame), atol=0.05)
+    clocks, positions = [], []
+    for _ in range(320):
+        vector, *_, truncated, _ = vector_env.step(np.full(6, 0.5))
+        clocks.append(vector[2:])
+        positions.append(vector[:2])
+        if truncated:
+            vector, _ = vector_env.reset()
+    correlation = np.corrcoef(np.array(clocks).T, np.array(positions).T)[:2, 2:]
+    assert np.abs(correlation).max() < 0.25
+    with pytest.raises(ValueError, match="unknown observation"):
+        gym.make(MOCK_ID, observation="audio")

@@ -7,7 +7,7 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.env_checker import check_env
 
 from envserver.registration import MOCK_ID, VALVE_SCREW_ID
-from envserver.sb3 import SMALL_IMAGE_POLICY, RemoteVecEnv
+from envserver.sb3 import RemoteVecEnv, small_image_policy
 
 
 def test_ppo_trains_through_a_worker(worker):
@@ -17,7 +17,7 @@ def test_ppo_trains_through_a_worker(worker):
         model = PPO(
             "MultiInputPolicy",
             envs,
-            policy_kwargs=SMALL_IMAGE_POLICY,
+            policy_kwargs=small_image_policy(),
             n_steps=32,
             batch_size=32,
             n_epochs=1,
@@ -59,7 +59,7 @@ def test_sac_trains_on_the_valve_env_in_process():
     model = SAC(
         "MultiInputPolicy",
         env,
-        policy_kwargs=SMALL_IMAGE_POLICY,
+        policy_kwargs=small_image_policy(),
         buffer_size=1000,
         learning_starts=100,
         batch_size=32,
@@ -67,4 +67,17 @@ def test_sac_trains_on_the_valve_env_in_process():
     )
     model.learn(200)
     assert model.num_timesteps == 200
+    env.close()
+
+
+def test_a_sac_then_a_ppo_from_the_same_policy_settings():
+    """SB3's SAC writes ``use_sde`` into its policy_kwargs; each model gets its own dict,
+    so a PPO built after a SAC does not inherit it."""
+    import gymnasium as gym
+
+    env = gym.make(MOCK_ID)
+    SAC("MultiInputPolicy", env, policy_kwargs=small_image_policy(), buffer_size=100)
+    model = PPO("MultiInputPolicy", env, policy_kwargs=small_image_policy(), n_steps=16)
+    assert "use_sde" not in small_image_policy()
+    assert model.policy is not None
     env.close()

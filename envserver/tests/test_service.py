@@ -19,6 +19,7 @@ from envserver.registration import MOCK_ID, VALVE_SCREW_ID
 from envserver.remote import RemoteEnvError, RemoteVectorEnv
 from envserver.service import MAX_MESSAGE_BYTES, EnvService, SpaceError
 from envserver.tensors import from_tensor, to_tensor
+from envserver.valve_env import CRITIC_INFO_KEYS
 from vacm.env.v1 import env_service_pb2 as pb
 from vacm.env.v1 import env_service_pb2_grpc as pb_grpc
 
@@ -138,6 +139,9 @@ def test_spec_describes_the_worker(worker):
     assert spec.default_scenario == "base"
     assert json.loads(spec.env_kwargs_json) == {"action_mode": "robel"}
     assert {"success", "valve_angle", "target_angle"} <= set(spec.info_keys)
+    # The env declares its privileged state, in the critic's order; all are info scalars.
+    assert list(spec.critic_info_keys) == list(CRITIC_INFO_KEYS)
+    assert set(spec.critic_info_keys) <= set(spec.info_keys)
     assert spec.server_version
 
 
@@ -154,6 +158,24 @@ def test_serves_other_gymnasium_ids(worker):
         local.close()
     with pytest.raises(SpaceError, match="not a Box"):
         EnvService("CartPole-v1", 1)
+    # Pendulum declares no privileged state; an env that declares a key its info lacks is
+    # refused by name.
+    assert EnvService("Pendulum-v1", 1).spec().critic_info_keys == []
+    gym.register("test/Undeclared-v0", entry_point=lambda: UndeclaredCriticKey())
+    with pytest.raises(SpaceError, match="hidden_state"):
+        EnvService("test/Undeclared-v0", 1)
+
+
+class UndeclaredCriticKey(gym.Env):
+    """Declares a critic info key that its info never carries."""
+
+    metadata = {"critic_info_keys": ("hidden_state",)}
+    observation_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(2, np.float32), {"angle": 0.0}
 
 
 BAD_REQUESTS = [

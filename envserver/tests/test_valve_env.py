@@ -96,6 +96,12 @@ def test_step_reward_and_info_follow_the_state(make_env):
         assert reward == pytest.approx(task_reward(error))
         assert info["success"] == pytest.approx(1 - abs(error) / np.pi)
         assert not terminated
+    # The privileged state the env declares for the critic, from the same angles.
+    valve, target = info["valve_angle"], info["target_angle"]
+    assert info["valve_angle_cos"] == pytest.approx(np.cos(valve))
+    assert info["target_angle_sin"] == pytest.approx(np.sin(target))
+    assert info["valve_angle_sin3"] == pytest.approx(np.sin(3 * valve))
+    assert set(env.unwrapped.metadata["critic_info_keys"]) <= set(info)
 
 
 def test_wrapped_error_when_valve_is_a_turn_behind(make_env):

@@ -14,7 +14,8 @@ use crate::error::LearnerError;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum ModelKind {
-    /// Plain SAC: CNN features + joints, no attention, no memory.
+    /// Plain SAC: CNN features + the vector observation, no attention, no memory (on an
+    /// env without images: SAC from states, an MLP on the vector).
     Sac,
     /// Vision model: spatial attention over the CNN feature map, eq. (4).
     Vision,
@@ -122,13 +123,14 @@ pub struct SacConfig {
     /// Multiplies rewards before they are learnt from (not in the paper; eq. 5 reaches
     /// +60 a step, and the entropy bonus must keep up with it).
     pub reward_scale: f64,
-    /// The critics also read privileged simulator state (the valve's angle and the target
-    /// error, from the env's info) while the actor sees only pixels and joints (Pinto et
-    /// al. 2017; not in the paper). The policy and its saliency stay pixel-only.
+    /// The critics also read the env's privileged state, the info scalars its spec names
+    /// in `critic_info_keys` (the valve env: the valve's angle and the target error), while
+    /// the actor sees only its observation (Pinto et al. 2017; not in the paper). The policy
+    /// and its saliency stay pixel-only. An env that declares none trains without them.
     pub asymmetric_critic: bool,
     /// Weight of an auxiliary loss: a linear head on the actor's features z predicts the
-    /// privileged state (target error, valve and target angles, and the valve's angle
-    /// modulo its 3-fold symmetry) from pixels, joints and memory, trained with the critic
+    /// privileged state (on the valve env: target error, valve and target angles, and the
+    /// valve's angle modulo its 3-fold symmetry) from the observation and memory, trained with the critic
     /// loss (0: off; not in the paper). The critics can read that state directly, so
     /// without this the encoder has little reason to learn to see the valve; the actor
     /// reads z, so what the head forces into z is what the policy can use. The privileged

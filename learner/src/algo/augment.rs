@@ -13,18 +13,20 @@ pub fn sample_shifted(
     replay: &Replay,
     rng: &mut impl Rng,
     [sequences, steps, prefix]: [usize; 3],
-    image: [usize; 3],
+    image: Option<[usize; 3]>,
     pad: usize,
 ) -> Sampled {
     let mut batch = replay.sample(rng, sequences, steps, prefix);
-    random_shift(
-        &mut batch.images,
-        batch.sequences,
-        batch.length,
-        image,
-        pad,
-        rng,
-    );
+    if let Some(image) = image {
+        random_shift(
+            &mut batch.images,
+            batch.sequences,
+            batch.length,
+            image,
+            pad,
+            rng,
+        );
+    }
     batch
 }
 

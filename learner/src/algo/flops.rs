@@ -40,14 +40,16 @@ fn conv(in_c: i64, out_c: i64, k: i64, out_hw: [i64; 2]) -> f64 {
 }
 
 /// Forward FLOPs per frame of the encoder, split into the first convolution (whose
-/// backward is cheaper) and the rest.
+/// backward is cheaper) and the rest (none without an image).
 pub fn encoder_forward(config: &Config, dims: &Dims) -> (f64, f64) {
     let model = &config.model;
     let [c1, c2] = model.conv_channels;
-    let [h, w] = [dims.image[0], dims.image[1]];
+    let Some([h, w, c]) = dims.image else {
+        return (0.0, 0.0);
+    };
     let first_hw = [(h + 1) / 2, (w + 1) / 2]; // stride 2, padding 1, kernel 3
     let map_hw = [(h + 3) / 4, (w + 3) / 4];
-    let first = conv(dims.image[2], c1, 3, first_hw);
+    let first = conv(c, c1, 3, first_hw);
     let mut rest =
         conv(c1, c2, 3, map_hw) + linear(c2 * map_hw[0] * map_hw[1], model.image_feature);
     if model.kind.spatial_attention() {

@@ -20,8 +20,10 @@ use crate::error::{LearnerError, Result};
 /// Sizes the env dictates.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Dims {
-    pub image: [i64; 3],
-    pub joints: i64,
+    /// (H, W, C) of the image observation; None for an env that observes none.
+    pub image: Option<[i64; 3]>,
+    /// Entries of the vector observation (the env's non-image entries, concatenated).
+    pub vector: i64,
     pub action: i64,
     /// Privileged entries the asymmetric critic reads (0: none).
     pub privileged: i64,
@@ -30,22 +32,24 @@ pub struct Dims {
 /// The valve env's sizes in the paper's action mode, with the privileged state the
 /// asymmetric critic reads: for benchmarks and tests that need valve-shaped data.
 pub const VALVE: Dims = Dims {
-    image: [32, 32, 3],
-    joints: 9,
+    image: Some([32, 32, 3]),
+    vector: 9,
     action: 6,
     privileged: 7,
 };
 
 impl Dims {
     pub fn image_bytes(&self) -> usize {
-        self.image.iter().product::<i64>() as usize
+        self.image
+            .map_or(0, |shape| shape.iter().product::<i64>() as usize)
     }
 }
 
 pub struct Networks {
     pub representation: VarStore,
     pub actor_store: VarStore,
-    pub encoder: Encoder,
+    /// The CNN (+ spatial attention) over the image; None for an env without one.
+    pub encoder: Option<Encoder>,
     pub memory: Option<Memory>,
     pub critic: TwinCritic,
     pub actor: Actor,
@@ -89,16 +93,19 @@ impl Networks {
         let actor_store = VarStore::new(device);
         let root = representation.root();
         let precision = config.run.precision.resolve(device);
-        let encoder = Encoder::new(
-            &(&root / "encoder"),
-            &EncoderConfig {
-                image_hw: [dims.image[0], dims.image[1]],
-                channels: model.conv_channels,
-                feature: model.image_feature,
-                spatial_attention: model.kind.spatial_attention(),
-                precision,
-            },
-        );
+        let encoder = dims.image.map(|[h, w, c]| {
+            Encoder::new(
+                &(&root / "encoder"),
+                &EncoderConfig {
+                    image_hw: [h, w],
+                    image_channels: c,
+                    channels: model.conv_channels,
+                    feature: model.image_feature,
+                    spatial_attention: model.kind.spatial_attention(),
+                    precision,
+                },
+            )
+        });
         let dy = observation_width(model, dims);
         let memory = model.kind.memory().then(|| {
             Memory::new(
@@ -149,24 +156,41 @@ impl Networks {
     pub fn replay_layout(&self) -> Layout {
         Layout {
             image: self.dims.image_bytes(),
-            joints: self.dims.joints as usize,
+            vector: self.dims.vector as usize,
             privileged: self.dims.privileged as usize,
             state: self.state_size(),
             action: self.dims.action as usize,
         }
     }
 
-    /// y = [image feature, joints] for (N, H, W, C) images and (N, J) joints.
+    /// y = [image feature, vector] for (N, H, W, C) images and (N, J) vectors; the vector
+    /// alone for an env without images (`images` is then None).
     pub fn observation_features(
         &self,
-        images: &Tensor,
-        joints: &Tensor,
+        images: Option<&Tensor>,
+        vector: &Tensor,
     ) -> (Tensor, Option<Tensor>) {
-        let encoded = self.encoder.forward(images);
-        (
-            Tensor::cat(&[encoded.features, joints.shallow_clone()], -1),
-            encoded.mask,
-        )
+        match (&self.encoder, images) {
+            (Some(encoder), Some(images)) => {
+                let encoded = encoder.forward(images);
+                (
+                    Tensor::cat(&[encoded.features, vector.shallow_clone()], -1),
+                    encoded.mask,
+                )
+            }
+            (None, _) => (vector.shallow_clone(), None),
+            (Some(_), None) => panic!("networks with an encoder need images"),
+        }
+    }
+
+    /// (N, H, W, C) uint8 images from N frames' bytes, on the networks' device; None for
+    /// an env without images.
+    pub fn images_of(&self, bytes: &[u8], n: i64) -> Option<Tensor> {
+        self.dims.image.map(|[h, w, c]| {
+            Tensor::from_slice(bytes)
+                .view([n, h, w, c])
+                .to_device(self.device())
+        })
     }
 
     /// Features of a sampled batch: each frame encoded once.
@@ -177,12 +201,13 @@ impl Networks {
             batch.length as i64,
             batch.steps as i64,
         );
-        let [h, w, c] = self.dims.image;
-        let images = Tensor::from_slice(&batch.images)
-            .view([b, l, h, w, c])
-            .to_device(device);
-        let joints = Tensor::from_slice(&batch.joints)
-            .view([b, l, self.dims.joints])
+        let images = self.dims.image.map(|[h, w, c]| {
+            Tensor::from_slice(&batch.images)
+                .view([b, l, h, w, c])
+                .to_device(device)
+        });
+        let vector = Tensor::from_slice(&batch.vector)
+            .view([b, l, self.dims.vector])
             .to_device(device);
         // The context frames before the trained span (the memory models' window - 1) only
         // build the recurrent state; without `context_encoder_gradient` they are encoded
@@ -195,12 +220,14 @@ impl Networks {
             l - t - 1
         };
         let encode = |from: i64, frames: i64| {
-            let (y, mask) = self.observation_features(
-                &images
-                    .narrow(1, from, frames)
-                    .reshape([b * frames, h, w, c]),
-                &joints.narrow(1, from, frames).reshape([b * frames, -1]),
-            );
+            // (B, L, ...) -> the frames' (B frames, ...).
+            let span = |t: &Tensor| {
+                let mut shape = t.size()[1..].to_vec();
+                shape[0] = b * frames;
+                t.narrow(1, from, frames).reshape(shape.as_slice())
+            };
+            let (y, mask) =
+                self.observation_features(images.as_ref().map(span).as_ref(), &span(&vector));
             (
                 y.view([b, frames, -1]),
                 mask.map(|m| m.view([b, frames, 1, m.size()[2], m.size()[3]])),
@@ -256,11 +283,11 @@ impl Networks {
     /// Acting: z for K envs' current observations, advancing their memory window.
     pub fn step_features(
         &self,
-        images: &Tensor,
-        joints: &Tensor,
+        images: Option<&Tensor>,
+        vector: &Tensor,
         window: Option<&mut Window>,
     ) -> StepFeatures {
-        let (y, spatial_mask) = self.observation_features(images, joints);
+        let (y, spatial_mask) = self.observation_features(images, vector);
         let (z, context_weights) = match (&self.memory, window) {
             (Some(memory), Some(window)) => {
                 let (z, weights) = window.advance(memory, &y);
@@ -321,9 +348,9 @@ impl Networks {
     }
 }
 
-/// dy: the image feature and the joints.
+/// dy: the image feature (where there is an image) and the vector.
 pub fn observation_width(model: &ModelConfig, dims: &Dims) -> i64 {
-    model.image_feature + dims.joints
+    dims.image.map_or(0, |_| model.image_feature) + dims.vector
 }
 
 /// dz, what the actor reads: [g, s] (2 x LSTM state) for the memory models, y otherwise.
@@ -376,10 +403,10 @@ mod tests {
     #[test]
     fn acting_keeps_the_attention_it_computed() {
         let images = Tensor::randint(255, [3, 32, 32, 3], (Kind::Uint8, Device::Cpu));
-        let joints = Tensor::randn([3, 9], (Kind::Float, Device::Cpu));
+        let vector = Tensor::randn([3, 9], (Kind::Float, Device::Cpu));
         let vacm = networks(ModelKind::Vacm);
         let mut window = Window::new(3, vacm.memory.as_ref().unwrap(), Device::Cpu);
-        let step = tch::no_grad(|| vacm.step_features(&images, &joints, Some(&mut window)));
+        let step = tch::no_grad(|| vacm.step_features(Some(&images), &vector, Some(&mut window)));
         assert_eq!(step.z.size(), [3, 2 * vacm.model.lstm_hidden]);
         let mask = step.spatial_mask.expect("VACM has spatial attention");
         assert_eq!(mask.size(), [3, 1, 8, 8]);
@@ -389,9 +416,37 @@ mod tests {
         let newest = weights.narrow(1, vacm.model.window - 1, 1);
         assert!((newest - 1.0).abs().max().double_value(&[]) < 1e-6);
         let sac = networks(ModelKind::Sac);
-        let step = tch::no_grad(|| sac.step_features(&images, &joints, None));
+        let step = tch::no_grad(|| sac.step_features(Some(&images), &vector, None));
         assert!(step.spatial_mask.is_none() && step.context_weights.is_none());
         assert_eq!(step.z.size(), [3, feature_width(&sac.model, &VALVE)]);
+    }
+
+    #[test]
+    fn an_env_without_images_trains_on_its_vector() {
+        let dims = Dims {
+            image: None,
+            vector: 3,
+            action: 1,
+            privileged: 0,
+        };
+        for kind in [ModelKind::Sac, ModelKind::Cognition] {
+            let mut config = Config::default();
+            config.model.kind = kind;
+            let nets = Networks::new(&config, &dims, Device::Cpu);
+            assert!(nets.encoder.is_none());
+            assert!(!nets
+                .named_variables()
+                .iter()
+                .any(|(name, _)| name.starts_with("encoder.")));
+            assert_eq!(observation_width(&nets.model, &dims), 3);
+            let layout = nets.replay_layout();
+            assert_eq!((layout.image, layout.vector), (0, 3));
+            let mut rng = crate::rng::stream(1, crate::rng::Purpose::Learner, 0);
+            let replay = crate::algo::replay::fixtures::filled_replay(layout, 2, &mut rng);
+            let batch = replay.sample(&mut rng, 2, 8, config.prefix() as usize);
+            let features = tch::no_grad(|| nets.sequence_features(&batch));
+            assert_eq!(features.z.size()[..2], [2, 9], "{kind:?}");
+        }
     }
 
     #[test]
@@ -464,7 +519,7 @@ mod tests {
 
         let episode = Episode {
             images: vec![7; frames * layout.image],
-            joints: vec![0.5; frames * layout.joints],
+            vector: vec![0.5; frames * layout.vector],
             privileged: vec![0.5; frames * layout.privileged],
             states: vec![0.5; frames * layout.state],
             actions: vec![0.5; (frames - 1) * layout.action],

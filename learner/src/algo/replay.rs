@@ -1,6 +1,6 @@
 //! Sequence replay over whole episodes.
 //!
-//! Each frame is stored once, as uint8, beside its joints, privileged state and the LSTM
+//! Each frame is stored once, as uint8, beside its vector, privileged state and the LSTM
 //! state acting had *before* it; transition t of an episode (action, reward, terminal)
 //! sits in the slot of its first frame t, and the episode's last frame has none. Storage is
 //! a ring of slots allocated in chunks as it fills (1e6 slots of a 32x32 valve frame take
@@ -54,7 +54,7 @@ impl<T: Copy + Default> Chunked<T> {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Layout {
     pub image: usize,
-    pub joints: usize,
+    pub vector: usize,
     pub privileged: usize,
     /// LSTM (h, c) entries (0 for the models without memory).
     pub state: usize,
@@ -66,7 +66,7 @@ pub struct Layout {
 pub struct Episode {
     /// n + 1 frames.
     pub images: Vec<u8>,
-    pub joints: Vec<f32>,
+    pub vector: Vec<f32>,
     pub privileged: Vec<f32>,
     pub states: Vec<f32>,
     /// n transitions: actions in [-1, 1] (the squashed space), rewards, true terminations.
@@ -93,7 +93,7 @@ pub struct Sampled {
     pub length: usize,
     pub steps: usize,
     pub images: Vec<u8>,
-    pub joints: Vec<f32>,
+    pub vector: Vec<f32>,
     pub privileged: Vec<f32>,
     pub actions: Vec<f32>,
     pub rewards: Vec<f32>,
@@ -108,7 +108,7 @@ pub struct Replay {
     layout: Layout,
     slots: usize,
     images: Chunked<u8>,
-    joints: Chunked<f32>,
+    vector: Chunked<f32>,
     privileged: Chunked<f32>,
     states: Chunked<f32>,
     actions: Chunked<f32>,
@@ -126,7 +126,7 @@ impl Replay {
             layout,
             slots,
             images: Chunked::new(layout.image, slots),
-            joints: Chunked::new(layout.joints, slots),
+            vector: Chunked::new(layout.vector, slots),
             privileged: Chunked::new(layout.privileged, slots),
             states: Chunked::new(layout.state, slots),
             actions: Chunked::new(layout.action, slots),
@@ -148,7 +148,7 @@ impl Replay {
 
     pub fn allocated_bytes(&self) -> usize {
         self.images.allocated_bytes()
-            + self.joints.allocated_bytes()
+            + self.vector.allocated_bytes()
             + self.privileged.allocated_bytes()
             + self.states.allocated_bytes()
             + self.actions.allocated_bytes()
@@ -166,7 +166,7 @@ impl Replay {
             "an episode of {frames} frames exceeds the replay"
         );
         assert_eq!(episode.images.len(), frames * l.image, "image bytes");
-        assert_eq!(episode.joints.len(), frames * l.joints, "joints");
+        assert_eq!(episode.vector.len(), frames * l.vector, "vector");
         assert_eq!(
             episode.privileged.len(),
             frames * l.privileged,
@@ -186,8 +186,8 @@ impl Replay {
             let slot = ((self.next_frame + f as u64) % self.slots as u64) as usize;
             self.images
                 .set(slot, &episode.images[f * l.image..(f + 1) * l.image]);
-            self.joints
-                .set(slot, &episode.joints[f * l.joints..(f + 1) * l.joints]);
+            self.vector
+                .set(slot, &episode.vector[f * l.vector..(f + 1) * l.vector]);
             self.privileged.set(
                 slot,
                 &episode.privileged[f * l.privileged..(f + 1) * l.privileged],
@@ -246,7 +246,7 @@ impl Replay {
             length,
             steps,
             images: vec![0; sequences * length * l.image],
-            joints: vec![0.0; sequences * length * l.joints],
+            vector: vec![0.0; sequences * length * l.vector],
             privileged: vec![0.0; sequences * length * l.privileged],
             actions: vec![0.0; sequences * steps * l.action],
             rewards: vec![0.0; sequences * steps],
@@ -272,8 +272,8 @@ impl Replay {
                 let at = b * length + j;
                 out.valid[at] = true;
                 out.images[at * l.image..(at + 1) * l.image].copy_from_slice(self.images.get(slot));
-                out.joints[at * l.joints..(at + 1) * l.joints]
-                    .copy_from_slice(self.joints.get(slot));
+                out.vector[at * l.vector..(at + 1) * l.vector]
+                    .copy_from_slice(self.vector.get(slot));
                 out.privileged[at * l.privileged..(at + 1) * l.privileged]
                     .copy_from_slice(self.privileged.get(slot));
             }
@@ -303,7 +303,7 @@ pub mod fixtures {
         rand::RngCore::fill_bytes(rng, &mut images);
         Episode {
             images,
-            joints: normals(rng, frames * layout.joints),
+            vector: normals(rng, frames * layout.vector),
             privileged: normals(rng, frames * layout.privileged),
             states: normals(rng, frames * layout.state)
                 .iter()
@@ -331,7 +331,7 @@ mod tests {
 
     const LAYOUT: Layout = Layout {
         image: 2,
-        joints: 2,
+        vector: 2,
         privileged: 1,
         state: 2,
         action: 1,
@@ -342,7 +342,7 @@ mod tests {
         let code = |f: usize| (id * 1000 + f) as f32;
         Episode {
             images: (0..=n).flat_map(|f| [id as u8, f as u8]).collect(),
-            joints: (0..=n).flat_map(|f| [code(f), 0.0]).collect(),
+            vector: (0..=n).flat_map(|f| [code(f), 0.0]).collect(),
             privileged: (0..=n).map(code).collect(),
             states: (0..=n).flat_map(|f| [code(f), -code(f)]).collect(),
             actions: (0..n).map(code).collect(),
@@ -365,7 +365,7 @@ mod tests {
         for b in 0..500 {
             let codes: Vec<f32> = (0..length)
                 .filter(|&j| batch.valid[b * length + j])
-                .map(|j| batch.joints[(b * length + j) * 2])
+                .map(|j| batch.vector[(b * length + j) * 2])
                 .collect();
             let id = codes[0] as usize / 1000;
             assert!(codes.windows(2).all(|w| w[1] == w[0] + 1.0), "{codes:?}");

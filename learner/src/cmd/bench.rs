@@ -124,9 +124,10 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> BTreeMap<St
     );
     let nets = &sac.nets;
     let frames = (batch.sequences * batch.length) as i64;
-    let [h, w, c] = dims.image;
-    let images = Tensor::from_slice(&batch.images).view([frames, h, w, c]);
-    let joints = Tensor::from_slice(&batch.joints).view([frames, dims.joints]);
+    let images = nets
+        .images_of(&batch.images, frames)
+        .expect("the valve env's frames");
+    let vector = Tensor::from_slice(&batch.vector).view([frames, dims.vector]);
     let mut parts = BTreeMap::new();
     let sampling = time_ms(iterations, || {
         let _ = sampled(
@@ -150,15 +151,15 @@ fn time_parts(config: &Config, update_ms: f64, iterations: usize) -> BTreeMap<St
         if context > 0 {
             let _ = tch::no_grad(|| {
                 nets.observation_features(
-                    &images.narrow(0, 0, context),
-                    &joints.narrow(0, 0, context),
+                    Some(&images.narrow(0, 0, context)),
+                    &vector.narrow(0, 0, context),
                 )
             });
         }
         let trained = frames - context;
         let (y, _) = nets.observation_features(
-            &images.narrow(0, context, trained),
-            &joints.narrow(0, context, trained),
+            Some(&images.narrow(0, context, trained)),
+            &vector.narrow(0, context, trained),
         );
         y.sum(Kind::Float).backward();
     });
@@ -222,7 +223,7 @@ fn sampled(
         replay,
         rng,
         [sequences, steps, prefix],
-        VALVE.image.map(|d| d as usize),
+        VALVE.image.map(|s| s.map(|d| d as usize)),
         config.sac.random_shift,
     )
 }

@@ -5,7 +5,8 @@
 //! aside under `--snapshots DIR/STEPS/`), one deterministic episode of `--scenario` (the
 //! run's in-run evaluation seed: on the base scene a reset is deterministic, so it is the
 //! episode the in-run evaluations play), and per step:
-//! - the valve's and the target's angle, the reward and the step's success (eq. 6);
+//! - every info scalar the env reports (the valve env: the valve's and the target's angle
+//!   and the step's success, eq. 6), and the reward;
 //! - the action per dimension, its pre-squash mean and log std (how close tanh is to its
 //!   bounds: |tanh(mean)| > 0.99 counts as saturated);
 //! - Q1 and Q2 of the action taken (reward-scaled units), beside the discounted return
@@ -38,7 +39,7 @@ use crate::platform::Precision;
 use crate::rng::{EnvSeeds, Purpose};
 use crate::runtime::action::{memory_window, ActionBounds};
 use crate::runtime::checkpoint::{self, Weights};
-use crate::runtime::env_shape::{dims_of, privileged_of, Feature};
+use crate::runtime::env_shape::{dims_of, privileged_of};
 use crate::runtime::local_worker::{LocalWorkers, WorkerCommand};
 use crate::runtime::run_dir::{RunDir, WorkerLogs};
 
@@ -69,10 +70,11 @@ const SATURATED: f64 = 0.99;
 #[derive(Debug, Serialize)]
 pub struct StepRecord {
     pub t: usize,
-    pub valve_angle: f64,
-    pub target_angle: f64,
+    /// Every info scalar the env reported for the step, under its own key (the valve env:
+    /// `success`, `valve_angle`, `target_angle`, ...; NaN as null where absent).
+    #[serde(flatten)]
+    pub info: std::collections::BTreeMap<String, f64>,
     pub reward: f64,
-    pub success: f64,
     pub action: Vec<f32>,
     pub mean: Vec<f32>,
     pub log_std: Vec<f32>,
@@ -200,7 +202,7 @@ async fn diagnose_all(
     spec.check_scenarios([&args.scenario])?;
     // The critics read the privileged state whatever `asymmetric_critic` says here, as
     // they were trained: the run's own config decides.
-    let (dims, privileged) = dims_of(&spec, config);
+    let (dims, privileged) = dims_of(&spec, config)?;
     let seed = EnvSeeds::new(config.run.seed, Purpose::EvaluationResets, 0).take(1);
     let mut out = vec![];
     for (label, env_steps, path) in sources {
@@ -259,13 +261,13 @@ async fn diagnose_all(
 struct Episode {
     /// T + 1 observations (the last is the one after the final step), K = 1.
     images: Vec<Vec<u8>>,
-    joints: Vec<Vec<f32>>,
+    vector: Vec<Vec<f32>>,
     privileged: Vec<Vec<f32>>,
-    /// T actions, squashed, and their rewards, angles and success.
+    /// T actions, squashed, and their rewards, info scalars and success (NaN where the
+    /// env reports none).
     squashed: Vec<Vec<f32>>,
     rewards: Vec<f64>,
-    valve: Vec<f64>,
-    target: Vec<f64>,
+    info: Vec<std::collections::BTreeMap<String, f64>>,
     success: Vec<f64>,
 }
 
@@ -280,7 +282,7 @@ async fn play(
     client: &mut EnvClient,
     seed: &[i64],
     scenario: &str,
-    privileged: &[(String, Feature)],
+    privileged: &[String],
     spec: &crate::envclient::WorkerSpec,
 ) -> Result<Episode> {
     let k = spec.num_envs;
@@ -289,20 +291,19 @@ async fn play(
     let mut window = memory_window(&nets.model, k);
     let bounds = ActionBounds::new(&spec.action_low, &spec.action_high);
     let frame = nets.dims.image_bytes();
-    let j = nets.dims.joints as usize;
+    let j = nets.dims.vector as usize;
     let mut episode = Episode {
         images: vec![],
-        joints: vec![],
+        vector: vec![],
         privileged: vec![],
         squashed: vec![],
         rewards: vec![],
-        valve: vec![],
-        target: vec![],
+        info: vec![],
         success: vec![],
     };
     loop {
         episode.images.push(batch.images[..frame].to_vec());
-        episode.joints.push(batch.joints[..j].to_vec());
+        episode.vector.push(batch.vector[..j].to_vec());
         episode
             .privileged
             .push(privileged_of(&batch, privileged, 0));
@@ -317,24 +318,28 @@ async fn play(
         episode.squashed.push(acted.squashed[..du].to_vec());
         let next = client.step(&acted.actions).await?;
         episode.rewards.push(next.rewards[0] as f64);
-        episode.valve.push(info_of(&next, "valve_angle"));
-        episode.target.push(info_of(&next, "target_angle"));
+        episode.info.push(
+            next.info
+                .iter()
+                .map(|(key, values)| (key.clone(), values[0]))
+                .collect(),
+        );
         episode.success.push(info_of(&next, "success"));
         let ended = next.terminated[0] || next.truncated[0];
         if ended {
             // The observation after the last step (the batch holds the next episode's).
             match next.finals.iter().find(|(env, _, _)| *env == 0) {
-                Some((_, image, joints)) => {
+                Some((_, image, vector)) => {
                     episode.images.push(image.clone());
-                    episode.joints.push(joints.clone());
+                    episode.vector.push(vector.clone());
                 }
                 None => {
                     episode
                         .images
                         .push(episode.images.last().cloned().unwrap_or_default());
                     episode
-                        .joints
-                        .push(episode.joints.last().cloned().unwrap_or_default());
+                        .vector
+                        .push(episode.vector.last().cloned().unwrap_or_default());
                 }
             }
             episode.privileged.push(privileged_of(&next, privileged, 0));
@@ -379,11 +384,10 @@ fn diagnose(
 ) -> Diagnosis {
     tch::no_grad(|| {
         let dims = &nets.dims;
-        let [h, w, c] = dims.image;
-        let frames = episode.images.len() as i64; // T + 1
+        let frames = episode.vector.len() as i64; // T + 1
         let steps = episode.squashed.len();
-        let images = Tensor::from_slice(&episode.images.concat()).view([frames, h, w, c]);
-        let joints = Tensor::from_slice(&episode.joints.concat()).view([frames, dims.joints]);
+        let images = nets.images_of(&episode.images.concat(), frames);
+        let vector = Tensor::from_slice(&episode.vector.concat()).view([frames, dims.vector]);
         // z of every observation, in order (the memory models advance their window).
         let z = match &nets.memory {
             Some(_) => {
@@ -391,8 +395,8 @@ fn diagnose(
                 let zs: Vec<Tensor> = (0..frames)
                     .map(|i| {
                         nets.step_features(
-                            &images.narrow(0, i, 1),
-                            &joints.narrow(0, i, 1),
+                            images.as_ref().map(|x| x.narrow(0, i, 1)).as_ref(),
+                            &vector.narrow(0, i, 1),
                             window.as_mut(),
                         )
                         .z
@@ -400,7 +404,7 @@ fn diagnose(
                     .collect();
                 Tensor::cat(&zs, 0)
             }
-            None => nets.step_features(&images, &joints, None).z,
+            None => nets.step_features(images.as_ref(), &vector, None).z,
         };
         let privileged =
             Tensor::from_slice(&episode.privileged.concat()).view([frames, dims.privileged.max(0)]);
@@ -463,10 +467,8 @@ fn diagnose(
         let records: Vec<StepRecord> = (0..steps)
             .map(|t| StepRecord {
                 t,
-                valve_angle: episode.valve[t],
-                target_angle: episode.target[t],
+                info: episode.info[t].clone(),
                 reward: episode.rewards[t],
-                success: episode.success[t],
                 action: episode.squashed[t].clone(),
                 mean: means[t * du..(t + 1) * du].to_vec(),
                 log_std: log_stds[t * du..(t + 1) * du].to_vec(),
@@ -480,11 +482,12 @@ fn diagnose(
         let n = steps as f64;
         let q_min: Vec<f64> = (0..steps).map(|t| q1[t].min(q2[t]) as f64).collect();
         // Dormant units over the episode's observations.
-        let (conv1, conv2) = nets.encoder.conv_maps(&images);
-        let mut dormant = vec![
-            dormancy("encoder.conv1", &conv1),
-            dormancy("encoder.conv2", &conv2),
-        ];
+        let mut dormant = vec![];
+        if let (Some(encoder), Some(images)) = (&nets.encoder, &images) {
+            let (conv1, conv2) = encoder.conv_maps(images);
+            dormant.push(dormancy("encoder.conv1", &conv1));
+            dormant.push(dormancy("encoder.conv2", &conv2));
+        }
         for (i, hidden) in nets.actor.hidden(&z).iter().enumerate() {
             dormant.push(dormancy(&format!("actor.hidden{i}"), hidden));
         }

@@ -34,13 +34,10 @@ pub struct EvalArgs {
     /// Which weights: best (selected on the in-run evaluations) or last.
     #[arg(long, value_enum, default_value_t = Weights::Best)]
     pub policy: Weights,
-    /// Scenarios, comma-separated.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "base,object_change,env_dynamics"
-    )]
-    pub scenarios: Vec<String>,
+    /// Scenarios, comma-separated (default: every scenario the env offers, or its one
+    /// scene, labelled "default", for an env without scenarios).
+    #[arg(long, value_delimiter = ',')]
+    pub scenarios: Option<Vec<String>>,
     /// Episodes per scenario (rounded up to whole batches of the worker's K envs).
     #[arg(long, default_value_t = 20)]
     pub episodes: usize,
@@ -103,14 +100,26 @@ async fn evaluate(
     config: &Config,
     address: &str,
 ) -> Result<Vec<ScenarioResult>> {
+    let asked = args.scenarios.clone().unwrap_or_default();
     let (mut client, _, nets) =
-        super::connect_with_weights(address, run, config, args.policy, &args.scenarios).await?;
+        super::connect_with_weights(address, run, config, args.policy, &asked).await?;
     let spec = client.spec.clone();
+    let scenarios = match &args.scenarios {
+        Some(asked) => asked.clone(),
+        None if spec.scenarios.is_empty() => vec![String::new()],
+        None => spec.scenarios.clone(),
+    };
+    // An env without `success` info is scored by episode return (`episode_score`).
+    let measure = if spec.info_keys.iter().any(|k| k == "success") {
+        "success"
+    } else {
+        "return"
+    };
     let bounds = ActionBounds::new(&spec.action_low, &spec.action_high);
     let k = spec.num_envs;
     let batches = args.episodes.div_ceil(k);
     let mut results = vec![];
-    for scenario in &args.scenarios {
+    for scenario in &scenarios {
         // The same held-out seeds for every scenario.
         let mut seeds = EnvSeeds::new(config.run.seed, Purpose::HeldOutResets, 0);
         let mut per_episode = vec![];
@@ -127,14 +136,19 @@ async fn evaluate(
             .await?;
             per_episode.extend(batch_seeds.into_iter().zip(successes));
         }
-        let result = summarise(scenario, per_episode);
+        let label = if scenario.is_empty() {
+            "default"
+        } else {
+            scenario
+        };
+        let result = summarise(label, per_episode);
         println!(
-            "{:<14} success {:.3} +- {:.3} over {} episodes",
+            "{:<14} {measure} {:.3} +- {:.3} over {} episodes",
             result.scenario, result.success_mean, result.success_std, result.episodes
         );
         results.push(result);
     }
-    write(args, run, config, &spec.env_id, &results)?;
+    write(args, run, config, &spec.env_id, measure, &results)?;
     Ok(results)
 }
 
@@ -155,6 +169,7 @@ fn write(
     run: &RunDir,
     config: &Config,
     env: &str,
+    measure: &str,
     results: &[ScenarioResult],
 ) -> Result<()> {
     let base = args
@@ -181,6 +196,7 @@ fn write(
         "env": env,
         "env_options": config.run.env_options.iter().chain(&args.env_option).collect::<Vec<_>>(),
         "seed_range": "held-out [2^62, 2^62 + 2^61)",
+        "measure": measure,
         "code_version": crate::CODE_VERSION,
         "scenarios": scenarios,
     });

@@ -32,7 +32,7 @@ pub async fn connect_with_weights<'a>(
     let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
     let client = EnvClient::connect(address, deadline).await?;
     client.spec.check_scenarios(scenarios)?;
-    let (dims, _) = dims_of(&client.spec, config);
+    let (dims, _) = dims_of(&client.spec, config)?;
     let spec = &client.spec;
     let nets = checkpoint::load_weights(
         run,

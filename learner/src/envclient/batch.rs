@@ -1,7 +1,7 @@
 //! The K envs after a reset or a step, decoded from a StepResult and checked against the
 //! worker's spec.
 
-use crate::envclient::codec::{bools, check_tensor, f32s, f64s};
+use crate::envclient::codec::{as_f32s, bools, check_tensor, f32s, f64s};
 use crate::envclient::spec::WorkerSpec;
 use crate::error::{LearnerError, Result};
 use crate::proto;
@@ -9,22 +9,31 @@ use crate::proto;
 /// The K envs after a reset or a step, decoded.
 #[derive(Clone, Debug, Default)]
 pub struct Batch {
-    /// K x H x W x C bytes.
+    /// K x H x W x C bytes (none for an env without an image).
     pub images: Vec<u8>,
-    /// K x joints.
-    pub joints: Vec<f32>,
+    /// K x the vector observation's entries.
+    pub vector: Vec<f32>,
     pub rewards: Vec<f32>,
     pub terminated: Vec<bool>,
     pub truncated: Vec<bool>,
     /// Per Spec.info_keys, K values (NaN where absent).
     pub info: Vec<(String, Vec<f64>)>,
-    /// (env index, image bytes, joints) of envs whose episode ended.
+    /// (env index, image bytes, vector) of envs whose episode ended.
     pub finals: Vec<(usize, Vec<u8>, Vec<f32>)>,
     /// (env index, message) of envs that raised.
     pub failures: Vec<(usize, String)>,
 }
 
 impl Batch {
+    /// The envs this batch holds observations of, for `vector` entries and `image_bytes`
+    /// a frame (at least one of them non-zero).
+    pub fn num_envs(&self, vector: usize, image_bytes: usize) -> usize {
+        self.vector
+            .len()
+            .checked_div(vector)
+            .unwrap_or_else(|| self.images.len() / image_bytes.max(1))
+    }
+
     pub fn info(&self, key: &str) -> Option<&[f64]> {
         self.info
             .iter()
@@ -33,27 +42,13 @@ impl Batch {
     }
 
     pub(super) fn from_proto(result: proto::StepResult, spec: &WorkerSpec) -> Result<Self> {
-        let mut batch = Batch::default();
         let k = spec.num_envs;
-        for entry in &result.observation {
-            let t = entry.tensor.as_ref().ok_or_else(|| missing(&entry.name))?;
-            match entry.name.as_str() {
-                "image" => {
-                    check_tensor(t, proto::DType::DtypeUint8, "image")?;
-                    batch.images = t.data.clone();
-                }
-                "joints" => batch.joints = f32s(t, "joints")?,
-                _ => {}
-            }
-        }
-        let frame = spec.image_shape.iter().product::<usize>();
-        if batch.images.len() != k * frame || batch.joints.len() != k * spec.joints {
-            return Err(LearnerError::Protocol(format!(
-                "observation sizes {} and {} do not fit {k} envs",
-                batch.images.len(),
-                batch.joints.len()
-            )));
-        }
+        let (images, vector) = observation_of(&result.observation, spec, k, "observation")?;
+        let mut batch = Batch {
+            images,
+            vector,
+            ..Default::default()
+        };
         batch.rewards = f32s(
             result.reward.as_ref().ok_or_else(|| missing("reward"))?,
             "reward",
@@ -77,19 +72,11 @@ impl Batch {
             batch.info.push((entry.name.clone(), f64s(t, &entry.name)?));
         }
         for final_obs in result.final_observations {
-            let mut image = vec![];
-            let mut joints = vec![];
-            for entry in final_obs.observation {
-                let t = entry.tensor.ok_or_else(|| missing("final observation"))?;
-                match entry.name.as_str() {
-                    "image" => image = t.data,
-                    "joints" => joints = f32s(&t, "final joints")?,
-                    _ => {}
-                }
-            }
+            let (image, vector) =
+                observation_of(&final_obs.observation, spec, 1, "final observation")?;
             batch
                 .finals
-                .push((final_obs.env_index as usize, image, joints));
+                .push((final_obs.env_index as usize, image, vector));
         }
         batch.failures = result
             .failures
@@ -98,6 +85,61 @@ impl Batch {
             .collect();
         Ok(batch)
     }
+}
+
+/// The image bytes and the vector of `n` envs' observation `entries`, read as `spec` says
+/// (the image entry's bytes; the vector entries flattened in the spec's order).
+fn observation_of(
+    entries: &[proto::NamedTensor],
+    spec: &WorkerSpec,
+    n: usize,
+    what: &str,
+) -> Result<(Vec<u8>, Vec<f32>)> {
+    let tensor = |name: &str| {
+        entries
+            .iter()
+            .find(|e| e.name == name)
+            .and_then(|e| e.tensor.as_ref())
+            .ok_or_else(|| missing(&format!("{what} entry {name:?}")))
+    };
+    let images = match &spec.image {
+        Some((name, _)) => {
+            let t = tensor(name)?;
+            check_tensor(t, proto::DType::DtypeUint8, name)?;
+            t.data.clone()
+        }
+        None => vec![],
+    };
+    let parts = spec
+        .vector_entries
+        .iter()
+        .map(|entry| {
+            let values = as_f32s(tensor(&entry.name)?, entry.dtype, &entry.name)?;
+            if values.len() != n * entry.size {
+                return Err(LearnerError::Protocol(format!(
+                    "{what} entry {:?}: {} values do not fit {n} envs of {}",
+                    entry.name,
+                    values.len(),
+                    entry.size
+                )));
+            }
+            Ok(values)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if images.len() != n * spec.image_bytes() {
+        return Err(LearnerError::Protocol(format!(
+            "{what}: image of {} bytes does not fit {n} envs",
+            images.len()
+        )));
+    }
+    // Env by env: each env's entries side by side, in the spec's order.
+    let mut vector = Vec::with_capacity(n * spec.vector());
+    for env in 0..n {
+        for (part, entry) in parts.iter().zip(&spec.vector_entries) {
+            vector.extend_from_slice(&part[env * entry.size..(env + 1) * entry.size]);
+        }
+    }
+    Ok((images, vector))
 }
 
 pub(super) fn missing(what: &str) -> LearnerError {
@@ -109,23 +151,16 @@ mod tests {
     use super::*;
     use crate::envclient::codec::f32_tensor;
 
-    #[test]
-    fn a_result_that_does_not_fit_k_envs_is_refused() {
-        let spec = WorkerSpec {
-            env_id: "test".into(),
-            num_envs: 2,
-            image_shape: [2, 2, 3],
-            joints: 1,
-            action_dim: 1,
-            action_low: vec![0.0],
-            action_high: vec![1.0],
-            scenarios: vec![],
-            info_keys: vec![],
-        };
-        let entry = |name: &str, tensor: proto::Tensor| proto::NamedTensor {
+    fn entry(name: &str, tensor: proto::Tensor) -> proto::NamedTensor {
+        proto::NamedTensor {
             name: name.into(),
             tensor: Some(tensor),
-        };
+        }
+    }
+
+    #[test]
+    fn a_result_that_does_not_fit_k_envs_is_refused() {
+        let spec = WorkerSpec::for_tests(2, Some([2, 2, 3]), 1);
         let image = proto::Tensor {
             dtype: proto::DType::DtypeUint8 as i32,
             shape: vec![1, 2, 2, 3],
@@ -134,11 +169,58 @@ mod tests {
         let result = proto::StepResult {
             observation: vec![
                 entry("image", image),
-                entry("joints", f32_tensor(&[0.0], &[1, 1])),
+                entry("joints", f32_tensor(&[0.0, 0.0], &[2, 1])),
             ],
             ..Default::default()
         };
         let error = Batch::from_proto(result, &spec).unwrap_err().to_string();
-        assert!(error.contains("do not fit 2 envs"), "{error}");
+        assert!(error.contains("does not fit 2 envs"), "{error}");
+    }
+
+    #[test]
+    fn vector_entries_are_concatenated_env_by_env_in_spec_order() {
+        let mut spec = WorkerSpec::for_tests(2, None, 2);
+        spec.vector_entries
+            .push(crate::envclient::spec::VectorEntry {
+                name: "velocity".into(),
+                dtype: proto::DType::DtypeFloat64,
+                size: 1,
+            });
+        let velocity = proto::Tensor {
+            dtype: proto::DType::DtypeFloat64 as i32,
+            shape: vec![2, 1],
+            data: [10.0f64, 20.0]
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect(),
+        };
+        let result = proto::StepResult {
+            // The response's order need not be the spec's: entries are found by name.
+            observation: vec![
+                entry("velocity", velocity),
+                entry("joints", f32_tensor(&[1.0, 2.0, 3.0, 4.0], &[2, 2])),
+            ],
+            reward: Some(f32_tensor(&[0.0, 0.0], &[2])),
+            terminated: Some(bool_tensor(&[false, false])),
+            truncated: Some(bool_tensor(&[false, false])),
+            ..Default::default()
+        };
+        let batch = Batch::from_proto(result, &spec).unwrap();
+        assert_eq!(batch.vector, [1.0, 2.0, 10.0, 3.0, 4.0, 20.0]);
+        assert!(batch.images.is_empty());
+        let lacking = proto::StepResult {
+            observation: vec![entry("joints", f32_tensor(&[1.0; 4], &[2, 2]))],
+            ..Default::default()
+        };
+        let error = Batch::from_proto(lacking, &spec).unwrap_err().to_string();
+        assert!(error.contains("\"velocity\""), "{error}");
+    }
+
+    fn bool_tensor(values: &[bool]) -> proto::Tensor {
+        proto::Tensor {
+            dtype: proto::DType::DtypeBool as i32,
+            shape: vec![values.len() as i64],
+            data: values.iter().map(|&v| v as u8).collect(),
+        }
     }
 }

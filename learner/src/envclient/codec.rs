@@ -49,6 +49,31 @@ pub fn f64s(t: &proto::Tensor, what: &str) -> Result<Vec<f64>> {
         .collect())
 }
 
+/// Any numeric tensor's elements as float32 (a vector observation may be float64, integer
+/// or uint8), checked against `dtype`, the dtype its spec declared.
+pub fn as_f32s(t: &proto::Tensor, dtype: proto::DType, what: &str) -> Result<Vec<f32>> {
+    check_tensor(t, dtype, what)?;
+    let data = &t.data;
+    Ok(match dtype {
+        proto::DType::DtypeFloat32 => return f32s(t, what),
+        proto::DType::DtypeFloat64 => f64s(t, what)?.into_iter().map(|v| v as f32).collect(),
+        proto::DType::DtypeUint8 | proto::DType::DtypeBool => {
+            data.iter().map(|&b| b as f32).collect()
+        }
+        proto::DType::DtypeInt32 => data
+            .chunks_exact(4)
+            .map(|b| i32::from_le_bytes(b.try_into().expect("chunk of 4")) as f32)
+            .collect(),
+        proto::DType::DtypeInt64 => data
+            .chunks_exact(8)
+            .map(|b| i64::from_le_bytes(b.try_into().expect("chunk of 8")) as f32)
+            .collect(),
+        proto::DType::DtypeUnspecified => {
+            return Err(LearnerError::Protocol(format!("{what}: unspecified dtype")))
+        }
+    })
+}
+
 pub fn bools(t: &proto::Tensor, what: &str) -> Result<Vec<bool>> {
     check_tensor(t, proto::DType::DtypeBool, what)?;
     Ok(t.data.iter().map(|&b| b != 0).collect())
@@ -67,6 +92,34 @@ mod tests {
     use super::*;
 
     #[test]
+    fn any_numeric_vector_reads_as_float32() {
+        let t = proto::Tensor {
+            dtype: proto::DType::DtypeFloat64 as i32,
+            shape: vec![2],
+            data: [0.5f64, -3.0]
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect(),
+        };
+        assert_eq!(
+            as_f32s(&t, proto::DType::DtypeFloat64, "x").unwrap(),
+            [0.5, -3.0]
+        );
+        let ints = proto::Tensor {
+            dtype: proto::DType::DtypeInt64 as i32,
+            shape: vec![2],
+            data: [7i64, -2].iter().flat_map(|v| v.to_le_bytes()).collect(),
+        };
+        assert_eq!(
+            as_f32s(&ints, proto::DType::DtypeInt64, "x").unwrap(),
+            [7.0, -2.0]
+        );
+        // A tensor of another dtype than its spec declared is refused.
+        let error = as_f32s(&ints, proto::DType::DtypeInt32, "pos").unwrap_err();
+        assert!(error.to_string().contains("pos"), "{error}");
+    }
+
+    #[test]
     fn tensors_round_trip_and_bad_ones_are_named() {
         let t = f32_tensor(&[1.5, -2.0, 3.25], &[3]);
         assert_eq!(f32s(&t, "x").unwrap(), [1.5, -2.0, 3.25]);
@@ -79,9 +132,9 @@ mod tests {
             data: t.data[..8].to_vec(),
             ..t
         };
-        let error = f32s(&short, "joints").unwrap_err().to_string();
+        let error = f32s(&short, "vector").unwrap_err().to_string();
         assert!(
-            error.contains("joints") && error.contains("8 bytes"),
+            error.contains("vector") && error.contains("8 bytes"),
             "{error}"
         );
     }

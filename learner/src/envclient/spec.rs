@@ -4,20 +4,37 @@ use crate::envclient::codec::f32s;
 use crate::error::{LearnerError, Result};
 use crate::proto;
 
+/// One non-image observation entry: flattened, it is part of the vector observation.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct VectorEntry {
+    pub name: String,
+    pub dtype: proto::DType,
+    /// Elements (the product of its shape).
+    pub size: usize,
+}
+
 /// What a worker hosts, decoded from its Spec.
+///
+/// The learner reads an observation as an image and a vector: the image is the one uint8
+/// entry of rank 3 (H, W, C), if there is one; the vector is every other entry flattened to
+/// float32 and concatenated in the spec's order, whatever their names (the valve env's
+/// `joints`; a plain Box's one entry named ""). Either may be absent, not both.
 #[derive(Clone, Debug)]
 pub struct WorkerSpec {
     pub env_id: String,
     pub num_envs: usize,
-    /// (height, width, channels) of the "image" observation.
-    pub image_shape: [usize; 3],
-    pub joints: usize,
+    /// The image entry's name and (height, width, channels).
+    pub image: Option<(String, [usize; 3])>,
+    /// The vector's entries, in the spec's order.
+    pub vector_entries: Vec<VectorEntry>,
     pub action_dim: usize,
     pub action_low: Vec<f32>,
     pub action_high: Vec<f32>,
     /// The scenarios a reset may ask for.
     pub scenarios: Vec<String>,
     pub info_keys: Vec<String>,
+    /// The info scalars that form the env's privileged state, in the critic's order.
+    pub critic_info_keys: Vec<String>,
 }
 
 impl WorkerSpec {
@@ -26,20 +43,46 @@ impl WorkerSpec {
             address: address.into(),
             message,
         };
-        let entry = |name: &str| {
-            spec.observation
-                .iter()
-                .find(|o| o.name == name)
-                .and_then(|o| o.space.clone())
-                .ok_or_else(|| bad(format!("observation has no {name:?} entry")))
-        };
-        let image = entry("image")?;
-        let joints = entry("joints")?;
-        if image.shape.len() != 3 || image.dtype != proto::DType::DtypeUint8 as i32 {
-            return Err(bad(format!(
-                "image must be (H, W, C) uint8, got {:?}",
-                image.shape
-            )));
+        let mut image = None;
+        let mut vector_entries = vec![];
+        for entry in &spec.observation {
+            let space = entry
+                .space
+                .as_ref()
+                .ok_or_else(|| bad(format!("observation entry {:?} has no space", entry.name)))?;
+            let dtype = proto::DType::try_from(space.dtype)
+                .ok()
+                .filter(|d| *d != proto::DType::DtypeUnspecified)
+                .ok_or_else(|| {
+                    bad(format!(
+                        "observation entry {:?} has no known dtype",
+                        entry.name
+                    ))
+                })?;
+            if dtype == proto::DType::DtypeUint8 && space.shape.len() == 3 {
+                if let Some((first, _)) = &image {
+                    return Err(bad(format!(
+                        "the learner reads one image; the observation has two, {first:?} and {:?}",
+                        entry.name
+                    )));
+                }
+                let shape = [0, 1, 2].map(|i| space.shape[i] as usize);
+                if shape.contains(&0) {
+                    return Err(bad(format!("image {:?} is empty: {shape:?}", entry.name)));
+                }
+                image = Some((entry.name.clone(), shape));
+            } else {
+                vector_entries.push(VectorEntry {
+                    name: entry.name.clone(),
+                    dtype,
+                    size: space.shape.iter().product::<i64>() as usize,
+                });
+            }
+        }
+        if image.is_none() && vector_entries.iter().all(|e| e.size == 0) {
+            return Err(bad(
+                "the observation has no entries the learner can read".into()
+            ));
         }
         let action = spec
             .action
@@ -64,21 +107,64 @@ impl WorkerSpec {
                 .ok_or_else(|| bad("no action high".into()))?,
             "high",
         )?;
+        if let Some(key) = spec
+            .critic_info_keys
+            .iter()
+            .find(|k| !spec.info_keys.contains(k))
+        {
+            return Err(bad(format!(
+                "critic info key {key:?} is not among the info keys {:?}",
+                spec.info_keys
+            )));
+        }
         Ok(Self {
             env_id: spec.env_id,
             num_envs: spec.num_envs as usize,
-            image_shape: [
-                image.shape[0] as usize,
-                image.shape[1] as usize,
-                image.shape[2] as usize,
-            ],
-            joints: joints.shape.iter().product::<i64>() as usize,
+            image,
+            vector_entries,
             action_dim: action.shape[0] as usize,
             action_low: low,
             action_high: high,
             scenarios: spec.scenarios,
             info_keys: spec.info_keys,
+            critic_info_keys: spec.critic_info_keys,
         })
+    }
+
+    /// (height, width, channels) of the image, if there is one.
+    pub fn image_shape(&self) -> Option<[usize; 3]> {
+        self.image.as_ref().map(|(_, shape)| *shape)
+    }
+
+    /// Bytes of one env's image (0 without one).
+    pub fn image_bytes(&self) -> usize {
+        self.image_shape().map_or(0, |s| s.iter().product())
+    }
+
+    /// Entries of one env's vector observation.
+    pub fn vector(&self) -> usize {
+        self.vector_entries.iter().map(|e| e.size).sum()
+    }
+
+    /// A spec of `num_envs` envs with an image and a vector (for tests).
+    #[cfg(test)]
+    pub fn for_tests(num_envs: usize, image: Option<[usize; 3]>, vector: usize) -> Self {
+        Self {
+            env_id: "test".into(),
+            num_envs,
+            image: image.map(|shape| ("image".into(), shape)),
+            vector_entries: vec![VectorEntry {
+                name: "joints".into(),
+                dtype: proto::DType::DtypeFloat32,
+                size: vector,
+            }],
+            action_dim: 1,
+            action_low: vec![0.0],
+            action_high: vec![1.0],
+            scenarios: vec![],
+            info_keys: vec![],
+            critic_info_keys: vec![],
+        }
     }
 
     /// An error naming the first of `scenarios` this worker does not offer, and what it
@@ -94,5 +180,84 @@ impl WorkerSpec {
             ))),
             None => Ok(()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::envclient::codec::f32_tensor;
+
+    fn entry(name: &str, dtype: proto::DType, shape: &[i64]) -> proto::NamedBoxSpace {
+        proto::NamedBoxSpace {
+            name: name.into(),
+            space: Some(proto::BoxSpace {
+                shape: shape.to_vec(),
+                dtype: dtype as i32,
+                low: None,
+                high: None,
+            }),
+        }
+    }
+
+    fn spec(observation: Vec<proto::NamedBoxSpace>) -> proto::Spec {
+        proto::Spec {
+            env_id: "test".into(),
+            num_envs: 2,
+            observation,
+            action: Some(proto::BoxSpace {
+                shape: vec![1],
+                dtype: proto::DType::DtypeFloat32 as i32,
+                low: Some(f32_tensor(&[-2.0], &[1])),
+                high: Some(f32_tensor(&[2.0], &[1])),
+            }),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn any_dict_of_boxes_reads_as_one_image_and_a_vector() {
+        use proto::DType::*;
+        // A plain Box (Pendulum's): one entry named "", a vector of 3.
+        let plain = WorkerSpec::from_proto(spec(vec![entry("", DtypeFloat32, &[3])]), "w").unwrap();
+        assert_eq!((plain.image.clone(), plain.vector()), (None, 3));
+        // A 3-frame stack of RGB (C = 9) and two vectors of other dtypes, in spec order.
+        let dict = spec(vec![
+            entry("position", DtypeFloat64, &[2, 2]),
+            entry("pixels", DtypeUint8, &[84, 84, 9]),
+            entry("velocity", DtypeInt32, &[3]),
+        ]);
+        let dict = WorkerSpec::from_proto(dict, "w").unwrap();
+        assert_eq!(dict.image, Some(("pixels".into(), [84, 84, 9])));
+        let names: Vec<_> = dict
+            .vector_entries
+            .iter()
+            .map(|e| e.name.as_str())
+            .collect();
+        assert_eq!((names, dict.vector()), (vec!["position", "velocity"], 7));
+    }
+
+    #[test]
+    fn unreadable_observations_are_refused_by_name() {
+        use proto::DType::*;
+        let two = spec(vec![
+            entry("left", DtypeUint8, &[8, 8, 3]),
+            entry("right", DtypeUint8, &[8, 8, 3]),
+        ]);
+        let error = WorkerSpec::from_proto(two, "w").unwrap_err().to_string();
+        assert!(
+            error.contains("\"left\"") && error.contains("\"right\""),
+            "{error}"
+        );
+        let error = WorkerSpec::from_proto(spec(vec![]), "w")
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("no entries"), "{error}");
+        let mut undeclared = spec(vec![entry("", DtypeFloat32, &[3])]);
+        undeclared.critic_info_keys = vec!["angle".into()];
+        let error = WorkerSpec::from_proto(undeclared, "w")
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("angle"), "{error}");
     }
 }

@@ -65,20 +65,17 @@ pub fn act(
 ) -> Acted {
     tch::no_grad(|| {
         let dims = &nets.dims;
-        let k = (batch.joints.len() / dims.joints as usize) as i64;
-        let [h, w, c] = dims.image;
+        let k = batch.num_envs(dims.vector as usize, dims.image_bytes()) as i64;
         let device = nets.device();
-        let images = Tensor::from_slice(&batch.images)
-            .view([k, h, w, c])
-            .to_device(device);
-        let joints = Tensor::from_slice(&batch.joints)
-            .view([k, dims.joints])
+        let images = nets.images_of(&batch.images, k);
+        let vector = Tensor::from_slice(&batch.vector)
+            .view([k, dims.vector])
             .to_device(device);
         let states_before = match &window {
             Some(window) => to_vec(&Tensor::cat(&[&window.state.h, &window.state.c], -1)),
             None => vec![],
         };
-        let z = nets.step_features(&images, &joints, window).z;
+        let z = nets.step_features(images.as_ref(), &vector, window).z;
         let squashed = match choice {
             Choice::Random(rng) => {
                 Tensor::from_slice(&uniforms(rng, (k * dims.action) as usize, -1.0, 1.0))
@@ -115,8 +112,9 @@ pub fn memory_window(model: &ModelConfig, envs: usize) -> Option<Window> {
 }
 
 /// One deterministic episode on each of a worker's K envs, reset with `seeds` (K of them)
-/// in `scenario` ("" for the worker's own): their success rates (eqs. 6-8; NaN for an env
-/// that reports none). `act` picks the K actions, advancing `window` (the memory models).
+/// in `scenario` ("" for the worker's own): their scores (`episode_score`: the success
+/// rate, or the return where the env reports no success). `act` picks the K actions,
+/// advancing `window` (the memory models).
 pub async fn deterministic_episodes(
     client: &mut EnvClient,
     seeds: &[i64],
@@ -127,6 +125,7 @@ pub async fn deterministic_episodes(
     let k = seeds.len();
     let mut batch = client.reset(seeds, scenario).await?;
     let mut successes: Vec<Vec<f64>> = vec![vec![]; k];
+    let mut returns = vec![0.0; k];
     let mut ended = vec![false; k];
     while !ended.iter().all(|&e| e) {
         let acted = act(&batch, window.as_mut());
@@ -135,17 +134,29 @@ pub async fn deterministic_episodes(
             if ended[i] {
                 continue;
             }
-            if let Some(s) = next.info("success") {
+            if let Some(s) = next.info("success").filter(|s| !s[i].is_nan()) {
                 successes[i].push(s[i]);
             }
+            returns[i] += next.rewards[i] as f64;
             ended[i] = next.terminated[i] || next.truncated[i];
         }
         batch = next;
     }
     Ok(successes
         .iter()
-        .map(|s| s.iter().sum::<f64>() / s.len() as f64)
+        .zip(returns)
+        .map(|(s, episode_return)| episode_score(s, episode_return))
         .collect())
+}
+
+/// An evaluation episode's score: its mean success rate (eqs. 6-8) where the env reports
+/// `success`, else its return (an env such as Pendulum reports no success).
+pub fn episode_score(successes: &[f64], episode_return: f64) -> f64 {
+    if successes.is_empty() {
+        episode_return
+    } else {
+        successes.iter().sum::<f64>() / successes.len() as f64
+    }
 }
 
 fn to_vec(t: &Tensor) -> Vec<f32> {
@@ -195,7 +206,7 @@ mod tests {
     fn batch(k: usize) -> Batch {
         Batch {
             images: vec![100; k * VALVE.image_bytes()],
-            joints: vec![0.1; k * VALVE.joints as usize],
+            vector: vec![0.1; k * VALVE.vector as usize],
             ..Default::default()
         }
     }

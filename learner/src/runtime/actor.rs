@@ -22,7 +22,7 @@ use crate::rng::{stream, EnvSeeds, Purpose, Rng};
 use crate::runtime::action::{self, Acted, ActionBounds, Choice, Noise};
 use crate::runtime::collector::{EpisodeCollector, FinishedEpisode, Frame, Transition};
 use crate::runtime::coordination::Coordination;
-use crate::runtime::env_shape::{privileged_of, Feature};
+use crate::runtime::env_shape::privileged_of;
 use crate::runtime::local_worker::LocalWorker;
 
 pub enum ActorMessage {
@@ -100,7 +100,7 @@ pub struct ActorTemplate {
     pub messages: Sender<ActorMessage>,
     pub config: Config,
     pub dims: Dims,
-    pub privileged: Vec<(String, Feature)>,
+    pub privileged: Vec<String>,
     pub bounds: ActionBounds,
 }
 
@@ -135,7 +135,7 @@ impl ActorContext {
     fn layout(&self) -> Layout {
         Layout {
             image: self.common.dims.image_bytes(),
-            joints: self.common.dims.joints as usize,
+            vector: self.common.dims.vector as usize,
             privileged: self.common.privileged.len(),
             state: self.state_size(),
             action: self.common.dims.action as usize,
@@ -162,8 +162,8 @@ impl ActorContext {
 
     fn check_spec(&self, client: &EnvClient) -> Result<()> {
         let spec = &client.spec;
-        let fits = spec.image_shape.map(|d| d as i64) == self.common.dims.image
-            && spec.joints as i64 == self.common.dims.joints
+        let fits = spec.image_shape().map(|s| s.map(|d| d as i64)) == self.common.dims.image
+            && spec.vector() as i64 == self.common.dims.vector
             && spec.action_dim as i64 == self.common.dims.action;
         if fits {
             Ok(())
@@ -342,7 +342,7 @@ impl TrainingEnvs {
             );
             let done = std::mem::replace(&mut self.collectors[i], restarted);
             if !failed {
-                let Some((_, image, joints)) = next.finals.iter().find(|(e, _, _)| *e == i) else {
+                let Some((_, image, vector)) = next.finals.iter().find(|(e, _, _)| *e == i) else {
                     return Err(LearnerError::Protocol(format!(
                         "env {i} ended without a final observation"
                     )));
@@ -350,7 +350,7 @@ impl TrainingEnvs {
                 let privileged = privileged_of(next, &ctx.common.privileged, i);
                 finished.push(done.finish(Frame {
                     image,
-                    joints,
+                    vector,
                     privileged: &privileged,
                 }));
             }
@@ -367,11 +367,11 @@ impl TrainingEnvs {
 fn frame<'a>(ctx: &ActorContext, batch: &'a Batch, env: usize, privileged: &'a [f32]) -> Frame<'a> {
     let (size, j) = (
         ctx.common.dims.image_bytes(),
-        ctx.common.dims.joints as usize,
+        ctx.common.dims.vector as usize,
     );
     Frame {
         image: &batch.images[env * size..(env + 1) * size],
-        joints: &batch.joints[env * j..(env + 1) * j],
+        vector: &batch.vector[env * j..(env + 1) * j],
         privileged,
     }
 }
@@ -495,7 +495,7 @@ mod tests {
     fn observations(k: usize, level: u8) -> Batch {
         Batch {
             images: vec![level; k * VALVE.image_bytes()],
-            joints: vec![level as f32; k * 9],
+            vector: vec![level as f32; k * 9],
             rewards: vec![0.5; k],
             terminated: vec![false; k],
             truncated: vec![false; k],

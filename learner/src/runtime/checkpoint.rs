@@ -358,10 +358,10 @@ mod tests {
         tch::manual_seed(2);
         let mut loaded = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
         let images = Tensor::randint(255, [3, 32, 32, 3], (Kind::Uint8, Device::Cpu));
-        let joints = Tensor::randn([3, 9], (Kind::Float, Device::Cpu));
+        let vector = Tensor::randn([3, 9], (Kind::Float, Device::Cpu));
         let outputs = |sac: &Sac| {
             tch::no_grad(|| {
-                let (y, mask) = sac.nets.observation_features(&images, &joints);
+                let (y, mask) = sac.nets.observation_features(Some(&images), &vector);
                 // Any (3, 128) input that depends on y serves the actor and critics.
                 let z = y
                     .sum_dim_intlist(-1, true, Kind::Float)
@@ -456,9 +456,9 @@ mod tests {
         tch::manual_seed(4);
         let mut loaded = Networks::new(&config, &dims, Device::Cpu);
         let images = Tensor::randint(255, [2, 32, 32, 3], (Kind::Uint8, Device::Cpu));
-        let joints = Tensor::randn([2, 9], (Kind::Float, Device::Cpu));
+        let vector = Tensor::randn([2, 9], (Kind::Float, Device::Cpu));
         let features =
-            |nets: &Networks| tch::no_grad(|| nets.observation_features(&images, &joints).0);
+            |nets: &Networks| tch::no_grad(|| nets.observation_features(Some(&images), &vector).0);
         let before = features(&saved);
         assert!((&before - features(&loaded)).abs().max().double_value(&[]) > 0.0);
         let root = std::env::temp_dir().join(format!("vacm-best-{}", std::process::id()));

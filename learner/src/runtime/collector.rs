@@ -1,4 +1,4 @@
-//! One env's episode as it is played: each frame with its joints, privileged state and the
+//! One env's episode as it is played: each frame with its vector, privileged state and the
 //! LSTM state acting had before it, each transition's action, reward and termination. The
 //! learner gets the episode whole, when it ends.
 
@@ -8,7 +8,7 @@ use crate::algo::replay::{Episode, Layout};
 #[derive(Clone, Copy, Debug)]
 pub struct Frame<'a> {
     pub image: &'a [u8],
-    pub joints: &'a [f32],
+    pub vector: &'a [f32],
     pub privileged: &'a [f32],
 }
 
@@ -57,10 +57,10 @@ impl EpisodeCollector {
     /// Appends a frame (the one the next transition acts on).
     pub fn observe(&mut self, frame: Frame) {
         debug_assert_eq!(frame.image.len(), self.layout.image);
-        debug_assert_eq!(frame.joints.len(), self.layout.joints);
+        debug_assert_eq!(frame.vector.len(), self.layout.vector);
         let episode = &mut self.episode;
         episode.images.extend_from_slice(frame.image);
-        episode.joints.extend_from_slice(frame.joints);
+        episode.vector.extend_from_slice(frame.vector);
         episode.privileged.extend_from_slice(frame.privileged);
     }
 
@@ -107,7 +107,7 @@ mod tests {
 
     const LAYOUT: Layout = Layout {
         image: 4,
-        joints: 2,
+        vector: 2,
         privileged: 1,
         state: 2,
         action: 3,
@@ -119,12 +119,12 @@ mod tests {
 
     #[test]
     fn a_collected_episode_has_consistent_lengths_and_fits_the_replay() {
-        let (image, joints, privileged) = frame(0);
+        let (image, vector, privileged) = frame(0);
         let mut collector = EpisodeCollector::start(
             LAYOUT,
             Frame {
                 image: &image,
-                joints: &joints,
+                vector: &vector,
                 privileged: &privileged,
             },
         );
@@ -137,24 +137,24 @@ mod tests {
                 success: Some(t as f64 / 10.0),
             });
             if t < 5 {
-                let (image, joints, privileged) = frame(t);
+                let (image, vector, privileged) = frame(t);
                 collector.observe(Frame {
                     image: &image,
-                    joints: &joints,
+                    vector: &vector,
                     privileged: &privileged,
                 });
             }
         }
         assert_eq!(collector.transitions(), 5);
-        let (image, joints, privileged) = frame(5);
+        let (image, vector, privileged) = frame(5);
         let finished = collector.finish(Frame {
             image: &image,
-            joints: &joints,
+            vector: &vector,
             privileged: &privileged,
         });
         let episode = &finished.episode;
         assert_eq!(episode.images.len(), 6 * LAYOUT.image);
-        assert_eq!(episode.joints.len(), 6 * LAYOUT.joints);
+        assert_eq!(episode.vector.len(), 6 * LAYOUT.vector);
         assert_eq!(episode.privileged.len(), 6 * LAYOUT.privileged);
         assert_eq!(episode.states.len(), 6 * LAYOUT.state);
         assert_eq!(episode.actions.len(), 5 * LAYOUT.action);

@@ -197,7 +197,7 @@ impl Learner {
             &self.replay,
             &mut self.state.rng,
             [sequences as usize, steps as usize, prefix],
-            self.sac.nets.dims.image.map(|d| d as usize),
+            self.sac.nets.dims.image.map(|s| s.map(|d| d as usize)),
             self.config.sac.random_shift,
         );
         let resets_before = self.sac.resets.len();
@@ -333,7 +333,12 @@ impl Learner {
     fn on_episode(&mut self, worker: usize, session: u64, finished: FinishedEpisode) -> Result<()> {
         self.replay.push(&finished.episode);
         self.state.counters.episodes += 1;
-        self.reporter.recent.push(finished.success);
+        // The status line's score: success, or the return where the env reports none.
+        self.reporter.recent.push(if finished.success.is_nan() {
+            finished.ret
+        } else {
+            finished.success
+        });
         let env_steps = self.env_steps();
         self.metrics.write(&EpisodeRecord {
             env_steps,

@@ -13,7 +13,9 @@
 //!   `learner_wait_share` (of wall time the learner waited for data), `env_wait_share` (of
 //!   actor time the envs waited for the learner), `replay` (transitions held).
 //! - `eval` (`EvalRecord`): `env_steps`, `success_mean`, `success_std`, `episodes`
-//!   (deterministic policy, in-run evaluation seeds).
+//!   (deterministic policy, in-run evaluation seeds). An env that reports no `success`
+//!   info (Pendulum, say) is scored by episode return instead: then `success_*` (and
+//!   `best.json`'s `success`, `vacm eval`'s table) hold returns; the run log says which.
 //! - `reset` (`ResetRecord`, with `sac.reset_every`): `env_steps`, `updates` (the reset
 //!   came after this many), `representation` (1 when the encoder and memory were reset
 //!   too).

@@ -186,8 +186,20 @@ async fn run_with_workers(
     let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
     // The first worker's spec sets the sizes; the others must match it.
     let spec = first_spec(addresses, deadline).await?;
-    let (dims, privileged) = dims_of(&spec, config);
+    let (dims, privileged) = dims_of(&spec, config)?;
     info!(env = %spec.env_id, workers = addresses.len(), k = spec.num_envs, ?dims, "env workers ready");
+    if spec.critic_info_keys.is_empty() && config.sac.asymmetric_critic {
+        info!(
+            env = %spec.env_id,
+            "the env declares no privileged state: the critics read the policy's features only, and there is no auxiliary head"
+        );
+    }
+    if !spec.info_keys.iter().any(|k| k == "success") {
+        info!(
+            env = %spec.env_id,
+            "the env reports no success: evaluations score episode returns (eval records' success_mean)"
+        );
+    }
     let device = device_of(config);
     info!(
         precision = precision_name(config),

@@ -1,5 +1,6 @@
 //! The CNN over the image (r_t), with the optional spatial attention, down to the image
-//! feature of da entries; concatenated with the joints it is y_t (dy = da + 9).
+//! feature of da entries; concatenated with the vector observation it is y_t (dy = da + 9
+//! on the valve env, whose vector is the claw's nine joints).
 
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
@@ -13,6 +14,8 @@ const RAW_MIDPOINT: f64 = 127.5;
 #[derive(Clone, Debug)]
 pub struct EncoderConfig {
     pub image_hw: [i64; 2],
+    /// The image's channels (3 for RGB; 9 for a stack of three RGB frames).
+    pub image_channels: i64,
     pub channels: [i64; 2],
     pub feature: i64,
     pub spatial_attention: bool,
@@ -49,7 +52,7 @@ impl Encoder {
         let [c1, c2] = config.channels;
         let map_hw = config.image_hw.map(|d| (d + 3) / 4);
         Self {
-            conv1: nn::conv2d(path / "conv1", 3, c1, 3, strided),
+            conv1: nn::conv2d(path / "conv1", config.image_channels, c1, 3, strided),
             conv2: nn::conv2d(path / "conv2", c1, c2, 3, strided),
             attention: config
                 .spatial_attention
@@ -66,7 +69,7 @@ impl Encoder {
         }
     }
 
-    /// The CNN's feature map (N, C, h, w) of (N, H, W, 3) uint8 images, before attention,
+    /// The CNN's feature map (N, C, h, w) of (N, H, W, C) uint8 images, before attention,
     /// in float32.
     pub fn feature_map(&self, images: &Tensor) -> Tensor {
         self.conv_maps(images).1
@@ -107,7 +110,7 @@ impl Encoder {
         (first, second)
     }
 
-    /// `images`: (N, H, W, 3) uint8, as the env sends them.
+    /// `images`: (N, H, W, C) uint8, as the env sends them.
     pub fn forward(&self, images: &Tensor) -> Encoded {
         let map = self.feature_map(images);
         let (map, mask) = match &self.attention {
@@ -135,6 +138,7 @@ mod tests {
         let vs = nn::VarStore::new(Device::Cpu);
         let config = EncoderConfig {
             image_hw: [32, 32],
+            image_channels: 3,
             channels: [16, 32],
             feature: 8,
             spatial_attention: true,
@@ -153,6 +157,7 @@ mod tests {
         let vs = nn::VarStore::new(Device::Cpu);
         let config = EncoderConfig {
             image_hw: [32, 32],
+            image_channels: 3,
             channels: [16, 32],
             feature: 8,
             spatial_attention: false,
@@ -192,10 +197,31 @@ mod tests {
     }
 
     #[test]
+    fn a_stack_of_frames_is_one_image_of_more_channels() {
+        // DrQ's three stacked RGB frames at DMC's 84 x 84: C = 9, the map follows the size.
+        let vs = nn::VarStore::new(Device::Cpu);
+        let config = EncoderConfig {
+            image_hw: [84, 84],
+            image_channels: 9,
+            channels: [16, 32],
+            feature: 8,
+            spatial_attention: true,
+            precision: Precision::Float32,
+        };
+        let encoder = Encoder::new(&(vs.root() / "encoder"), &config);
+        assert_eq!(encoder.map_hw, [21, 21]);
+        let images = Tensor::randint(255, [2, 84, 84, 9], (Kind::Uint8, Device::Cpu));
+        let out = encoder.forward(&images);
+        assert_eq!(out.features.size(), [2, 8]);
+        assert_eq!(vs.variables()["encoder.conv1.weight"].size(), [16, 9, 3, 3]);
+    }
+
+    #[test]
     fn a_non_square_image_keeps_its_orientation() {
         let vs = nn::VarStore::new(Device::Cpu);
         let config = EncoderConfig {
             image_hw: [24, 40],
+            image_channels: 3,
             channels: [16, 32],
             feature: 8,
             spatial_attention: true,

@@ -194,17 +194,17 @@ pub fn upsample(map: &Tensor, h: i64, w: i64) -> Tensor {
 }
 
 /// Perturbation saliency of one observation: the scores on the grid (gh, gw), and
-/// upsampled to the frame (H, W). `image` (H, W, C) bytes, `joints` (J); `window` the
+/// upsampled to the frame (H, W). `image` (H, W, C) bytes, `vector` (J); `window` the
 /// memory before this observation (the memory models).
 pub fn perturbation_saliency(
     nets: &Networks,
     image: &Tensor,
-    joints: &Tensor,
+    vector: &Tensor,
     window: Option<&Window>,
     perturbation: &Perturbation,
 ) -> (Tensor, Tensor) {
     tch::no_grad(|| {
-        let [h, w, _] = nets.dims.image;
+        let [h, w, _] = image_shape(nets);
         let frame = image.to_kind(Kind::Float).unsqueeze(0); // 0..255, as the encoder reads
         let (m, [gh, gw]) = masks(h, w, perturbation.stride, perturbation.mask_sigma);
         let m = m.unsqueeze(-1);
@@ -212,9 +212,9 @@ pub fn perturbation_saliency(
         let perturbed = &frame * (1.0 - &m) + blurred * &m;
         let batch = Tensor::cat(&[frame, perturbed], 0);
         let n = batch.size()[0];
-        let joints = joints.unsqueeze(0).expand([n, -1], false).contiguous();
+        let vector = vector.unsqueeze(0).expand([n, -1], false).contiguous();
         let mut copies = window.map(|window| window.repeat(0, n));
-        let z = nets.step_features(&batch, &joints, copies.as_mut()).z;
+        let z = nets.step_features(Some(&batch), &vector, copies.as_mut()).z;
         let (mean, log_std) = nets.actor.distribution(&z);
         let out = Tensor::cat(&[mean, log_std], -1);
         let scores = (out.narrow(0, 1, n - 1) - out.narrow(0, 0, 1))
@@ -243,22 +243,22 @@ pub struct ExplainedStep {
     pub squashed: Tensor,
 }
 
-/// Explains the observation (`image` (H, W, C) bytes, `joints` (J)) and acts on it,
+/// Explains the observation (`image` (H, W, C) bytes, `vector` (J)) and acts on it,
 /// advancing `window` as acting does: the map of a vision model is the mask of the very
 /// forward pass that chose the action.
 pub fn explain_step(
     nets: &Networks,
     image: &Tensor,
-    joints: &Tensor,
+    vector: &Tensor,
     window: Option<&mut Window>,
     perturbation: &Perturbation,
 ) -> ExplainedStep {
-    let [h, w, _] = nets.dims.image;
+    let [h, w, _] = image_shape(nets);
     tch::no_grad(|| {
         // Perturbations see the memory before this observation, so they come first.
         let perturbed = (!nets.model.kind.spatial_attention())
-            .then(|| perturbation_saliency(nets, image, joints, window.as_deref(), perturbation));
-        let step = nets.step_features(&image.unsqueeze(0), &joints.unsqueeze(0), window);
+            .then(|| perturbation_saliency(nets, image, vector, window.as_deref(), perturbation));
+        let step = nets.step_features(Some(&image.unsqueeze(0)), &vector.unsqueeze(0), window);
         let (native, map) = match (perturbed, &step.spatial_mask) {
             (Some(maps), _) => maps,
             (None, Some(mask)) => (mask.squeeze_dim(0).squeeze_dim(0), upsample(mask, h, w)),
@@ -294,14 +294,19 @@ pub async fn explain_episode(
     } else {
         MapKind::Perturbation
     };
-    let [h, w, c] = nets.dims.image;
+    let [h, w, c] = nets.dims.image.ok_or_else(|| {
+        LearnerError::Config(format!(
+            "saliency explains an image, and {} observes none",
+            spec.env_id
+        ))
+    })?;
     let mut window = action::memory_window(&nets.model, 1);
     let mut batch = client.reset(&[seed], scenario).await?;
     let mut steps = vec![];
     loop {
         let image = Tensor::from_slice(&batch.images).view([h, w, c]);
-        let joints = Tensor::from_slice(&batch.joints);
-        let explained = explain_step(nets, &image, &joints, window.as_mut(), perturbation);
+        let vector = Tensor::from_slice(&batch.vector);
+        let explained = explain_step(nets, &image, &vector, window.as_mut(), perturbation);
         let action = to_vec(&bounds.to_env(&explained.squashed));
         let next = client.step(&action).await?;
         if let Some((_, message)) = next.failures.first() {
@@ -438,12 +443,21 @@ async fn explain_run(
     seed: i64,
     perturbation: &Perturbation,
 ) -> Result<(MapKind, [u32; 2], Vec<StepRecord>)> {
-    let (mut client, dims, nets) =
+    let (mut client, _, nets) =
         crate::cmd::connect_with_weights(address, run, config, args.policy, [&args.scenario])
             .await?;
     let (kind, steps) =
         explain_episode(&nets, &mut client, seed, &args.scenario, perturbation).await?;
-    Ok((kind, [dims.image[0] as u32, dims.image[1] as u32], steps))
+    let [h, w, _] = image_shape(&nets);
+    Ok((kind, [h as u32, w as u32], steps))
+}
+
+/// The image's (H, W, C): saliency runs only on networks with an encoder (the episode's
+/// start checks that the env has an image).
+fn image_shape(nets: &Networks) -> [i64; 3] {
+    nets.dims
+        .image
+        .expect("saliency explains networks that see an image")
 }
 
 #[cfg(test)]
@@ -487,16 +501,16 @@ mod tests {
     fn a_policy_that_ignores_the_image_has_no_saliency() {
         let nets = networks(ModelKind::Sac);
         read_only(&nets, None);
-        let (image, joints) = observation();
+        let (image, vector) = observation();
         let (grid, map) =
-            perturbation_saliency(&nets, &image, &joints, None, &Perturbation::default());
+            perturbation_saliency(&nets, &image, &vector, None, &Perturbation::default());
         assert_eq!(grid.size(), [16, 16]);
         assert_eq!(map.size(), [32, 32]);
         assert_eq!(map.abs().max().double_value(&[]), 0.0);
         // The same network reading the image does see it.
         let reading = networks(ModelKind::Sac);
         let (_, map) =
-            perturbation_saliency(&reading, &image, &joints, None, &Perturbation::default());
+            perturbation_saliency(&reading, &image, &vector, None, &Perturbation::default());
         assert!(map.max().double_value(&[]) > 0.0);
     }
 
@@ -507,19 +521,22 @@ mod tests {
             // Map cells rows 1-2, columns 5-6: input rows 1-11 and columns 17-27 (each cell
             // sees 4i-3..4i+3).
             read_only(&nets, Some((1..3, 5..7)));
-            let (image, joints) = observation();
+            let (image, vector) = observation();
             let mut window = action::memory_window(&nets.model, 1);
             if let Some(window) = window.as_mut() {
                 // A past to start from: the perturbations must use it, not an empty one.
                 tch::no_grad(|| {
-                    let _ =
-                        nets.step_features(&image.unsqueeze(0), &joints.unsqueeze(0), Some(window));
+                    let _ = nets.step_features(
+                        Some(&image.unsqueeze(0)),
+                        &vector.unsqueeze(0),
+                        Some(window),
+                    );
                 });
             }
             let (_, map) = perturbation_saliency(
                 &nets,
                 &image,
-                &joints,
+                &vector,
                 window.as_ref(),
                 &Perturbation::default(),
             );
@@ -542,7 +559,7 @@ mod tests {
     #[test]
     fn the_drawn_attention_is_the_mask_of_the_acting_forward_pass() {
         let nets = networks(ModelKind::Vacm);
-        let (image, joints) = observation();
+        let (image, vector) = observation();
         let second = Tensor::randint(255, [32, 32, 3], (Kind::Uint8, tch::Device::Cpu));
         let mut explained_window = action::memory_window(&nets.model, 1).unwrap();
         let mut acting_window = action::memory_window(&nets.model, 1).unwrap();
@@ -550,15 +567,15 @@ mod tests {
             let explained = explain_step(
                 &nets,
                 frame,
-                &joints,
+                &vector,
                 Some(&mut explained_window),
                 &Perturbation::default(),
             );
             // Acting on the same frames from the same memory.
             let step = tch::no_grad(|| {
                 nets.step_features(
-                    &frame.unsqueeze(0),
-                    &joints.unsqueeze(0),
+                    Some(&frame.unsqueeze(0)),
+                    &vector.unsqueeze(0),
                     Some(&mut acting_window),
                 )
             });
