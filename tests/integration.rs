@@ -426,6 +426,33 @@ fn the_learner_trains_every_shape_the_server_serves() {
             .unwrap()
             < 0.0
     );
+    // Another tool's episodes: the reset seeds asked for, in order.
+    let named = out.join("named");
+    let scored = vacm(&[
+        "eval",
+        "--run",
+        run,
+        "--policy",
+        "last",
+        "--episodes",
+        "2",
+        "--first-seed",
+        "1000000",
+        "--out",
+        named.to_str().unwrap(),
+    ]);
+    assert!(
+        scored.status.success(),
+        "{}",
+        String::from_utf8_lossy(&scored.stderr)
+    );
+    let csv = std::fs::read_to_string(named.with_extension("csv")).unwrap();
+    let seeds: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap())
+        .collect();
+    assert_eq!(seeds, ["1000000", "1000001"]);
     let _ = std::fs::remove_dir_all(out);
     // A model that attends over an image is refused clearly on an env that has none.
     let out = scratch("shape-vision-refused");

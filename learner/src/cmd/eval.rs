@@ -41,6 +41,10 @@ pub struct EvalArgs {
     /// Episodes per scenario (rounded up to whole batches of the worker's K envs).
     #[arg(long, default_value_t = 20)]
     pub episodes: usize,
+    /// Reset seeds FIRST, FIRST + 1, ... instead of the held-out stream: the very episodes
+    /// another tool evaluated on (e.g. `scripts/sb3_reference.py`'s 1000000 onwards).
+    #[arg(long = "first-seed")]
+    pub first_seed: Option<i64>,
     /// gymnasium.make option for the local worker, KEY=VALUE (repeatable), after the run's
     /// own: e.g. held-out visual changes such as env_dynamics={"light_intensity":[3,5]}.
     #[arg(long = "env-option")]
@@ -123,8 +127,13 @@ async fn evaluate(
         // The same held-out seeds for every scenario.
         let mut seeds = EnvSeeds::new(config.run.seed, Purpose::HeldOutResets, 0);
         let mut per_episode = vec![];
-        for _ in 0..batches {
-            let batch_seeds = seeds.take(k);
+        for batch in 0..batches {
+            let batch_seeds = match args.first_seed {
+                Some(first) => (0..k as i64)
+                    .map(|i| first + (batch * k) as i64 + i)
+                    .collect(),
+                None => seeds.take(k),
+            };
             let window = action::memory_window(&config.model, k);
             let successes = action::deterministic_episodes(
                 &mut client,
@@ -195,7 +204,10 @@ fn write(
         "seed": config.run.seed,
         "env": env,
         "env_options": config.run.env_options.iter().chain(&args.env_option).collect::<Vec<_>>(),
-        "seed_range": "held-out [2^62, 2^62 + 2^61)",
+        "seed_range": match args.first_seed {
+            Some(first) => format!("{first} onwards (--first-seed)"),
+            None => "held-out [2^62, 2^62 + 2^61)".into(),
+        },
         "measure": measure,
         "code_version": crate::CODE_VERSION,
         "scenarios": scenarios,
