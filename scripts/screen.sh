@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# One paired screening seed: today's defaults and the same seed with one lever, side by
+# side on this machine (each 1 worker x 4 envs, 1 torch thread, so a noisy machine slows
+# both alike), each stopped by its budget and scored on its final policy (`vacm eval
+# --policy last`, one deterministic base episode). Appends one line per run to
+# docs/experiments/screening.csv (or $TABLE; the rule and its seeds: docs/experiments.md).
+#   scripts/screen.sh 102 "sac.alpha_floor=0.05" -af05   # model sac, 70k env steps (defaults)
+#   MODEL=vacm STEPS=70000 scripts/screen.sh 200 "sac.reset_every=20000" -reset20k
+#   VACM_BIN=/path/to/a-copy scripts/screen.sh ...   # a build copied aside (a rebuild
+#                                                    # cannot change a running screen)
+# Runs land in runs/evidence-MODEL-seedSEED-base and runs/evidence-MODEL-seedSEED-SUFFIX (as
+# scripts/evidence.sh names them); a run that stopped early resumes from its checkpoint.
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$root"
+seed=${1:?usage: scripts/screen.sh SEED LEVER [SUFFIX]}
+lever=${2:?the lever, as one --set KEY=VALUE}
+suffix=${3:--${lever//[^a-z0-9]/}}
+model=${MODEL:-sac}
+steps=${STEPS:-70000}
+bin=${VACM_BIN:-target/release/vacm}
+export VACM_BIN=$bin STEPS=$steps
+# Both runs at once: evidence.sh runs every MODEL:SEED of RUNS side by side, one
+# SUFFIX each, so start the two invocations together.
+RUNS="$model:$seed" SUFFIX=-base scripts/evidence.sh 36000 &
+defaults=$!
+RUNS="$model:$seed" SUFFIX="$suffix" EXTRA="--set $lever" scripts/evidence.sh 36000 &
+with_lever=$!
+trap 'kill -INT "$defaults" "$with_lever" 2>/dev/null; wait' INT TERM
+wait "$defaults" "$with_lever"
+table=${TABLE:-docs/experiments/screening.csv}
+[ -f "$table" ] || echo "model,seed,setting,env_steps,final_base_success,passes,code_version" >"$table"
+for setting in base "${suffix#-}"; do
+  run=runs/evidence-$model  # as evidence.sh names it: seed 0 has no -seedN
+  [ "$seed" = 0 ] || run+="-seed$seed"
+  run+="-$setting"
+  "$bin" eval --run "$run" --policy last --scenarios base --episodes 1 >/dev/null
+  python3 - "$run" "$model" "$seed" "$setting" >>"$table" <<'EOF'
+import json, sys
+run, model, seed, setting = sys.argv[1:]
+summary = json.load(open(f"{run}/summary.json"))
+score = json.load(open(f"{run}/eval/last.json"))["scenarios"]["base"]["success_mean"]
+version = summary["best_eval"]["code_version"] if summary.get("best_eval") else ""
+print(f"{model},{seed},{setting},{summary['env_steps']},{score:.4f},{int(score >= 0.9)},{version}")
+EOF
+done
+tail -n 2 "$table"
