@@ -427,6 +427,7 @@ fn the_learner_trains_every_shape_the_server_serves() {
             < 0.0
     );
     // Another tool's episodes: the reset seeds asked for, in order.
+    std::fs::remove_dir_all(out.join("eval/workers")).unwrap(); // the first eval's log
     let named = out.join("named");
     let scored = vacm(&[
         "eval",
@@ -453,6 +454,9 @@ fn the_learner_trains_every_shape_the_server_serves() {
         .map(|l| l.split(',').nth(2).unwrap())
         .collect();
     assert_eq!(seeds, ["1000000", "1000001"]);
+    // With --out, the run folder is only read: the worker's log goes beside the output.
+    assert!(named.with_extension("workers").is_dir());
+    assert!(!out.join("eval/workers").exists());
     let _ = std::fs::remove_dir_all(out);
     // A model that attends over an image is refused clearly on an env that has none.
     let out = scratch("shape-vision-refused");

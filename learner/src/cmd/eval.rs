@@ -55,7 +55,8 @@ pub struct EvalArgs {
     /// A running worker to evaluate on instead of a local one (HOST:PORT).
     #[arg(long = "env-addr")]
     pub env_addr: Option<String>,
-    /// Where the JSON and CSV go (default RUN/eval/POLICY.{json,csv}).
+    /// Where the JSON and CSV go (default RUN/eval/POLICY.{json,csv}); the local worker's
+    /// log then goes to OUT.workers/, so that the run folder is only read.
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
@@ -81,13 +82,17 @@ pub async fn run(args: EvalArgs) -> Result<Vec<ScenarioResult>> {
     let workers = match &args.env_addr {
         Some(_) => LocalWorkers::none(),
         None => {
-            let command = WorkerCommand::for_run(
+            let mut command = WorkerCommand::for_run(
                 &run,
                 &config.run,
                 args.envs,
                 &args.env_option,
                 WorkerLogs::Eval,
             );
+            // With --out elsewhere, the run folder (a kept run, say) is only read.
+            if let Some(out) = &args.out {
+                command.log_dir = out.with_extension("workers");
+            }
             LocalWorkers::start(&command, 1).await?
         }
     };
