@@ -201,11 +201,9 @@ impl Networks {
             batch.length as i64,
             batch.steps as i64,
         );
-        let images = self.dims.image.map(|[h, w, c]| {
-            Tensor::from_slice(&batch.images)
-                .view([b, l, h, w, c])
-                .to_device(device)
-        });
+        let images = self
+            .images_of(&batch.images, b * l)
+            .map(|frames| frames.unflatten(0, [b, l]));
         let vector = Tensor::from_slice(&batch.vector)
             .view([b, l, self.dims.vector])
             .to_device(device);

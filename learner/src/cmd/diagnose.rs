@@ -33,7 +33,7 @@ use tracing::info;
 
 use crate::algo::networks::Networks;
 use crate::config::Config;
-use crate::envclient::{Batch, EnvClient};
+use crate::envclient::EnvClient;
 use crate::error::{LearnerError, Result};
 use crate::platform::Precision;
 use crate::rng::{EnvSeeds, Purpose};
@@ -263,16 +263,10 @@ struct Episode {
     images: Vec<Vec<u8>>,
     vector: Vec<Vec<f32>>,
     privileged: Vec<Vec<f32>>,
-    /// T actions, squashed, and their rewards, info scalars and success (NaN where the
-    /// env reports none).
+    /// T actions, squashed, and their rewards and info scalars.
     squashed: Vec<Vec<f32>>,
     rewards: Vec<f64>,
     info: Vec<std::collections::BTreeMap<String, f64>>,
-    success: Vec<f64>,
-}
-
-fn info_of(batch: &Batch, key: &str) -> f64 {
-    batch.info(key).map_or(f64::NAN, |v| v[0])
 }
 
 /// Plays one deterministic episode on env 0 of the worker (its other envs, if any, play
@@ -299,7 +293,6 @@ async fn play(
         squashed: vec![],
         rewards: vec![],
         info: vec![],
-        success: vec![],
     };
     loop {
         episode.images.push(batch.images[..frame].to_vec());
@@ -324,7 +317,6 @@ async fn play(
                 .map(|(key, values)| (key.clone(), values[0]))
                 .collect(),
         );
-        episode.success.push(info_of(&next, "success"));
         let ended = next.terminated[0] || next.truncated[0];
         if ended {
             // The observation after the last step (the batch holds the next episode's).
@@ -502,7 +494,12 @@ fn diagnose(
         Diagnosis {
             label,
             env_steps,
-            success: episode.success.iter().sum::<f64>() / n,
+            success: episode
+                .info
+                .iter()
+                .map(|info| info.get("success").copied().unwrap_or(f64::NAN))
+                .sum::<f64>()
+                / n,
             saturated_share: saturated_by_dim.iter().sum::<f64>() / du as f64,
             saturated_by_dim,
             q_minus_return: (0..steps).map(|t| q_min[t] - return_boot[t]).sum::<f64>() / n,

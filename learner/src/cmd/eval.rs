@@ -119,7 +119,7 @@ async fn evaluate(
         None => spec.scenarios.clone(),
     };
     // An env without `success` info is scored by episode return (`episode_score`).
-    let measure = if spec.info_keys.iter().any(|k| k == "success") {
+    let measure = if spec.reports_success() {
         "success"
     } else {
         "return"

@@ -141,6 +141,11 @@ impl WorkerSpec {
         self.image_shape().map_or(0, |s| s.iter().product())
     }
 
+    /// Whether the env reports a `success` info scalar (else it is scored by return).
+    pub fn reports_success(&self) -> bool {
+        self.info_keys.iter().any(|k| k == "success")
+    }
+
     /// Entries of one env's vector observation.
     pub fn vector(&self) -> usize {
         self.vector_entries.iter().map(|e| e.size).sum()

@@ -145,17 +145,24 @@ pub async fn deterministic_episodes(
     Ok(successes
         .iter()
         .zip(returns)
-        .map(|(s, episode_return)| episode_score(s, episode_return))
+        .map(|(s, episode_return)| {
+            let success = if s.is_empty() {
+                f64::NAN
+            } else {
+                s.iter().sum::<f64>() / s.len() as f64
+            };
+            episode_score(success, episode_return)
+        })
         .collect())
 }
 
-/// An evaluation episode's score: its mean success rate (eqs. 6-8) where the env reports
-/// `success`, else its return (an env such as Pendulum reports no success).
-pub fn episode_score(successes: &[f64], episode_return: f64) -> f64 {
-    if successes.is_empty() {
+/// An episode's score: its mean success rate (eqs. 6-8), or its return where the env
+/// reports no success (`success` NaN; an env such as Pendulum).
+pub fn episode_score(success: f64, episode_return: f64) -> f64 {
+    if success.is_nan() {
         episode_return
     } else {
-        successes.iter().sum::<f64>() / successes.len() as f64
+        success
     }
 }
 

@@ -14,6 +14,7 @@ use crate::algo::replay::Replay;
 use crate::algo::sac::{Sac, UpdateStats};
 use crate::config::Config;
 use crate::error::Result;
+use crate::runtime::action;
 use crate::runtime::actor::ActorMessage;
 use crate::runtime::checkpoint;
 use crate::runtime::collector::FinishedEpisode;
@@ -334,11 +335,9 @@ impl Learner {
         self.replay.push(&finished.episode);
         self.state.counters.episodes += 1;
         // The status line's score: success, or the return where the env reports none.
-        self.reporter.recent.push(if finished.success.is_nan() {
-            finished.ret
-        } else {
-            finished.success
-        });
+        self.reporter
+            .recent
+            .push(action::episode_score(finished.success, finished.ret));
         let env_steps = self.env_steps();
         self.metrics.write(&EpisodeRecord {
             env_steps,

@@ -194,7 +194,7 @@ async fn run_with_workers(
             "the env declares no privileged state: the critics read the policy's features only, and there is no auxiliary head"
         );
     }
-    if !spec.info_keys.iter().any(|k| k == "success") {
+    if !spec.reports_success() {
         info!(
             env = %spec.env_id,
             "the env reports no success: evaluations score episode returns (eval records' success_mean)"

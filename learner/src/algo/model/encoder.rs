@@ -133,17 +133,26 @@ mod tests {
     use super::*;
     use tch::Device;
 
+    /// A small encoder (16 and 32 channels, a feature of 8) in float32.
+    fn small_config(
+        image_hw: [i64; 2],
+        image_channels: i64,
+        spatial_attention: bool,
+    ) -> EncoderConfig {
+        EncoderConfig {
+            image_hw,
+            image_channels,
+            channels: [16, 32],
+            feature: 8,
+            spatial_attention,
+            precision: Precision::Float32,
+        }
+    }
+
     #[test]
     fn shapes() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let config = EncoderConfig {
-            image_hw: [32, 32],
-            image_channels: 3,
-            channels: [16, 32],
-            feature: 8,
-            spatial_attention: true,
-            precision: Precision::Float32,
-        };
+        let config = small_config([32, 32], 3, true);
         let encoder = Encoder::new(&(vs.root() / "encoder"), &config);
         let images = Tensor::randint(255, [5, 32, 32, 3], (Kind::Uint8, Device::Cpu));
         let out = encoder.forward(&images);
@@ -155,14 +164,7 @@ mod tests {
     #[test]
     fn the_folded_normalisation_computes_the_unfolded_layer() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let config = EncoderConfig {
-            image_hw: [32, 32],
-            image_channels: 3,
-            channels: [16, 32],
-            feature: 8,
-            spatial_attention: false,
-            precision: Precision::Float32,
-        };
+        let config = small_config([32, 32], 3, false);
         let encoder = Encoder::new(&(vs.root() / "encoder"), &config);
         let images = Tensor::randint(256, [3, 32, 32, 3], (Kind::Uint8, Device::Cpu));
         // The first layer as written: normalise, zero-pad, convolve.
@@ -200,14 +202,7 @@ mod tests {
     fn a_stack_of_frames_is_one_image_of_more_channels() {
         // DrQ's three stacked RGB frames at DMC's 84 x 84: C = 9, the map follows the size.
         let vs = nn::VarStore::new(Device::Cpu);
-        let config = EncoderConfig {
-            image_hw: [84, 84],
-            image_channels: 9,
-            channels: [16, 32],
-            feature: 8,
-            spatial_attention: true,
-            precision: Precision::Float32,
-        };
+        let config = small_config([84, 84], 9, true);
         let encoder = Encoder::new(&(vs.root() / "encoder"), &config);
         assert_eq!(encoder.map_hw, [21, 21]);
         let images = Tensor::randint(255, [2, 84, 84, 9], (Kind::Uint8, Device::Cpu));
@@ -219,14 +214,7 @@ mod tests {
     #[test]
     fn a_non_square_image_keeps_its_orientation() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let config = EncoderConfig {
-            image_hw: [24, 40],
-            image_channels: 3,
-            channels: [16, 32],
-            feature: 8,
-            spatial_attention: true,
-            precision: Precision::Float32,
-        };
+        let config = small_config([24, 40], 3, true);
         let encoder = Encoder::new(&(vs.root() / "encoder"), &config);
         assert_eq!(encoder.map_hw, [6, 10]);
         let dark = Tensor::zeros([1, 24, 40, 3], (Kind::Uint8, Device::Cpu));
