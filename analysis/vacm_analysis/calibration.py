@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vacm_analysis.diagnosis import read_records
+
 RUN_NAME = re.compile(r"^(?P<label>.+)-seed(?P<seed>\d+)$")
 
 
@@ -30,18 +32,10 @@ def read_curve(run: Path) -> list[tuple[int, float]]:
     if (run / "curve.csv").exists():
         with open(run / "curve.csv") as f:
             return [(int(r["env_steps"]), float(r["return_mean"])) for r in csv.DictReader(f)]
-    metrics = run / "metrics.jsonl"
-    if not metrics.exists():
+    if not (run / "metrics.jsonl").exists():
         raise ValueError(f"{run} has neither curve.csv (SB3) nor metrics.jsonl (vacm train)")
-    points = []
-    for line in metrics.read_text().splitlines():
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a run still being written
-        if record.get("kind") == "eval":
-            points.append((int(record["env_steps"]), float(record["success_mean"])))
-    return points
+    evaluations = read_records(run).get("eval", [])
+    return [(int(r["env_steps"]), float(r["success_mean"])) for r in evaluations]
 
 
 def collect(folder: Path) -> dict[str, dict[int, list[tuple[int, float]]]]:
