@@ -682,12 +682,17 @@ fn resume_continues_from_the_saved_step() {
     let second_updates = second["updates"].as_u64().unwrap();
     assert!(second_steps >= 2000);
     assert!(second_updates > saved_updates);
-    // The checkpoint holds no transitions: the resumed run refills a warm-up's worth (FAST:
-    // 300 env steps) before it updates again, then makes one update per env step at most.
+    // The replay came back with the checkpoint (`RUN/replay/`): exactly the transitions it
+    // covered. So no new warm-up: one update per env step from the start, less the actors'
+    // lead (FAST: 100 steps), where a warm-up would have cost FAST's 300 env steps.
+    let covered = saved["replay"]["transitions"].as_u64().unwrap();
+    let restored = records(&out, "replay");
+    assert_eq!(restored.len(), 1, "{restored:?}");
+    assert!(covered > 0 && restored[0]["transitions"].as_u64() == Some(covered));
     assert!(
-        second_updates <= saved_updates + (second_steps - saved_steps - 300),
+        second_updates > saved_updates + (second_steps - saved_steps - 300),
         "{second_updates} updates after resuming at {saved_steps} steps with {saved_updates}: \
-         the resumed run updated on its first few episodes"
+         the resumed run warmed up again"
     );
     let runs = std::fs::read_to_string(out.join("runs.jsonl")).unwrap();
     assert_eq!(runs.lines().count(), 2);

@@ -8,8 +8,8 @@
 Autoreset is gymnasium's ``SAME_STEP`` mode, as the worker does it (see the proto): an env
 whose episode ended is already reset in the returned observations, and its last observation
 is in ``infos["final_obs"][i]`` (with ``infos["_final_obs"][i]`` True). The info scalars of
-the step that ended an episode are in ``infos["final_info"][key][i]``; the worker sends no
-info of the reset that followed, so ``infos["_" + key][i]`` is False there.
+the step that ended an episode are in ``infos["final_info"][key][i]``, and, as gymnasium
+does, ``infos[key][i]`` holds the info of the reset that followed (the new episode's).
 
 Every call has a deadline (``timeout`` seconds, the same for each) and the channel sends
 keepalive pings, so a worker that hangs or vanishes raises a ``RemoteEnvError`` naming its
@@ -211,9 +211,13 @@ class RemoteVectorEnv(VectorEnv):
         if result.final_observations:
             ended = np.zeros(self.num_envs, np.bool_)
             final_obs = np.full(self.num_envs, None, dtype=object)
+            reset_info = {key: np.full(self.num_envs, np.nan) for key in scalars}
             for final in result.final_observations:
                 ended[final.env_index] = True
                 final_obs[final.env_index] = self._observations(final.observation)
+                for entry in final.reset_info:
+                    if entry.name in reset_info:
+                        reset_info[entry.name][final.env_index] = from_tensor(entry.tensor)
             infos["final_obs"], infos["_final_obs"] = final_obs, ended
             # As gymnasium's vector envs: batched arrays, masked to the envs that ended.
             final_info: dict[str, Any] = {}
@@ -221,11 +225,10 @@ class RemoteVectorEnv(VectorEnv):
                 final_info[key] = np.where(ended, values, 0.0)
                 final_info[f"_{key}"] = ended & ~np.isnan(values)
             infos["final_info"], infos["_final_info"] = final_info, ended
-            # The worker does not send the reset's info of an env that just ended: its
-            # entries are masked out (gymnasium would show the reset info there).
+            # An env that just ended shows the info of the reset that followed.
             for key in scalars:
-                infos[key] = np.where(ended, np.nan, infos[key])
-                infos[f"_{key}"] = infos[f"_{key}"] & ~ended
+                infos[key] = np.where(ended, reset_info[key], infos[key])
+                infos[f"_{key}"] = ~np.isnan(infos[key])
         if result.failures:
             infos["failures"] = {f.env_index: f.message for f in result.failures}
         return infos

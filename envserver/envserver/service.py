@@ -339,8 +339,9 @@ class EnvService(pb_grpc.EnvServiceServicer):
             try:
                 observation, reward, term, trunc, info = env.step(actions[index])
                 if term or trunc:
-                    finals.append((index, observation))
-                    observation, _ = env.reset()
+                    final_observation = observation
+                    observation, reset_info = env.reset()
+                    finals.append((index, final_observation, reset_info))
             except Exception as error:  # an env's failure must not take the worker down
                 log.warning("env %d raised %r; resetting it", index, error)
                 failures.append(pb.EnvFailure(env_index=index, message=repr(error)))
@@ -375,11 +376,15 @@ class EnvService(pb_grpc.EnvServiceServicer):
         for key in self.info_keys:
             values = np.array([s.get(key, np.nan) for s in scalars], np.float64)
             result.info.append(pb.NamedTensor(name=key, tensor=to_tensor(values)))
-        for index, observation in finals:
+        for index, observation, reset_info in finals:
             final = pb.FinalObservation(env_index=index)
             for name, box in self.observation:
                 value = np.asarray(observation[name] if name else observation, dtype=box.dtype)
                 final.observation.append(pb.NamedTensor(name=name, tensor=to_tensor(value)))
+            reset_scalars = _scalar_info(reset_info)
+            for key in self.info_keys:
+                value = np.float64(reset_scalars.get(key, np.nan))
+                final.reset_info.append(pb.NamedTensor(name=key, tensor=to_tensor(value)))
             result.final_observations.append(final)
         return result
 

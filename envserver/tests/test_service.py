@@ -472,7 +472,10 @@ def test_remote_vector_env_checks(worker):
             if step % 4 == 0:
                 assert infos["_final_obs"].all()
                 assert all(envs.single_observation_space.contains(o) for o in infos["final_obs"])
-                assert not infos["_step"].any()  # no info of the reset that followed
+                # As gymnasium's SAME_STEP: the info of the reset that followed, and the
+                # ended step's in final_info.
+                assert infos["_step"].all()
+                np.testing.assert_array_equal(infos["step"], [0, 0, 0])
                 np.testing.assert_array_equal(infos["final_info"]["step"], [4, 4, 4])
             if previous is not None:
                 assert observations["image"] is not previous["image"]

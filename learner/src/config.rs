@@ -239,6 +239,10 @@ pub struct RunConfig {
     /// Keep a copy of every checkpoint in `RUN/snapshots/ENV_STEPS/` (3-4 MB each for SAC
     /// on the valve env), for `vacm diagnose --snapshots` (off: only the latest is kept).
     pub keep_checkpoints: bool,
+    /// Keep the replay on disk (`RUN/replay/`, appended episode by episode, compressed),
+    /// so that `--resume` continues with the replay the run stopped with instead of an
+    /// empty one and a fresh warm-up. Costs: README, "Stopping and resuming".
+    pub persist_replay: bool,
     /// Env steps between deterministic evaluations (0: none).
     pub eval_every: u64,
     /// Episodes per evaluation, shared by the workers and rounded up to whole batches of
@@ -279,6 +283,7 @@ impl Default for RunConfig {
             max_lead_steps: 2_000,
             checkpoint_every: 10_000,
             keep_checkpoints: false,
+            persist_replay: true,
             eval_every: 10_000,
             eval_episodes: 8,
             worker_deadline_s: 30.0,

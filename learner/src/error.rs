@@ -21,6 +21,8 @@ pub enum LearnerError {
     Protocol(String),
     #[error("checkpoint {path}: {message}")]
     Checkpoint { path: String, message: String },
+    #[error("stored replay {path}: {message}")]
+    ReplayStore { path: String, message: String },
     #[error("saved tensor {name} is missing")]
     MissingTensor { name: String },
     #[error("saved tensor {name} has shape {saved:?}, the model has {model:?}")]

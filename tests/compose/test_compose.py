@@ -249,22 +249,30 @@ def test_a_third_replica_is_found_while_training_goes_on():
     assert len({r["worker"] for r in found[seen:] if r["kind"] == "episode"}) == 3
 
 
-def saved_env_steps() -> int | None:
-    """The env steps of the run's whole checkpoint: checkpoint/, or the copy a kill left
-    aside while renaming (which the next start puts back)."""
+def saved_state() -> dict | None:
+    """The state of the run's whole checkpoint: checkpoint/, or the copy a kill left aside
+    while renaming (which the next start puts back)."""
     for folder in ("checkpoint", ".checkpoint-previous"):
         text = read_file(f"{RUN}/{folder}/state.json")
         if text:
-            return json.loads(text)["counters"]["env_steps"]
+            return json.loads(text)
     return None
+
+
+def saved_env_steps() -> int | None:
+    state = saved_state()
+    return state["counters"]["env_steps"] if state else None
 
 
 def test_a_killed_learner_resumes_from_its_last_checkpoint():
     wait_for("a checkpoint", saved_env_steps)
     docker("kill", container("learner"))
-    saved = saved_env_steps()
-    assert saved is not None and saved > 0
+    state = saved_state()
+    assert state is not None and state["counters"]["env_steps"] > 0
+    saved = state["counters"]["env_steps"]
     seen = len(records())
+    # The replay the learner held when the checkpoint was written (its train records).
+    held = [r["replay"] for r in records() if r["kind"] == "train" and r["env_steps"] <= saved]
     docker("start", container("learner"))
     runs = wait_for(
         "a resumed run",
@@ -281,6 +289,18 @@ def test_a_killed_learner_resumes_from_its_last_checkpoint():
         lambda: [r for r in records()[seen:] if r["kind"] == "episode"],
     )
     assert min(r["env_steps"] for r in after) > saved, (saved, after[:3])
+    # It resumed with its replay: exactly what the checkpoint covered, nothing dropped, and
+    # as much as the learner held before the checkpoint (the episodes stored after it, in
+    # flight at the kill, are the only ones it lacks; a full ring of 20000 slots holds
+    # one 20-step episode more or less from one moment to the next).
+    covered = state["replay"]["transitions"]
+    restored = wait_for(
+        "the restored replay", lambda: [r for r in records()[seen:] if r["kind"] == "replay"]
+    )
+    assert len(restored) == 1, restored
+    assert restored[0]["transitions"] == covered > 0, (covered, restored)
+    assert restored[0]["dropped"] == 0, restored
+    assert covered + 20 >= (held[-1] if held else 0), (covered, held[-3:])
     logs = subprocess.run(
         ["docker", "logs", container("learner")], capture_output=True, text=True
     ).stderr

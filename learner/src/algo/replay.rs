@@ -82,6 +82,7 @@ impl Episode {
 }
 
 struct Stored {
+    id: u64,
     first_frame: u64,
     transitions: usize,
 }
@@ -117,6 +118,16 @@ pub struct Replay {
     episodes: VecDeque<Stored>,
     next_frame: u64,
     transitions: usize,
+    /// Episodes ever pushed: the id the next one gets (ids count from 0).
+    next_episode: u64,
+}
+
+/// Where `Replay::push` put an episode: its id and the frame it starts at (the ring
+/// position before the modulo), which is what `ReplayStore` records.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Placed {
+    pub id: u64,
+    pub first_frame: u64,
 }
 
 impl Replay {
@@ -135,7 +146,42 @@ impl Replay {
             episodes: VecDeque::new(),
             next_frame: 0,
             transitions: 0,
+            next_episode: 0,
         }
+    }
+
+    /// The id the next pushed episode gets.
+    pub fn next_episode(&self) -> u64 {
+        self.next_episode
+    }
+
+    /// The frame the next pushed episode starts at.
+    pub fn next_frame(&self) -> u64 {
+        self.next_frame
+    }
+
+    /// The id of the oldest episode in the ring (`next_episode` when it is empty).
+    pub fn first_live_episode(&self) -> u64 {
+        self.episodes.front().map_or(self.next_episode, |e| e.id)
+    }
+
+    /// Pushes a stored episode back at its own position (`ReplayStore::restore`): episode
+    /// `id` starting at `first_frame`, both at or past where the ring stands.
+    pub fn restore_episode(&mut self, id: u64, first_frame: u64, episode: &Episode) {
+        assert!(
+            id >= self.next_episode && first_frame >= self.next_frame,
+            "episodes are restored in the order they were stored"
+        );
+        self.next_episode = id;
+        self.next_frame = first_frame;
+        self.push(episode);
+    }
+
+    /// Sets where the ring stands after a restore (past any episodes lost on disk).
+    pub fn set_position(&mut self, next_episode: u64, next_frame: u64) {
+        assert!(next_episode >= self.next_episode && next_frame >= self.next_frame);
+        self.next_episode = next_episode;
+        self.next_frame = next_frame;
     }
 
     pub fn transitions(&self) -> usize {
@@ -157,7 +203,7 @@ impl Replay {
     }
 
     /// Stores an episode, evicting the oldest ones it overwrites.
-    pub fn push(&mut self, episode: &Episode) {
+    pub fn push(&mut self, episode: &Episode) -> Placed {
         let n = episode.transitions();
         let frames = n + 1;
         let l = self.layout;
@@ -202,11 +248,18 @@ impl Replay {
             }
         }
         self.episodes.push_back(Stored {
+            id: self.next_episode,
             first_frame: self.next_frame,
             transitions: n,
         });
+        let placed = Placed {
+            id: self.next_episode,
+            first_frame: self.next_frame,
+        };
         self.next_frame = end;
+        self.next_episode += 1;
         self.transitions += n;
+        placed
     }
 
     fn slot(&self, frame: u64) -> usize {

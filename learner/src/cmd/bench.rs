@@ -18,6 +18,13 @@
 //!    could gain (the same arithmetic in fewer, larger operations, with shared weights).
 //! 5. End to end: a short training run on W local workers x K envs, with env steps/s and
 //!    the shares of wall time the learner waited for envs and the envs for the learner.
+//! 6. The stored replay (`RUN/replay/`), for each `--replay-transitions` N: a VACM-sized
+//!    replay filled to N transitions of 80-step episodes, each appended to the store as the
+//!    learner does (ms per episode, on the update thread); then a checkpoint's share of the
+//!    work after a default checkpoint interval (10k more transitions appended, then `sync`:
+//!    the segments made durable and the coverage taken), and a restore of the N (what
+//!    `--resume` does), with the bytes on disk. The frames are random bytes, which do not
+//!    compress: disk and times are the worst case (real frames: README).
 //!
 //! JSON keys (stable): `update_ms.MODEL`, `naive_ms.MODEL` (null without memory),
 //! `gflop.MODEL`, `gflops.MODEL`, `cost_matmul_gflop.MODEL`, `shares.MODEL.PART`,
@@ -25,7 +32,8 @@
 //! `env_steps_per_s` and `updates_per_s` (null when the end-to-end run is skipped),
 //! `levers.MODEL.LEVER.{update_ms,cost_matmul_gflop}` (LEVER: all_off, burn_in (memory
 //! models), delayed_actor, bfloat16, defaults), `precision` (the defaults' one on
-//! this machine), `batch_scaling.MODEL.xK.{update_ms,samples_per_s_gain}`.
+//! this machine), `batch_scaling.MODEL.xK.{update_ms,samples_per_s_gain}`,
+//! `replay_store.N.{append_ms_per_episode,sync_s,restore_s,disk_bytes,raw_bytes}`.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -44,8 +52,17 @@ use crate::config::{Config, ModelKind};
 use crate::error::Result;
 use crate::platform::{cpu_name, has_amx_bf16, Precision};
 use crate::rng::{stream, Purpose, Rng};
+use crate::runtime::replay_store::ReplayStore;
 use crate::runtime::run_dir::RunDir;
 use crate::runtime::train::{self, TrainOptions};
+
+/// Which sections `vacm bench --only` runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Sections {
+    All,
+    /// Section 6 alone.
+    ReplayStore,
+}
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
@@ -66,6 +83,12 @@ pub struct BenchArgs {
     /// Also write every figure to this JSON file.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Replay sizes of the stored-replay section, in transitions.
+    #[arg(long, value_delimiter = ',', default_value = "70000")]
+    pub replay_transitions: Vec<usize>,
+    /// Run every section, or one.
+    #[arg(long, value_enum, default_value_t = Sections::All)]
+    pub only: Sections,
 }
 
 /// GFLOP/s of a 2048 x 2048 matmul in `kind` (median of `iterations`).
@@ -284,6 +307,16 @@ struct Figures {
     batch_scaling: BTreeMap<&'static str, BTreeMap<String, ScalingFigures>>,
     env_steps_per_s: Option<f64>,
     updates_per_s: Option<f64>,
+    replay_store: BTreeMap<usize, StoreFigures>,
+}
+
+#[derive(Debug, Serialize)]
+struct StoreFigures {
+    append_ms_per_episode: f64,
+    sync_s: f64,
+    restore_s: f64,
+    disk_bytes: u64,
+    raw_bytes: u64,
 }
 
 #[derive(Debug, Serialize)]
@@ -317,20 +350,93 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         "vacm bench ({}), torch threads {}, {}",
         figures.code_version, figures.threads, figures.cpu
     );
-    matmul_rates(&args, &mut figures);
-    update_costs(&args, &mut figures);
-    levers(&args, &mut figures);
-    threads(&args);
-    batch_scaling(&args, &mut figures);
-    if args.e2e_steps > 0 {
-        end_to_end(&args, &mut figures).await?;
+    if args.only == Sections::All {
+        matmul_rates(&args, &mut figures);
+        update_costs(&args, &mut figures);
+        levers(&args, &mut figures);
+        threads(&args);
+        batch_scaling(&args, &mut figures);
+        if args.e2e_steps > 0 {
+            end_to_end(&args, &mut figures).await?;
+        }
     }
+    replay_store_costs(&args, &mut figures)?;
     if let Some(path) = &args.json {
         std::fs::write(
             path,
             serde_json::to_string_pretty(&figures).unwrap_or_default(),
         )?;
         println!("figures written to {}", path.display());
+    }
+    Ok(())
+}
+
+/// Section 6: the stored replay's costs.
+fn replay_store_costs(args: &BenchArgs, figures: &mut Figures) -> Result<()> {
+    let config = Config::default(); // VACM: the LSTM state is stored with every frame
+    let layout =
+        crate::algo::networks::Networks::new(&config, &VALVE, tch::Device::Cpu).replay_layout();
+    let mut rng = stream(0, Purpose::Learner, 7);
+    let episodes: Vec<_> = (0..8)
+        .map(|_| crate::algo::replay::fixtures::random_episode(layout, &mut rng))
+        .collect();
+    println!("\n6. the stored replay (VACM-sized frames of random bytes: the worst case)");
+    for &transitions in &args.replay_transitions {
+        let dir = std::env::temp_dir().join(format!(
+            "vacm-bench-replay-{}-{transitions}",
+            std::process::id()
+        ));
+        let mut store = ReplayStore::create(&dir, layout)?;
+        // A ring that holds N transitions of 80-step episodes (81 frames each).
+        let capacity = transitions.div_ceil(80) * 81;
+        let mut replay = Replay::new(layout, capacity);
+        let (mut append_s, mut appended) = (0.0, 0usize);
+        while replay.transitions() < transitions {
+            let episode = &episodes[appended % episodes.len()];
+            let placed = replay.push(episode);
+            let started = Instant::now();
+            store.append(placed.id, placed.first_frame, episode)?;
+            append_s += started.elapsed().as_secs_f64();
+            appended += 1;
+        }
+        let timed_appends = appended;
+        store.sync(&replay)?; // the previous checkpoint
+        let interval = Config::default().run.checkpoint_every as usize;
+        let mut more = 0; // the ring is full: these evict the oldest
+        while more < interval {
+            let episode = &episodes[appended % episodes.len()];
+            let placed = replay.push(episode);
+            store.append(placed.id, placed.first_frame, episode)?;
+            appended += 1;
+            more += episode.transitions();
+        }
+        let started = Instant::now();
+        let coverage = store.sync(&replay)?;
+        let sync_s = started.elapsed().as_secs_f64();
+        let started = Instant::now();
+        store.forget_before(&coverage)?;
+        let (_, restored, _) = ReplayStore::restore(&dir, layout, capacity, &coverage)?;
+        let restore_s = started.elapsed().as_secs_f64();
+        assert_eq!(restored.transitions(), replay.transitions());
+        let found = StoreFigures {
+            append_ms_per_episode: 1000.0 * append_s / timed_appends as f64,
+            sync_s,
+            restore_s,
+            disk_bytes: store.disk_bytes(),
+            raw_bytes: store.sizes().raw,
+        };
+        println!(
+            "  {transitions} transitions: append {:.2} ms/episode, a checkpoint's sync {:.3} s, restore {:.1} s ({} transitions), {:.0} MB on disk ({:.0} MB raw appended)",
+            found.append_ms_per_episode,
+            found.sync_s,
+            found.restore_s,
+            restored.transitions(),
+            found.disk_bytes as f64 / 1e6,
+            found.raw_bytes as f64 / 1e6,
+        );
+        figures.replay_store.insert(transitions, found);
+        drop((replay, restored));
+        std::fs::remove_dir_all(&dir)?;
     }
     Ok(())
 }

@@ -320,10 +320,10 @@ async fn play(
         let ended = next.terminated[0] || next.truncated[0];
         if ended {
             // The observation after the last step (the batch holds the next episode's).
-            match next.finals.iter().find(|(env, _, _)| *env == 0) {
-                Some((_, image, vector)) => {
-                    episode.images.push(image.clone());
-                    episode.vector.push(vector.clone());
+            match next.final_of(0) {
+                Some(last) => {
+                    episode.images.push(last.image.clone());
+                    episode.vector.push(last.vector.clone());
                 }
                 None => {
                     episode

@@ -18,13 +18,37 @@ pub struct Batch {
     pub truncated: Vec<bool>,
     /// Per Spec.info_keys, K values (NaN where absent).
     pub info: Vec<(String, Vec<f64>)>,
-    /// (env index, image bytes, vector) of envs whose episode ended.
-    pub finals: Vec<(usize, Vec<u8>, Vec<f32>)>,
+    /// The envs whose episode ended (and which were reset in the same step).
+    pub finals: Vec<Final>,
     /// (env index, message) of envs that raised.
     pub failures: Vec<(usize, String)>,
 }
 
+/// An ended episode's last observation, and the info of the reset that followed it.
+#[derive(Clone, Debug, Default)]
+pub struct Final {
+    pub env: usize,
+    pub image: Vec<u8>,
+    pub vector: Vec<f32>,
+    /// Per Spec.info_keys, the value the reset reported (NaN where absent; empty from a
+    /// server that sends none).
+    pub reset_info: Vec<(String, f64)>,
+}
+
+impl Final {
+    pub fn reset_info(&self, key: &str) -> Option<f64> {
+        self.reset_info
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|&(_, v)| v)
+    }
+}
+
 impl Batch {
+    /// The last observation of env `env`'s ended episode, if it ended.
+    pub fn final_of(&self, env: usize) -> Option<&Final> {
+        self.finals.iter().find(|f| f.env == env)
+    }
     /// The envs this batch holds observations of, for `vector` entries and `image_bytes`
     /// a frame (at least one of them non-zero).
     pub fn num_envs(&self, vector: usize, image_bytes: usize) -> usize {
@@ -74,9 +98,19 @@ impl Batch {
         for final_obs in result.final_observations {
             let (image, vector) =
                 observation_of(&final_obs.observation, spec, 1, "final observation")?;
-            batch
-                .finals
-                .push((final_obs.env_index as usize, image, vector));
+            let mut reset_info = Vec::with_capacity(final_obs.reset_info.len());
+            for entry in &final_obs.reset_info {
+                let t = entry.tensor.as_ref().ok_or_else(|| missing(&entry.name))?;
+                let values = f64s(t, &entry.name)?;
+                let value = *values.first().ok_or_else(|| missing(&entry.name))?;
+                reset_info.push((entry.name.clone(), value));
+            }
+            batch.finals.push(Final {
+                env: final_obs.env_index as usize,
+                image,
+                vector,
+                reset_info,
+            });
         }
         batch.failures = result
             .failures

@@ -22,7 +22,7 @@ use crate::rng::{stream, EnvSeeds, Purpose, Rng};
 use crate::runtime::action::{self, Acted, ActionBounds, Choice, Noise};
 use crate::runtime::collector::{EpisodeCollector, FinishedEpisode, Frame, Transition};
 use crate::runtime::coordination::Coordination;
-use crate::runtime::env_shape::privileged_of;
+use crate::runtime::env_shape::{privileged_of, reset_privileged_of};
 use crate::runtime::local_worker::LocalWorker;
 
 pub enum ActorMessage {
@@ -269,9 +269,8 @@ struct TrainingEnvs {
     collectors: Vec<EpisodeCollector>,
     window: Option<Window>,
     noise: Noise,
-    /// Each env's privileged state at reset. An env that starts over (same-step autoreset,
-    /// no new seed) starts from it again: the valve env's reset is deterministic, and
-    /// autoreset responses carry the new episode's frame but the old episode's info.
+    /// Each env's privileged state at its first reset: where an autoreset's response
+    /// carries no reset info (an older server), the next episode starts from it again.
     reset_privileged: Vec<Vec<f32>>,
 }
 
@@ -335,22 +334,29 @@ impl TrainingEnvs {
                 self.collectors[i].observe(frame(ctx, next, i, &privileged));
                 continue;
             }
-            // Same-step autoreset: `next` already shows env i's new episode.
-            let restarted = EpisodeCollector::start(
-                ctx.layout(),
-                frame(ctx, next, i, &self.reset_privileged[i]),
-            );
+            // Same-step autoreset: `next` already shows env i's new episode. Its first
+            // privileged state is what that reset reported: in the final observation's
+            // reset info, or (a failed env, which the server reset) in `next`'s info.
+            let keys = &ctx.common.privileged;
+            let last = next.final_of(i);
+            let start = if failed {
+                privileged_of(next, keys, i)
+            } else {
+                last.and_then(|l| reset_privileged_of(l, keys))
+                    .unwrap_or_else(|| self.reset_privileged[i].clone())
+            };
+            let restarted = EpisodeCollector::start(ctx.layout(), frame(ctx, next, i, &start));
             let done = std::mem::replace(&mut self.collectors[i], restarted);
             if !failed {
-                let Some((_, image, vector)) = next.finals.iter().find(|(e, _, _)| *e == i) else {
+                let Some(last) = last else {
                     return Err(LearnerError::Protocol(format!(
                         "env {i} ended without a final observation"
                     )));
                 };
-                let privileged = privileged_of(next, &ctx.common.privileged, i);
+                let privileged = privileged_of(next, keys, i);
                 finished.push(done.finish(Frame {
-                    image,
-                    vector,
+                    image: &last.image,
+                    vector: &last.vector,
                     privileged: &privileged,
                 }));
             }
@@ -465,22 +471,23 @@ async fn evaluate(ctx: &ActorContext, client: &mut EnvClient, round: u64) -> Res
 mod tests {
     use super::*;
     use crate::algo::networks::{Networks, VALVE};
+    use crate::envclient::batch::Final;
 
     fn context() -> (ActorContext, crossbeam_channel::Receiver<ActorMessage>) {
         let config = Config::default(); // VACM: with memory, so states are recorded
         let dims = Dims {
-            privileged: 0,
+            privileged: 1, // "angle", the info value: what the batch's level says
             ..VALVE
         };
         let nets = || Networks::new(&config, &dims, tch::Device::Cpu);
         let (messages, received) = crossbeam_channel::bounded(4);
         let ctx = ActorContext {
             common: ActorTemplate {
-                coordination: Arc::new(Coordination::new(&config, 0, 0, &[], nets(), nets())),
+                coordination: Arc::new(Coordination::new(&config, (0, 0, 0), &[], nets(), nets())),
                 messages,
                 config: config.clone(),
                 dims: dims.clone(),
-                privileged: vec![],
+                privileged: vec!["angle".into()],
                 bounds: ActionBounds::new(&[0.0; 6], &[1.0; 6]),
             },
             worker: 0,
@@ -499,7 +506,18 @@ mod tests {
             rewards: vec![0.5; k],
             terminated: vec![false; k],
             truncated: vec![false; k],
+            info: vec![("angle".into(), vec![level as f64; k])],
             ..Default::default()
+        }
+    }
+
+    /// Env `env`'s ended episode: its last frame at `level`, its reset reporting `angle`.
+    fn ended(env: usize, level: u8, angle: f64) -> Final {
+        Final {
+            env,
+            image: vec![level; VALVE.image_bytes()],
+            vector: vec![level as f32; 9],
+            reset_info: vec![("angle".into(), angle)],
         }
     }
 
@@ -521,7 +539,7 @@ mod tests {
         let acted = ctx.act(&next, envs.window.as_mut(), Choice::Deterministic);
         let mut last = observations(2, 9);
         last.truncated[0] = true;
-        last.finals = vec![(0, vec![3; VALVE.image_bytes()], vec![3.0; 9])];
+        last.finals = vec![ended(0, 3, 42.0)];
         last.failures = vec![(1, "boom".into())];
         let finished = envs.after_step(&ctx, &acted, &last, &mut rng).unwrap();
         assert_eq!(finished.len(), 1);
@@ -539,11 +557,26 @@ mod tests {
             [1, 2, 3]
         );
         assert_eq!(episode.states.len(), 3 * ctx.state_size());
+        assert_eq!(episode.privileged, [1.0, 2.0, 9.0], "each frame's own info");
         assert_eq!(finished[0].ret, 1.0);
         // Both envs start over: no transition yet, first frame from `last`.
         assert!(envs.collectors.iter().all(|c| c.transitions() == 0));
+        // Their first privileged state is their reset's: the final observation's reset info
+        // for env 0 (not the ended step's info, 9), the failed env's own info for env 1.
+        let acted_again = ctx.act(&last, envs.window.as_mut(), Choice::Deterministic);
+        let mut both_end = observations(2, 5);
+        both_end.truncated = vec![true, true];
+        both_end.finals = vec![ended(0, 6, 0.0), ended(1, 6, 0.0)];
+        let next_episodes = envs
+            .after_step(&ctx, &acted_again, &both_end, &mut rng)
+            .unwrap();
+        let firsts: Vec<f32> = next_episodes
+            .iter()
+            .map(|f| f.episode.privileged[0])
+            .collect();
+        assert_eq!(firsts, [42.0, 9.0]);
         // A protocol error: an episode that ends without its final observation.
-        let acted = ctx.act(&last, envs.window.as_mut(), Choice::Deterministic);
+        let acted = ctx.act(&both_end, envs.window.as_mut(), Choice::Deterministic);
         let mut broken = observations(2, 4);
         broken.terminated[1] = true;
         assert!(envs.after_step(&ctx, &acted, &broken, &mut rng).is_err());

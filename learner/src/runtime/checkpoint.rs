@@ -2,6 +2,18 @@
 //! file, keys by path), counters and RNG state (state.json). Written into a fresh folder and
 //! renamed over the old one, so a crash mid-write never leaves a half checkpoint.
 //!
+//! The replay itself lives in `RUN/replay/` (`replay_store`), appended episode by episode; a
+//! checkpoint makes it durable first and then records which stored episodes it covers, so
+//! a resumed run rebuilds the replay it stopped with.
+//!
+//! `state.json` carries its format (`FORMAT`), and every change to what a checkpoint holds
+//! goes through it; each format still loads:
+//! - 1 (no `format` field): networks, optimisers and temperature; counters, the learner's
+//!   generator, `best`, `network_resets`.
+//! - 2: `format`; `replay`, the stored episodes it covers; `torch_seed`, the seed torch's
+//!   generator was given as the checkpoint was written (so a resumed run draws the same
+//!   noise as the run would have).
+//!
 //! Besides the checkpoint to resume from, a run keeps `best/`: the acting networks (no
 //! targets, no optimizers) of its best deterministic evaluation so far, with `best.json`
 //! saying when and how well they scored. Off-policy learning on this task is not monotone,
@@ -14,11 +26,20 @@ use tch::Tensor;
 use tracing::{info, warn};
 
 use crate::algo::networks::{Dims, Networks};
+use crate::algo::replay::Replay;
 use crate::algo::sac::Sac;
 use crate::config::Config;
 use crate::error::{LearnerError, Result};
 use crate::rng::Rng;
+use crate::runtime::replay_store::{Coverage, ReplayStore};
 use crate::runtime::run_dir::RunDir;
+
+/// The checkpoint format this build writes (and the newest it reads).
+pub const FORMAT: u32 = 2;
+
+fn format_before_numbering() -> u32 {
+    1
+}
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Counters {
@@ -31,6 +52,9 @@ pub struct Counters {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct State {
+    /// `FORMAT` when written; 1 for checkpoints from before formats were numbered.
+    #[serde(default = "format_before_numbering")]
+    pub format: u32,
     pub counters: Counters,
     /// The learner's generator (replay sampling, augmentation).
     #[serde(deserialize_with = "saved_rng")]
@@ -43,6 +67,33 @@ pub struct State {
     /// written before resets existed).
     #[serde(default)]
     pub network_resets: Vec<u64>,
+    /// The stored episodes this checkpoint covers (none without `run.persist_replay`, and
+    /// in format 1).
+    #[serde(default)]
+    pub replay: Option<Coverage>,
+    /// The seed torch's generator was reset to when this checkpoint was written (none in
+    /// format 1: a resume then seeds it from the learner's generator).
+    #[serde(default)]
+    pub torch_seed: Option<u64>,
+}
+
+impl State {
+    /// A fresh run's state: nothing counted yet, the learner's generator given.
+    pub fn fresh(rng: Rng, workers: usize) -> Self {
+        Self {
+            format: FORMAT,
+            counters: Counters {
+                resets: vec![0; workers],
+                ..Default::default()
+            },
+            rng,
+            code_version: crate::CODE_VERSION.into(),
+            best: None,
+            network_resets: vec![],
+            replay: None,
+            torch_seed: None,
+        }
+    }
 }
 
 /// When the networks in `best/` were evaluated, and how they scored.
@@ -222,11 +273,32 @@ fn publish(
 pub fn save(run: &RunDir, sac: &Sac, state: &State) -> Result<()> {
     let target = run.checkpoint();
     let state = State {
+        format: FORMAT,
         network_resets: sac.resets.clone(),
         ..state.clone()
     };
     let json = serde_json::to_string_pretty(&state).map_err(|e| error(&target, e))?;
     publish(&target, &sac.state_tensors(), STATE, json)
+}
+
+/// A checkpoint with the replay behind it: the store's episodes made durable first, the
+/// checkpoint (recording what they cover) renamed in second, and only then the segments
+/// it no longer needs deleted. If the store cannot vouch for its episodes (a write failed)
+/// nothing is written and the last good checkpoint stays.
+pub fn save_with_replay(
+    run: &RunDir,
+    sac: &Sac,
+    state: &mut State,
+    stored: Option<(&mut ReplayStore, &Replay)>,
+) -> Result<()> {
+    let Some((store, replay)) = stored else {
+        state.replay = None;
+        return save(run, sac, state);
+    };
+    let coverage = store.sync(replay)?;
+    state.replay = Some(coverage.clone());
+    save(run, sac, state)?;
+    store.forget_before(&coverage)
 }
 
 /// Copies the checkpoint just written to `RUN/snapshots/ENV_STEPS/` (`run.keep_checkpoints`),
@@ -320,6 +392,15 @@ pub fn load_from(target: &Path, sac: &mut Sac) -> Result<State> {
     }
     let state: State = serde_json::from_str(&std::fs::read_to_string(target.join(STATE))?)
         .map_err(|e| error(target, format!("{STATE}: {e}")))?;
+    if state.format > FORMAT {
+        return Err(error(
+            target,
+            format!(
+                "written in checkpoint format {}; this build reads formats up to {FORMAT} (use the vacm that wrote it, or a newer one)",
+                state.format
+            ),
+        ));
+    }
     let tensors = Tensor::read_safetensors(target.join(TENSORS)).map_err(|e| error(target, e))?;
     sac.load_state_tensors(tensors)
         .map_err(|e| error(target, e))?;
@@ -403,10 +484,7 @@ mod tests {
                 episodes: 1,
                 resets: vec![3],
             },
-            rng: crate::rng::stream(5, crate::rng::Purpose::Learner, 0),
-            code_version: "test".into(),
-            best: None,
-            network_resets: vec![],
+            ..State::fresh(crate::rng::stream(5, crate::rng::Purpose::Learner, 0), 1)
         };
         save(&run, &saved, &state).unwrap();
         save(&run, &saved, &state).unwrap(); // over an existing checkpoint
@@ -502,6 +580,79 @@ mod tests {
         let round_trip: State =
             serde_json::from_str(&serde_json::to_string(&state).unwrap()).unwrap();
         assert_eq!(round_trip.rng, state.rng);
+    }
+
+    fn sac_model() -> (Config, Dims) {
+        let mut config = Config::default();
+        config.model.kind = crate::config::ModelKind::Sac;
+        (config, VALVE)
+    }
+
+    #[test]
+    fn a_format_one_checkpoint_still_loads_and_a_newer_format_is_refused() {
+        let (config, dims) = sac_model();
+        let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        let root = std::env::temp_dir().join(format!("vacm-format-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let run = RunDir::new(&root);
+        let state = State::fresh(crate::rng::stream(1, crate::rng::Purpose::Learner, 0), 2);
+        save(&run, &sac, &state).unwrap();
+        let path = run.checkpoint().join(STATE);
+        let mut json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert_eq!(json["format"], FORMAT);
+        // As a checkpoint written before formats were numbered: no format, no replay.
+        for key in ["format", "replay", "torch_seed"] {
+            json.as_object_mut().unwrap().remove(key);
+        }
+        std::fs::write(&path, json.to_string()).unwrap();
+        let old = load(&run, &mut sac).unwrap();
+        assert_eq!((old.format, old.replay, old.torch_seed), (1, None, None));
+        json["format"] = (FORMAT + 1).into();
+        std::fs::write(&path, json.to_string()).unwrap();
+        let error = load(&run, &mut sac).unwrap_err().to_string();
+        assert!(error.contains(&format!("format {}", FORMAT + 1)), "{error}");
+        std::fs::remove_dir_all(root).unwrap();
+    }
+
+    /// The store's episodes are durable before the checkpoint that counts them, and a store
+    /// that failed a write cannot vouch for a checkpoint: the last good one stays as it was.
+    #[test]
+    fn a_failed_replay_write_leaves_the_last_checkpoint_untouched() {
+        let (config, dims) = sac_model();
+        let sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        let root = std::env::temp_dir().join(format!("vacm-failing-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let run = RunDir::new(&root);
+        let layout = sac.nets.replay_layout();
+        let mut store = ReplayStore::create(&run.replay(), layout).unwrap();
+        let mut replay = Replay::new(layout, 10_000);
+        let mut rng = crate::rng::stream(2, crate::rng::Purpose::Learner, 0);
+        let mut add = |replay: &mut Replay, store: &mut ReplayStore| {
+            let episode = crate::algo::replay::fixtures::random_episode(layout, &mut rng);
+            let placed = replay.push(&episode);
+            store.append(placed.id, placed.first_frame, &episode)
+        };
+        add(&mut replay, &mut store).unwrap();
+        add(&mut replay, &mut store).unwrap();
+        let mut state = State::fresh(crate::rng::stream(1, crate::rng::Purpose::Learner, 0), 1);
+        save_with_replay(&run, &sac, &mut state, Some((&mut store, &replay))).unwrap();
+        let good = std::fs::read(run.checkpoint().join(STATE)).unwrap();
+        store.fail_writes = true;
+        assert!(add(&mut replay, &mut store).is_err());
+        store.fail_writes = false;
+        state.counters.env_steps = 999;
+        let error = save_with_replay(&run, &sac, &mut state, Some((&mut store, &replay)))
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("stored replay"), "{error}");
+        assert_eq!(std::fs::read(run.checkpoint().join(STATE)).unwrap(), good);
+        let mut loaded = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        let kept = load(&run, &mut loaded).unwrap();
+        assert_eq!(kept.replay.unwrap().next_episode, 2);
+        std::fs::remove_dir_all(root).unwrap();
     }
 
     #[test]

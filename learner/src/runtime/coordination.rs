@@ -45,18 +45,17 @@ pub struct Coordination {
 }
 
 impl Coordination {
-    /// At `env_steps` and `updates` (a resumed run's), with the resumed reset counts per
-    /// slot, and both copies of the weights given.
+    /// At `env_steps` and `updates` (a resumed run's) with `replay_transitions` in the
+    /// replay, with the resumed reset counts per slot, and both copies of the weights given.
     pub fn new(
         config: &Config,
-        env_steps: u64,
-        updates: u64,
+        (env_steps, updates, replay_transitions): (u64, u64, usize),
         resets: &[u64],
         acting_copy: Networks,
         evaluation_copy: Networks,
     ) -> Self {
         Self {
-            budget: UpdateBudget::new(&config.sac, env_steps, updates),
+            budget: UpdateBudget::new(&config.sac, env_steps, updates, replay_transitions),
             max_lead_updates: config.run.max_lead_steps as f64 * config.sac.updates_per_step,
             env_steps: AtomicU64::new(env_steps),
             updates: AtomicU64::new(updates),
@@ -211,7 +210,7 @@ mod tests {
 
     fn coordination(config: &Config) -> Coordination {
         let nets = || Networks::new(config, &VALVE, tch::Device::Cpu);
-        Coordination::new(config, 0, 0, &[3], nets(), nets())
+        Coordination::new(config, (0, 0, 0), &[3], nets(), nets())
     }
 
     #[test]

@@ -3,6 +3,7 @@
 
 use crate::algo::networks::Dims;
 use crate::config::Config;
+use crate::envclient::batch::Final;
 use crate::envclient::{Batch, WorkerSpec};
 use crate::error::{LearnerError, Result};
 
@@ -36,18 +37,28 @@ pub fn dims_of(spec: &WorkerSpec, config: &Config) -> Result<(Dims, Vec<String>)
     Ok((dims, privileged))
 }
 
+/// A privileged entry as the critic reads it: 0 for an absent or NaN value.
+fn entry(value: Option<f64>) -> f32 {
+    match value {
+        Some(v) if !v.is_nan() => v as f32,
+        _ => 0.0,
+    }
+}
+
 /// Env `env`'s privileged state in `batch` (0 for an absent or NaN value).
 pub fn privileged_of(batch: &Batch, keys: &[String], env: usize) -> Vec<f32> {
     keys.iter()
-        .map(|key| {
-            let value = batch.info(key).map_or(0.0, |v| v[env]);
-            if value.is_nan() {
-                0.0
-            } else {
-                value as f32
-            }
-        })
+        .map(|key| entry(batch.info(key).map(|v| v[env])))
         .collect()
+}
+
+/// The privileged state the reset after an ended episode reported (the next episode's
+/// first), or none from a server that sends no reset info.
+pub fn reset_privileged_of(last: &Final, keys: &[String]) -> Option<Vec<f32>> {
+    if last.reset_info.is_empty() {
+        return None;
+    }
+    Some(keys.iter().map(|key| entry(last.reset_info(key))).collect())
 }
 
 #[cfg(test)]

@@ -1,6 +1,7 @@
-//! The update thread: owns the replay and the learner's networks, takes the actors'
-//! episodes and evaluation results, updates while it owes updates, and keeps the run's
-//! files (metrics, checkpoints, `best/`, `summary.json`) on the run's schedule.
+//! The update thread: owns the replay (and its store on disk) and the learner's networks,
+//! takes the actors' episodes and evaluation results, updates while it owes updates, and
+//! keeps the run's files (metrics, checkpoints, `best/`, `summary.json`) on the run's
+//! schedule.
 
 use std::collections::BTreeSet;
 use std::sync::Arc;
@@ -20,8 +21,11 @@ use crate::runtime::checkpoint;
 use crate::runtime::collector::FinishedEpisode;
 use crate::runtime::coordination::Coordination;
 use crate::runtime::eval_rounds::{EvaluationResult, EvaluationRound};
-use crate::runtime::metrics::{EpisodeRecord, EvalRecord, Metrics, ResetRecord, WorkerRecord};
+use crate::runtime::metrics::{
+    CheckpointRecord, EpisodeRecord, EvalRecord, Metrics, ReplayRecord, ResetRecord, WorkerRecord,
+};
 use crate::runtime::progress::Reporter;
+use crate::runtime::replay_store::{ReplayStore, Restored};
 use crate::runtime::run_dir::RunDir;
 use crate::runtime::schedule::{RunSchedule, StopReason};
 use crate::CODE_VERSION;
@@ -46,6 +50,10 @@ pub struct Summary {
     pub eval_success: Option<f64>,
     /// The best deterministic evaluation of the run, whose weights `best/` holds.
     pub best_eval: Option<checkpoint::BestEvaluation>,
+    /// The stored replay's segment files, bytes (none without `run.persist_replay`).
+    pub replay_disk_bytes: Option<u64>,
+    /// Raw bytes of the episodes this invocation stored, over their bytes on disk.
+    pub replay_compression: Option<f64>,
 }
 
 /// Everything the update thread starts from.
@@ -55,6 +63,10 @@ pub struct LearnerParts {
     pub messages: Receiver<ActorMessage>,
     pub sac: Sac,
     pub state: checkpoint::State,
+    /// Empty, or the stored replay a resumed checkpoint covered (`restored` says what came).
+    pub replay: Replay,
+    pub store: Option<ReplayStore>,
+    pub restored: Option<Restored>,
     pub run: RunDir,
     pub progress: bool,
 }
@@ -66,6 +78,7 @@ pub struct Learner {
     sac: Sac,
     state: checkpoint::State,
     replay: Replay,
+    store: Option<ReplayStore>,
     metrics: Metrics,
     reporter: Reporter,
     schedule: RunSchedule,
@@ -85,13 +98,25 @@ impl Learner {
             messages,
             sac,
             state,
+            replay,
+            store,
+            restored,
             run,
             progress,
         } = parts;
-        let replay = Replay::new(sac.nets.replay_layout(), config.sac.replay_capacity);
         let env_steps = state.counters.env_steps;
+        let mut metrics = Metrics::open(&run)?;
+        if let Some(restored) = restored {
+            metrics.write(&ReplayRecord {
+                env_steps,
+                episodes: restored.episodes,
+                transitions: restored.transitions,
+                dropped: restored.dropped,
+                seconds: restored.seconds,
+            })?;
+        }
         Ok(Self {
-            metrics: Metrics::open(&run)?,
+            metrics,
             reporter: Reporter::new(progress, config.run.steps, env_steps, sac.updates),
             schedule: RunSchedule::new(&config.run, env_steps, Instant::now()),
             connected: BTreeSet::new(),
@@ -101,6 +126,7 @@ impl Learner {
             sac,
             state,
             replay,
+            store,
             run,
             evaluation: None,
             last_eval: None,
@@ -332,7 +358,11 @@ impl Learner {
     }
 
     fn on_episode(&mut self, worker: usize, session: u64, finished: FinishedEpisode) -> Result<()> {
-        self.replay.push(&finished.episode);
+        let placed = self.replay.push(&finished.episode);
+        if let Some(store) = self.store.as_mut() {
+            // A failed write ends the run here, before any checkpoint could count it.
+            store.append(placed.id, placed.first_frame, &finished.episode)?;
+        }
         self.state.counters.episodes += 1;
         // The status line's score: success, or the return where the env reports none.
         self.reporter
@@ -389,11 +419,24 @@ impl Learner {
     }
 
     fn checkpoint(&mut self) -> Result<()> {
+        let started = Instant::now();
         let counters = &mut self.state.counters;
         counters.env_steps = self.coordination.env_steps();
         counters.updates = self.sac.updates;
         counters.resets = self.coordination.reset_counts();
-        checkpoint::save(&self.run, &self.sac, &self.state)?;
+        // Torch's generator restarts from a seed the checkpoint records, so that a run
+        // resumed from it draws what this one goes on to draw.
+        let torch_seed = rand::RngCore::next_u64(&mut self.state.rng);
+        tch::manual_seed(torch_seed as i64);
+        self.state.torch_seed = Some(torch_seed);
+        let stored = self.store.as_mut().map(|store| (store, &self.replay));
+        checkpoint::save_with_replay(&self.run, &self.sac, &mut self.state, stored)?;
+        self.metrics.write(&CheckpointRecord {
+            env_steps: self.state.counters.env_steps,
+            seconds: started.elapsed().as_secs_f64(),
+            replay: self.replay.transitions(),
+            replay_disk_bytes: self.store.as_ref().map_or(0, ReplayStore::disk_bytes),
+        })?;
         if self.config.run.keep_checkpoints {
             checkpoint::keep_copy(&self.run, self.state.counters.env_steps)?;
         }
@@ -421,6 +464,13 @@ impl Learner {
             train_success: self.reporter.recent.mean(),
             eval_success: self.last_eval,
             best_eval: self.state.best.clone(),
+            replay_disk_bytes: self.store.as_ref().map(ReplayStore::disk_bytes),
+            replay_compression: self
+                .store
+                .as_ref()
+                .map(|s| s.sizes())
+                .filter(|s| s.stored > 0)
+                .map(|s| s.raw as f64 / s.stored as f64),
         };
         std::fs::write(
             self.run.summary(),
@@ -467,19 +517,17 @@ mod tests {
         std::fs::create_dir_all(&out).unwrap();
         let sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], tch::Device::Cpu);
         let nets = || Networks::new(&config, &dims, tch::Device::Cpu);
-        let coordination = Arc::new(Coordination::new(&config, 0, 0, &[3], nets(), nets()));
+        let coordination = Arc::new(Coordination::new(&config, (0, 0, 0), &[3], nets(), nets()));
         let (sender, messages) = crossbeam_channel::bounded(16);
+        let layout = nets().replay_layout();
         let learner = Learner::new(LearnerParts {
             config: config.clone(),
             coordination: coordination.clone(),
             messages,
-            state: checkpoint::State {
-                counters: Default::default(),
-                rng: stream(0, Purpose::Learner, 0),
-                code_version: "test".into(),
-                best: None,
-                network_resets: vec![],
-            },
+            state: checkpoint::State::fresh(stream(0, Purpose::Learner, 0), 1),
+            replay: Replay::new(layout, config.sac.replay_capacity),
+            store: Some(ReplayStore::create(&RunDir::new(&out).replay(), layout).unwrap()),
+            restored: None,
             sac,
             run: RunDir::new(&out),
             progress: false,
@@ -487,8 +535,6 @@ mod tests {
         .unwrap();
         let thread = std::thread::spawn(move || learner.run());
         let mut rng = stream(1, Purpose::Learner, 0);
-        let layout =
-            crate::algo::networks::Networks::new(&config, &dims, tch::Device::Cpu).replay_layout();
         sender
             .send(ActorMessage::Connected {
                 worker: 0,
@@ -539,6 +585,20 @@ mod tests {
         .unwrap();
         assert_eq!(saved.counters.updates, 250);
         assert_eq!(saved.counters.resets, [3]);
+        // The three episodes are stored, and the checkpoint covers exactly them.
+        let coverage = saved
+            .replay
+            .expect("the checkpoint covers the stored replay");
+        assert_eq!((coverage.next_episode, coverage.first_live), (3, 0));
+        assert_eq!(coverage.transitions, 240);
+        let (_, restored, _) = ReplayStore::restore(
+            &RunDir::new(&out).replay(),
+            layout,
+            config.sac.replay_capacity,
+            &coverage,
+        )
+        .unwrap();
+        assert_eq!(restored.transitions(), 240);
         let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
         let kinds: Vec<String> = metrics
             .lines()

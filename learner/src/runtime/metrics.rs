@@ -19,6 +19,13 @@
 //! - `reset` (`ResetRecord`, with `sac.reset_every`): `env_steps`, `updates` (the reset
 //!   came after this many), `representation` (1 when the encoder and memory were reset
 //!   too).
+//! - `checkpoint` (`CheckpointRecord`): `env_steps`, `seconds` (the checkpoint took,
+//!   the stored replay's sync included), `replay` (transitions it covers),
+//!   `replay_disk_bytes` (the stored replay's segment files; 0 without
+//!   `run.persist_replay`).
+//! - `replay` (`ReplayRecord`, once when a resumed run restored its stored replay):
+//!   `env_steps`, `episodes`, `transitions`, `dropped` (episodes lost to damaged
+//!   segments), `seconds` (the restore took).
 //! - `worker` (`WorkerRecord`): `worker`, `session`, `event` (`connected`, `dropped`,
 //!   `retired`) and its detail: `address`, `dropped` (the error) or `reason`.
 
@@ -147,6 +154,27 @@ pub struct ResetRecord {
     pub representation: bool,
 }
 record!(ResetRecord, "reset");
+
+/// A checkpoint was written.
+#[derive(Clone, Debug, Serialize)]
+pub struct CheckpointRecord {
+    pub env_steps: u64,
+    pub seconds: f64,
+    pub replay: usize,
+    pub replay_disk_bytes: u64,
+}
+record!(CheckpointRecord, "checkpoint");
+
+/// A resumed run's stored replay came back.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReplayRecord {
+    pub env_steps: u64,
+    pub episodes: usize,
+    pub transitions: usize,
+    pub dropped: u64,
+    pub seconds: f64,
+}
+record!(ReplayRecord, "replay");
 
 /// A worker slot's Session began or ended.
 #[derive(Clone, Debug, Default, Serialize)]

@@ -6,6 +6,7 @@
 //! RUN/metrics.jsonl      metric records (names in `metrics`), RUN/tensorboard/ the same
 //! RUN/summary.json       the last invocation's summary
 //! RUN/checkpoint/        networks, optimisers, counters, generator (`checkpoint`)
+//! RUN/replay/            the replay's episodes, in compressed segments (`replay_store`)
 //! RUN/best/              the weights of the best in-run evaluation (selected on it)
 //! RUN/last/              the weights the run ended with (its last checkpoint's networks)
 //! RUN/snapshots/STEPS/   a copy of every checkpoint, with `run.keep_checkpoints`
@@ -43,6 +44,7 @@ impl RunDir {
     pub const BEST: &'static str = "best";
     pub const LAST: &'static str = "last";
     pub const SNAPSHOTS: &'static str = "snapshots";
+    pub const REPLAY: &'static str = "replay";
     pub const EVAL: &'static str = "eval";
     pub const SALIENCY: &'static str = "saliency";
     /// What `vacm reproduce` keeps of an evaluated run, relative to its folder.
@@ -121,6 +123,11 @@ impl RunDir {
 
     pub fn snapshots(&self) -> PathBuf {
         self.root.join(Self::SNAPSHOTS)
+    }
+
+    /// The stored replay's segment files.
+    pub fn replay(&self) -> PathBuf {
+        self.root.join(Self::REPLAY)
     }
 
     /// `vacm eval`'s results of `weights` (without extension: `.json` and `.csv` go beside).

@@ -12,11 +12,13 @@ pub const STATUS_EVERY: Duration = Duration::from_secs(30);
 /// warm-up of `warmup_steps`. The learner updates while it owes; the actors wait while they
 /// are too far ahead of it.
 ///
-/// A fresh run warms up from step 0. A checkpoint holds no transitions, so a resumed run
-/// starts with an empty replay: it warms up again from where it stands (on its policy's
-/// actions, not random ones) and owes nothing for its earlier steps beyond the updates it
-/// made. Without that it would owe one update per env step at once and draw them all from
-/// its first few episodes.
+/// A fresh run warms up from step 0. A resumed run starts with the replay its checkpoint
+/// covered (`run.persist_replay`): it warms up only for what that replay lacks of
+/// `warmup_steps` transitions, so not at all after its first warm-up. Without a stored
+/// replay (turned off, or a run from before it was stored) it starts empty and warms up
+/// again from where it stands (on its policy's actions, not random ones). Either way it
+/// owes nothing for its earlier steps beyond the updates it made: otherwise it would owe
+/// one update per env step at once and draw them all from its first few episodes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UpdateBudget {
     /// The env step at which the warm-up ends and updates are owed again.
@@ -27,10 +29,10 @@ pub struct UpdateBudget {
 
 impl UpdateBudget {
     /// The budget of a run standing at `env_steps` and `updates` (0 and 0, or a resumed
-    /// run's counters).
-    pub fn new(sac: &SacConfig, env_steps: u64, updates: u64) -> Self {
+    /// run's counters) with `replay_transitions` in its replay.
+    pub fn new(sac: &SacConfig, env_steps: u64, updates: u64, replay_transitions: usize) -> Self {
         Self {
-            warm_until: env_steps + sac.warmup_steps,
+            warm_until: env_steps + sac.warmup_steps.saturating_sub(replay_transitions as u64),
             start_updates: updates,
             updates_per_step: sac.updates_per_step,
         }
@@ -157,7 +159,7 @@ mod tests {
             updates_per_step: 0.5,
             ..SacConfig::default()
         };
-        let fresh = UpdateBudget::new(&sac, 0, 0);
+        let fresh = UpdateBudget::new(&sac, 0, 0, 0);
         assert_eq!(fresh.owed(50), 0.0);
         assert_eq!(fresh.owed(100), 0.0);
         assert_eq!(fresh.owed(300), 100.0);
@@ -165,7 +167,7 @@ mod tests {
     }
 
     #[test]
-    fn a_resumed_run_warms_up_again_before_it_owes_updates() {
+    fn a_resumed_run_warms_up_again_only_for_what_its_replay_lacks() {
         let sac = SacConfig {
             warmup_steps: 100,
             updates_per_step: 1.0,
@@ -173,12 +175,19 @@ mod tests {
         };
         // Saved at 5000 env steps after 4800 updates: nothing more is owed until the empty
         // replay holds a warm-up's transitions, then one update per env step.
-        let resumed = UpdateBudget::new(&sac, 5000, 4800);
+        let resumed = UpdateBudget::new(&sac, 5000, 4800, 0);
         assert_eq!(resumed.owed(5000), 4800.0);
         assert_eq!(resumed.owed(5099), 4800.0);
         assert!(resumed.warming_up(5099) && !resumed.warming_up(5100));
         assert_eq!(resumed.owed(5100), 4800.0);
         assert_eq!(resumed.owed(5300), 5000.0);
+        // With its stored replay back (more than a warm-up's transitions) it owes on at once.
+        let with_replay = UpdateBudget::new(&sac, 5000, 4800, 4000);
+        assert!(!with_replay.warming_up(5000));
+        assert_eq!(with_replay.owed(5200), 5000.0);
+        // A replay of 40 transitions leaves 60 to warm up.
+        let short = UpdateBudget::new(&sac, 5000, 4800, 40);
+        assert!(short.warming_up(5059) && !short.warming_up(5060));
     }
 
     #[test]

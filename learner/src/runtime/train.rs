@@ -15,6 +15,7 @@ use serde_json::json;
 use tracing::{info, warn};
 
 use crate::algo::networks::Networks;
+use crate::algo::replay::{Layout, Replay};
 use crate::algo::sac::Sac;
 use crate::config::Config;
 use crate::envclient::WorkerSpec;
@@ -22,12 +23,13 @@ use crate::error::{LearnerError, Result};
 use crate::rng::{stream, Purpose};
 use crate::runtime::action::ActionBounds;
 use crate::runtime::actor::{ActorMessage, ActorTemplate};
-use crate::runtime::checkpoint::{self, Counters};
+use crate::runtime::checkpoint;
 use crate::runtime::coordination::Coordination;
 use crate::runtime::env_shape::dims_of;
 use crate::runtime::fleet::{self, Fleet};
 use crate::runtime::learner::{Learner, LearnerParts};
 use crate::runtime::local_worker::{LocalWorkers, WorkerCommand};
+use crate::runtime::replay_store::{ReplayStore, Restored};
 use crate::runtime::run_dir::{RunDir, WorkerLogs};
 use crate::CODE_VERSION;
 
@@ -134,16 +136,10 @@ fn learner_state(
     workers: usize,
 ) -> Result<checkpoint::State> {
     if !options.resume {
-        return Ok(checkpoint::State {
-            counters: Counters {
-                resets: vec![0; workers],
-                ..Default::default()
-            },
-            rng: stream(config.run.seed, Purpose::Learner, 0),
-            code_version: CODE_VERSION.into(),
-            best: None,
-            network_resets: vec![],
-        });
+        return Ok(checkpoint::State::fresh(
+            stream(config.run.seed, Purpose::Learner, 0),
+            workers,
+        ));
     }
     let mut state = checkpoint::load(&options.run, sac)?;
     // best/ may be newer than the checkpoint (it is written when an evaluation ends).
@@ -154,14 +150,48 @@ fn learner_state(
     if state.counters.resets.len() < workers {
         state.counters.resets.resize(workers, 0);
     }
-    // Torch's generator is not saved: reseed it from the run's own (checkpointed) one.
-    tch::manual_seed(rand::RngCore::next_u64(&mut state.rng) as i64);
+    // Torch's generator restarts where the checkpoint reset it; a format-1 checkpoint
+    // saved no seed, so one comes from the run's own (checkpointed) generator.
+    let torch_seed = match state.torch_seed {
+        Some(seed) => seed,
+        None => rand::RngCore::next_u64(&mut state.rng),
+    };
+    tch::manual_seed(torch_seed as i64);
     info!(
         env_steps = state.counters.env_steps,
         updates = state.counters.updates,
         "resumed"
     );
     Ok(state)
+}
+
+/// The replay a run starts with, and the store that keeps it on disk (none with
+/// `run.persist_replay = false`): the stored replay a resumed checkpoint covers, else an
+/// empty one (a fresh run, or a checkpoint that stored none: then the run warms up again).
+fn starting_replay(
+    config: &Config,
+    run: &RunDir,
+    state: &checkpoint::State,
+    layout: Layout,
+) -> Result<(Replay, Option<ReplayStore>, Option<Restored>)> {
+    let capacity = config.sac.replay_capacity;
+    if !config.run.persist_replay {
+        return Ok((Replay::new(layout, capacity), None, None));
+    }
+    match &state.replay {
+        Some(coverage) => {
+            let (store, replay, restored) =
+                ReplayStore::restore(&run.replay(), layout, capacity, coverage)?;
+            Ok((replay, Some(store), Some(restored)))
+        }
+        None => {
+            if state.counters.env_steps > 0 {
+                info!("the checkpoint covers no stored replay: the run warms up again");
+            }
+            let store = ReplayStore::create(&run.replay(), layout)?;
+            Ok((Replay::new(layout, capacity), Some(store), None))
+        }
+    }
 }
 
 /// The spec of the first worker that answers (a list may name some that are down).
@@ -207,6 +237,8 @@ async fn run_with_workers(
     );
     let mut sac = Sac::new(config, &dims, &spec.action_low, &spec.action_high, device);
     let state = learner_state(config, options, &mut sac, addresses.len())?;
+    let (replay, store, restored) =
+        starting_replay(config, &options.run, &state, sac.nets.replay_layout())?;
     let copy = || -> Result<Networks> {
         let mut nets = Networks::new(config, &dims, tch::Device::Cpu);
         nets.copy_from(&sac.nets)?;
@@ -214,8 +246,11 @@ async fn run_with_workers(
     };
     let coordination = Arc::new(Coordination::new(
         config,
-        state.counters.env_steps,
-        state.counters.updates,
+        (
+            state.counters.env_steps,
+            state.counters.updates,
+            replay.transitions(),
+        ),
         &state.counters.resets,
         copy()?,
         copy()?,
@@ -228,6 +263,9 @@ async fn run_with_workers(
         messages: receiver,
         sac,
         state,
+        replay,
+        store,
+        restored,
         run: options.run.clone(),
         progress: options.progress,
     })?;

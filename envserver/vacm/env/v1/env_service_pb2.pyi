@@ -151,12 +151,14 @@ class StepResult(_message.Message):
     def __init__(self, observation: _Optional[_Iterable[_Union[NamedTensor, _Mapping]]] = ..., reward: _Optional[_Union[Tensor, _Mapping]] = ..., terminated: _Optional[_Union[Tensor, _Mapping]] = ..., truncated: _Optional[_Union[Tensor, _Mapping]] = ..., final_observations: _Optional[_Iterable[_Union[FinalObservation, _Mapping]]] = ..., info: _Optional[_Iterable[_Union[NamedTensor, _Mapping]]] = ..., failures: _Optional[_Iterable[_Union[EnvFailure, _Mapping]]] = ...) -> None: ...
 
 class FinalObservation(_message.Message):
-    __slots__ = ("env_index", "observation")
+    __slots__ = ("env_index", "observation", "reset_info")
     ENV_INDEX_FIELD_NUMBER: _ClassVar[int]
     OBSERVATION_FIELD_NUMBER: _ClassVar[int]
+    RESET_INFO_FIELD_NUMBER: _ClassVar[int]
     env_index: int
     observation: _containers.RepeatedCompositeFieldContainer[NamedTensor]
-    def __init__(self, env_index: _Optional[int] = ..., observation: _Optional[_Iterable[_Union[NamedTensor, _Mapping]]] = ...) -> None: ...
+    reset_info: _containers.RepeatedCompositeFieldContainer[NamedTensor]
+    def __init__(self, env_index: _Optional[int] = ..., observation: _Optional[_Iterable[_Union[NamedTensor, _Mapping]]] = ..., reset_info: _Optional[_Iterable[_Union[NamedTensor, _Mapping]]] = ...) -> None: ...
 
 class EnvFailure(_message.Message):
     __slots__ = ("env_index", "message")
