@@ -112,6 +112,11 @@ fn segment_index(path: &Path) -> Option<u64> {
     path.file_stem()?.to_str()?.parse().ok()
 }
 
+/// Segment `index`'s file in `dir`.
+fn segment_path(dir: &Path, index: u64) -> PathBuf {
+    dir.join(format!("{index:08}.{SUFFIX}"))
+}
+
 /// The segment files in `dir`, by index.
 fn segment_files(dir: &Path) -> Result<Vec<(u64, PathBuf)>> {
     let mut found = vec![];
@@ -307,7 +312,7 @@ impl ReplayStore {
     }
 
     fn path_of(&self, index: u64) -> PathBuf {
-        self.dir.join(format!("{index:08}.{SUFFIX}"))
+        segment_path(&self.dir, index)
     }
 
     /// Bytes of all segment files, as this store last wrote them.
@@ -363,7 +368,7 @@ impl ReplayStore {
         record.extend(first_frame.to_le_bytes());
         record.extend(&payload);
         let segment = self.segments.last_mut().expect("a segment is open");
-        let path = self.dir.join(format!("{:08}.{SUFFIX}", segment.index));
+        let path = segment_path(&self.dir, segment.index);
         #[cfg(test)]
         if self.fail_writes {
             return Err(store_error(
@@ -455,7 +460,7 @@ impl ReplayStore {
         let mut segments = vec![];
         let mut dropped = 0u64;
         for segment in &coverage.segments {
-            let path = dir.join(format!("{:08}.{SUFFIX}", segment.index));
+            let path = segment_path(dir, segment.index);
             let kept = Self::restore_segment(&path, segment, layout, coverage, &mut replay)?;
             if kept.end_episode < segment.end_episode {
                 dropped += segment.end_episode - kept.end_episode;
@@ -758,13 +763,13 @@ mod tests {
         drop(store);
         // Flip a byte in the middle of the second segment; cut the last one short.
         let second = &coverage.segments[1];
-        let second_path = dir.join(format!("{:08}.{SUFFIX}", second.index));
+        let second_path = segment_path(&dir, second.index);
         let mut bytes = std::fs::read(&second_path).unwrap();
         let middle = bytes.len() / 2;
         bytes[middle] ^= 0x55;
         std::fs::write(&second_path, bytes).unwrap();
         let last = coverage.segments.last().unwrap();
-        let last_path = dir.join(format!("{:08}.{SUFFIX}", last.index));
+        let last_path = segment_path(&dir, last.index);
         let file = OpenOptions::new().write(true).open(&last_path).unwrap();
         file.set_len(last.bytes - 100).unwrap();
 
