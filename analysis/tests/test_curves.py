@@ -56,3 +56,44 @@ def test_curves_mark_the_kept_best_policy(tmp_path):
 def test_curves_reject_a_folder_without_metrics(tmp_path):
     with pytest.raises(SystemExit):
         cli.main(["curves", str(tmp_path), "--out", str(tmp_path / "x.png")])
+
+
+def test_gaps_compare_only_the_points_past_the_cut_that_both_runs_have(tmp_path):
+    def run(name, evals, episodes):
+        path = tmp_path / name
+        path.mkdir()
+        with open(path / "metrics.jsonl", "w") as out:
+            for steps, success in episodes:
+                out.write(
+                    json.dumps({"kind": "episode", "env_steps": steps, "success": success}) + "\n"
+                )
+            for steps, success in evals:
+                out.write(
+                    json.dumps({"kind": "eval", "env_steps": steps, "success_mean": success}) + "\n"
+                )
+        return path
+
+    a = run(
+        "a", [(5000, 0.1), (10000, 0.5), (15000, 0.9)], [(9000, 0.2), (11000, 0.6), (12000, 0.8)]
+    )
+    b = run("b", [(5000, 0.9), (10000, 0.4), (15000, 0.6), (20000, 1.0)], [(11000, 0.5)])
+    (pair,) = plots.gaps([a, b], after=7500, width=2500)
+    assert pair["runs"] == ["a", "b"]
+    # 5000 is before the cut and 20000 only in b: the gap is over 10000 and 15000.
+    assert pair["eval_points"] == 2
+    assert pair["eval_mean_abs_gap"] == pytest.approx((0.1 + 0.3) / 2)
+    # a's bin 10000-12499 averages 0.6 and 0.8; its 7500 bin has no partner in b.
+    assert pair["train_points"] == 1
+    assert pair["train_mean_abs_gap"] == pytest.approx(0.2)
+
+
+def test_gaps_command_writes_json_and_refuses_a_single_run(tmp_path, capsys):
+    a = fake_run(tmp_path / "a", [0.4] * 10)
+    b = fake_run(tmp_path / "b", [0.6] * 10)
+    out = tmp_path / "gaps.json"
+    cli.main(["gaps", str(a), str(b), "--out", str(out)])
+    written = json.loads(out.read_text())
+    assert written["pairs"][0]["train_mean_abs_gap"] == pytest.approx(0.2)
+    assert "a vs b" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        cli.main(["gaps", str(a)])

@@ -6,6 +6,14 @@ Learning curves: success rate (eq. 6, mean over each episode) against env steps 
 wall time, one line per run (training episodes smoothed over 20 episodes; deterministic
 evaluations as markers, the one whose weights the run kept in ``best/`` as a star).
 Also writes the plotted data as ``curves.csv`` beside the image.
+
+    python -m vacm_analysis gaps RUN RUN [RUN ...] --after STEPS --out gaps.json
+
+How far apart runs' curves are, pair by pair, from ``--after`` env steps on: the mean
+absolute difference of their deterministic evaluations at the env steps both evaluated,
+and of their training episodes' success averaged in bins of ``--bin`` env steps. Two runs
+of one seed differ (the learner is asynchronous), so a run is compared with the others by
+these gaps, not by equality.
 """
 
 from __future__ import annotations
@@ -114,6 +122,46 @@ def curves(runs: list[Path], out: Path, window: int = 20) -> None:
     print(f"wrote {out} and {out.with_suffix('.csv')}")
 
 
+def binned_success(episodes: list[dict], after: int, width: int) -> dict[int, float]:
+    """Training episodes' mean success per bin of ``width`` env steps (the bin's start),
+    for episodes ending past ``after``."""
+    bins: dict[int, list[float]] = {}
+    for e in episodes:
+        if e["env_steps"] > after:
+            bins.setdefault(e["env_steps"] // width * width, []).append(e["success"])
+    return {start: float(np.mean(values)) for start, values in bins.items()}
+
+
+def gaps(runs: list[Path], after: int, width: int = 2500) -> list[dict]:
+    """Every pair's mean absolute gap in evaluation and binned training success past
+    ``after`` env steps, over the points both runs have (``points`` says how many)."""
+    curves_of = {}
+    for run in runs:
+        metrics = read_metrics(run)
+        evals = {
+            e["env_steps"]: e["success_mean"]
+            for e in metrics.get("eval", [])
+            if e["env_steps"] > after
+        }
+        curves_of[run.name] = (evals, binned_success(metrics.get("episode", []), after, width))
+    if len(curves_of) != len(runs):
+        raise ValueError("runs must have distinct folder names")
+    rows = []
+    names = list(curves_of)
+    for i, first in enumerate(names):
+        for second in names[i + 1 :]:
+            row = {"runs": [first, second]}
+            for measure, index in (("eval", 0), ("train", 1)):
+                a, b = curves_of[first][index], curves_of[second][index]
+                common = sorted(set(a) & set(b))
+                row[f"{measure}_points"] = len(common)
+                row[f"{measure}_mean_abs_gap"] = (
+                    float(np.mean([abs(a[k] - b[k]) for k in common])) if common else None
+                )
+            rows.append(row)
+    return rows
+
+
 def model_curves(runs: list[Path], out: Path) -> list[dict]:
     """Table I's learning curves: for each model, the deterministic evaluations of its
     seeds' runs, their mean and their range (min to max) at each evaluated env step,
@@ -201,3 +249,34 @@ def add_parser(commands) -> None:
         curves(args.runs, args.out, args.window)
 
     curve.set_defaults(handler=handle)
+
+    gap = commands.add_parser("gaps", help="pairwise distances between runs' curves")
+    gap.add_argument("runs", nargs="+", type=Path)
+    gap.add_argument("--after", type=int, default=0, help="env steps: compare past this")
+    gap.add_argument("--bin", type=int, default=2500, help="env steps per training bin")
+    gap.add_argument("--out", type=Path, help="also write the rows as JSON here")
+
+    def handle_gaps(args) -> None:
+        if len(args.runs) < 2:
+            raise ValueError("gaps compares at least two runs")
+        for run in args.runs:
+            if not (run / "metrics.jsonl").is_file():
+                raise ValueError(f"{run} has no metrics.jsonl")
+        rows = gaps(args.runs, args.after, args.bin)
+        for row in rows:
+
+            def shown(value):
+                return "-" if value is None else f"{value:.3f}"
+
+            print(
+                f"{row['runs'][0]} vs {row['runs'][1]}: eval {shown(row['eval_mean_abs_gap'])}"
+                f" ({row['eval_points']} points), train {shown(row['train_mean_abs_gap'])}"
+                f" ({row['train_points']} bins)"
+            )
+        if args.out is not None:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(
+                json.dumps({"after": args.after, "bin": args.bin, "pairs": rows}, indent=1) + "\n"
+            )
+
+    gap.set_defaults(handler=handle_gaps)
