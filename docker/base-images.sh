@@ -14,7 +14,8 @@
 # not reach the network). The images are `docker import`ed from the folders it makes, so
 # nothing is pulled. A base image that exists already is kept (FORCE=1 remakes them).
 #
-#   docker/base-images.sh            # then docker/build-images.sh
+#   docker/base-images.sh                  # all three, then docker/build-images.sh
+#   docker/base-images.sh debian python    # only those (build-images.sh asks for what it uses)
 set -euo pipefail
 
 suite=bookworm
@@ -103,14 +104,26 @@ rust_image() {
     'ENV CARGO_HOME=/usr/local/cargo' 'ENV RUSTUP_HOME=/usr/local/rustup' 'CMD ["bash"]'
 }
 
-if have_image "$prefix/debian:$suite-slim" && have_image "$prefix/python:3.11-slim-$suite" &&
-  have_image "$prefix/rust:1.95-$suite"; then
-  log "all three exist"
+tag_of() {
+  case $1 in
+  debian) echo "$prefix/debian:$suite-slim" ;;
+  python) echo "$prefix/python:3.11-slim-$suite" ;;
+  rust) echo "$prefix/rust:1.95-$suite" ;;
+  *) log "unknown base image $1 (debian, python or rust)"; exit 2 ;;
+  esac
+}
+
+wanted=("$@")
+[ ${#wanted[@]} -gt 0 ] || wanted=(debian python rust)
+missing=()
+for base in "${wanted[@]}"; do
+  have_image "$(tag_of "$base")" || missing+=("$base")
+done
+if [ ${#missing[@]} = 0 ]; then
+  log "${wanted[*]}: all exist"
   exit 0
 fi
 need_root
 mkdir -p "$work"
-debian_image
-python_image
-rust_image
+for base in "${missing[@]}"; do "${base}_image"; done
 docker image ls "$prefix/*"

@@ -8,6 +8,12 @@
 #      registry host or carries them);
 #   3. the two images, each sent only the files it needs, with PIP_OFFLINE=1 / OFFLINE=1.
 #
+# On a Debian bookworm host (the images' own release) the learner image takes the host's
+# release build (cargo build --release, a no-op after scripts/setup.sh) with the libtorch
+# files it loads (docker/Dockerfile.learner-host): the same code compiled once, not twice,
+# which is most of the images' build time. VACM_LEARNER_FROM_SOURCE=1, or any other host,
+# compiles it inside docker/Dockerfile.learner as a registry build does.
+#
 # With a registry, `docker compose -f docker/compose.yaml build` builds the same Dockerfiles
 # on the official base images, online, and this script is not needed.
 #
@@ -34,7 +40,6 @@ logs=${XDG_CACHE_HOME:-$HOME/.cache}/vacm/build-logs
 mkdir -p "$logs"
 [ -x "$python" ] || { log "no $python: run scripts/setup.sh first"; exit 1; }
 docker info >/dev/null 2>&1 || { log "the Docker Engine does not answer (docker info)"; exit 1; }
-timed "base images" docker/base-images.sh
 
 # pip download of exactly the pins (for linux x86_64, CPython 3.11, as the images).
 download_wheels() {
@@ -65,6 +70,32 @@ learner_inputs() {
   touch "$offline/cargo-vendor/.keep"
 }
 
+# Whether this host's binary runs in the bookworm images as it is.
+learner_from_host() {
+  [ "${VACM_LEARNER_FROM_SOURCE:-0}" != 1 ] &&
+    grep -qx 'VERSION_CODENAME=bookworm' /etc/os-release 2>/dev/null
+}
+
+# docker/offline/learner-host/: the host's binary at /usr/local/bin/vacm and every file
+# under the .venv that it loads, at the same absolute path (its rpath points there).
+learner_host_inputs() {
+  local into=$offline/learner-host binary=$root/target/release/vacm lib
+  # In scripts/setup.sh's environment, so that cargo finds its own build up to date.
+  (source "$root/scripts/env.sh" && cd "$root" && cargo build --release --locked --quiet --bin vacm)
+  rm -rf "$into"
+  mkdir -p "$into/usr/local/bin"
+  cp "$binary" "$into/usr/local/bin/vacm"
+  # What the rpath resolves (libtorch_cpu, libc10, libgomp, libcudart, libcupti); the
+  # system's own (libc, libstdc++) are the image's. Each file is copied to its real path
+  # and, where ldd found it through a link (the name the binary asks for), linked there.
+  ldd "$binary" | awk -v venv="$root/.venv/" 'index($3, venv) == 1 {print $3}' | while read -r lib; do
+    cp --parents "$(realpath "$lib")" "$into"
+    mkdir -p "$(dirname "$into$lib")"
+    [ -e "$into$lib" ] || ln -s "$(realpath "$lib")" "$into$lib"
+  done
+  log "learner from the host build: $(du -sh "$into" | cut -f1)"
+}
+
 # `docker build` with a context of just the paths given (tar on stdin).
 build() {
   local dockerfile=$1 tag=$2
@@ -85,6 +116,17 @@ build() {
   log "$tag: $(docker image inspect -f '{{.Size}}' "$tag" | awk '{printf "%.0f MB", $1 / 1e6}')"
 }
 
+# Only the base images these builds start from.
+bases=()
+for image in "${images[@]}"; do
+  case $image in
+  envserver) bases+=(python) ;;
+  learner) if learner_from_host; then bases+=(debian); else bases+=(rust debian); fi ;;
+  *) log "unknown image $image (envserver or learner)"; exit 2 ;;
+  esac
+done
+timed "base images" docker/base-images.sh "${bases[@]}"
+
 for image in "${images[@]}"; do
   case $image in
   envserver)
@@ -94,6 +136,12 @@ for image in "${images[@]}"; do
       envserver proto "$offline/wheels-envserver"
     ;;
   learner)
+    if learner_from_host; then
+      timed "learner host build" learner_host_inputs
+      timed "vacm/learner image" build docker/Dockerfile.learner-host vacm/learner:latest \
+        --build-arg "RUNTIME_IMAGE=$prefix/debian:bookworm-slim" -- "$offline/learner-host"
+      continue
+    fi
     timed "learner wheels and crates" learner_inputs
     timed "vacm/learner image" build docker/Dockerfile.learner vacm/learner:latest \
       --build-arg "RUST_IMAGE=$prefix/rust:1.95-bookworm" \
