@@ -152,6 +152,10 @@ def test_the_page_reads_table1_json(reproduction, tmp_path):
     # VACM against itself: no Welch's p, shown as n/a (null in the JSON).
     assert data["models"]["vacm"]["scenarios"]["base"]["welch_p_vacm"] is None
     assert '<td data-value="nan">n/a</td>' in text
+    # The paired comparisons, one row each, from the JSON too.
+    assert data["paired"] and 'id="paired"' in text
+    shown_pairs = text.count("<tr><td>success</td>") + text.count("<tr><td>drop</td>")
+    assert shown_pairs == len(data["paired"])
     (results / "table1.json").unlink()
     with pytest.raises(ValueError, match="has no table1.json"):
         report.report(results, tmp_path / "none")

@@ -164,6 +164,40 @@ def _statistics(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _paired(pairs: list[dict]) -> str:
+    """``table1.json``'s paired comparisons (:mod:`vacm_analysis.paired`), one row each."""
+    lines = [
+        '<table id="paired"><thead><tr><th>measure</th><th>scenario</th><th>pair</th>'
+        "<th>n</th><th>median difference</th><th>p</th><th>Holm p</th>"
+        "<th>smallest Holm p</th><th>Welch p</th></tr></thead><tbody>"
+    ]
+    for row in pairs:
+        smallest = f"{row['min_p_holm']:.3f}"
+        if not row["can_be_significant"]:
+            smallest += " (cannot reach 0.05)"
+        pair = (
+            f"{MODEL_NAMES.get(row['first'], row['first'])} &minus; "
+            f"{MODEL_NAMES.get(row['second'], row['second'])}"
+        )
+        lines.append(
+            f"<tr><td>{html.escape(row['measure'])}</td>"
+            f"<td>{SCENARIO_NAMES.get(row['scenario'], row['scenario'])}</td>"
+            f"<td>{pair}</td><td>{row['nonzero']}</td>"
+            + _number(_nan(row["median_difference"]), 3)
+            + _number(_nan(row["p"]), 3)
+            + _number(_nan(row["p_holm"]), 3)
+            + f"<td>{smallest}</td>"
+            + _number(_nan(row["welch_p"]), 3)
+            + "</tr>"
+        )
+    lines.append("</tbody></table>")
+    return "\n".join(lines)
+
+
+def _nan(value) -> float:
+    return float("nan") if value is None else float(value)
+
+
 def _figure(source: Path, figures: Path, caption: str) -> str:
     figures.mkdir(parents=True, exist_ok=True)
     target = figures / source.name
@@ -254,6 +288,16 @@ def report(
         "Welch's t-test of VACM against each model, as the paper reports.</p>",
         _statistics(rows),
     ]
+    if table.get("paired"):
+        body += [
+            "<h2>Paired comparisons over seeds</h2>",
+            "<p class='note'>Every pair of models on the seeds both have: the exact two-sided "
+            "Wilcoxon signed-rank test of the per-seed differences (first minus second), "
+            "Holm-corrected over a scenario's pairs, on the success and on the drop from base "
+            "(base minus the changed scenario). With n nonzero differences the test's "
+            "smallest p is 2 / 2^n: the column beside Holm's p says what the seeds allow.</p>",
+            _paired(table["paired"]),
+        ]
     for name, caption in (
         ("table1.png", "Table I by scenario"),
         (

@@ -14,10 +14,14 @@ Under the table: the seeds, episodes, env steps and code versions it rests on, a
 config key (``PLACEMENT_KEYS`` aside) on which its runs disagree, the number format each
 run used among them, since a reproduction may gather runs from several machines.
 
+Beside the table, every pair of models compared seed by seed (:mod:`vacm_analysis.paired`:
+the exact signed-rank test with Holm's correction over a scenario's pairs, and the smallest
+p the seeds allow), on the success and on the drop from base to each changed scenario.
+
 Writes ``table1.md``, ``table1.json`` (the same as data, which the report reads: see
-:func:`summary`), ``table1.csv`` (one row per model and scenario), ``table1.png``, and the
-models' learning curves over seeds as ``curves.png`` and ``curves.csv``
-(:func:`vacm_analysis.curves.model_curves`).
+:func:`summary`), ``table1.csv`` (one row per model and scenario), ``paired.csv`` (one row
+per measure, scenario and pair of models), ``table1.png``, and the models' learning curves
+over seeds as ``curves.png`` and ``curves.csv`` (:func:`vacm_analysis.curves.model_curves`).
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vacm_analysis import paired
 from vacm_analysis.curves import model_curves
 
 MODELS = ("sac", "vision", "cognition", "vacm")
@@ -147,6 +152,26 @@ def scores(runs: list[EvaluatedRun]) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
+def by_seed(runs: list[EvaluatedRun]) -> dict[str, dict[str, dict[int, float]]]:
+    """model -> scenario -> seed -> score, the form the paired comparisons take."""
+    out: dict[str, dict[str, dict[int, float]]] = {}
+    for model in MODELS:
+        for run in runs:
+            if run.model == model:
+                for scenario, value in run.success.items():
+                    if scenario in SCENARIOS:
+                        out.setdefault(model, {}).setdefault(scenario, {})[run.seed] = value
+    return out
+
+
+def comparisons(runs: list[EvaluatedRun]) -> list[dict]:
+    """Every pair of models, paired by seed, on the success per scenario and on the drop
+    from base to each changed scenario (:func:`vacm_analysis.paired.compare`)."""
+    success = by_seed(runs)
+    dropped = {model: paired.drops(scores_) for model, scores_ in success.items()}
+    return paired.compare(success, "success") + paired.compare(dropped, "drop")
+
+
 def statistics(table: dict[str, dict[str, np.ndarray]], reps: int = BOOTSTRAP_REPS) -> list[dict]:
     """One row per model and scenario: mean, std, Welch p against VACM, IQM and its CI,
     and VACM's probability of improvement over the model with its CI."""
@@ -262,6 +287,10 @@ POLICY_NOTES = {
 }
 
 
+def _strict(value):
+    return None if isinstance(value, float) and np.isnan(value) else value
+
+
 def summary(rows: list[dict], runs: list[EvaluatedRun], policy: str = "best") -> dict:
     """Table I as data (``table1.json``): per model its seeds and, per scenario, its row's
     numbers (NaN as null); then what the table rests on, for :func:`notes`."""
@@ -291,6 +320,7 @@ def summary(rows: list[dict], runs: list[EvaluatedRun], policy: str = "best") ->
             key: [json.loads(value) for value in values]
             for key, values in config_differences(runs).items()
         },
+        "paired": [{k: _strict(v) for k, v in row.items()} for row in comparisons(runs)],
     }
 
 
@@ -321,6 +351,47 @@ def notes(table: dict) -> list[str]:
     ]
 
 
+def paired_lines(pairs: list[dict]) -> list[str]:
+    """The paired comparisons as a Markdown table, with what the seeds allow said first."""
+    if not pairs:
+        return []
+    per_scenario = max(
+        sum(1 for r in pairs if (r["measure"], r["scenario"]) == (row["measure"], row["scenario"]))
+        for row in pairs
+    )
+    lines = [
+        "Paired comparisons over the seeds both models have: the exact two-sided Wilcoxon"
+        " signed-rank test on the per-seed differences (first minus second; equal seeds"
+        f" dropped), Holm-corrected over the {per_scenario} pairs of a scenario. With n nonzero"
+        " differences its smallest p is 2 / 2^n, so Holm over"
+        f" {per_scenario} pairs needs n >= {paired.seeds_needed(per_scenario)} before any"
+        " pair can be significant at 0.05; rows that cannot say so. Drop: base minus the"
+        " changed scenario, per run.",
+        "",
+        "| measure | scenario | pair | n | median difference | p | Holm p | smallest Holm p"
+        " | Welch p |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in pairs:
+        holm_cell = _number(_nan(row["p_holm"]))
+        if row.get("significant"):
+            holm_cell += " *"
+        smallest = _number(row["min_p_holm"])
+        if not row["can_be_significant"]:
+            smallest += " (cannot reach 0.05)"
+        lines.append(
+            f"| {row['measure']} | {SCENARIO_NAMES.get(row['scenario'], row['scenario'])} | "
+            f"{MODEL_NAMES[row['first']]} - {MODEL_NAMES[row['second']]} | {row['nonzero']} | "
+            f"{_number(_nan(row['median_difference']))} | {_number(_nan(row['p']))} | "
+            f"{holm_cell} | {smallest} | {_number(_nan(row['welch_p']))} |"
+        )
+    return lines
+
+
+def _nan(value) -> float:
+    return float("nan") if value is None else float(value)
+
+
 def markdown(rows: list[dict], runs: list[EvaluatedRun], policy: str = "best") -> str:
     models = [m for m in MODELS if any(r["model"] == m for r in rows)]
     lines = ["Success rate, mean +- std over seeds (Welch's p of VACM against the model):", ""]
@@ -332,8 +403,12 @@ def markdown(rows: list[dict], runs: list[EvaluatedRun], policy: str = "best") -
         "",
     ]
     lines += _table(rows, models, _interval_cell)
-    for note in notes(summary(rows, runs, policy)):
+    data = summary(rows, runs, policy)
+    for note in notes(data):
         lines += ["", note]
+    pairs = paired_lines(data["paired"])
+    if pairs:
+        lines += ["", *pairs]
     return "\n".join(lines) + "\n"
 
 
@@ -379,11 +454,22 @@ def table1(
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+    pairs = comparisons(evaluated)
+    if pairs:
+        with open(out / "paired.csv", "w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(pairs[0]))
+            writer.writeheader()
+            writer.writerows(
+                {k: " ".join(map(str, v)) if k == "seeds" else v for k, v in row.items()}
+                for row in pairs
+            )
     figure(rows, out / "table1.png")
     with_metrics = [run for run in runs if (run / "metrics.jsonl").is_file()]
     if with_metrics:
         model_curves(with_metrics, out / "curves.png")
-    print(f"wrote {out / 'table1.md'}, table1.json, table1.csv, table1.png and curves.png")
+    print(
+        f"wrote {out / 'table1.md'}, table1.json, table1.csv, paired.csv, table1.png and curves.png"
+    )
     return rows
 
 
