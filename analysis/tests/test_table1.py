@@ -49,11 +49,25 @@ def test_table_has_the_papers_statistics(runs, tmp_path):
     welch = stats.ttest_ind([0.85, 0.87, 0.89], [0.70, 0.72, 0.74], equal_var=False).pvalue
     assert sac["welch_p_vacm"] == pytest.approx(welch)
     assert np.isnan(vacm["welch_p_vacm"])  # VACM is not tested against itself
+    # Three seeds: rliable's statistics would be the mean and the range, so they are n/a.
+    assert np.isnan(sac["iqm"]) and np.isnan(sac["iqm_ci_low"]) and np.isnan(sac["p_vacm_better"])
+    assert "fewer than 5 seeds" in (tmp_path / "out" / "table1.md").read_text()
+
+
+def test_five_seeds_get_rliables_statistics_reproducibly(tmp_path):
+    made = []
+    for seed in range(5):
+        made.append(fake_run(tmp_path, "sac", seed, 0.98, 0.70 + 0.02 * seed, 0.6))
+        made.append(fake_run(tmp_path, "vacm", seed, 0.97, 0.85 + 0.02 * seed, 0.8))
+    rows = table1.table1(made, tmp_path / "out", reps=REPS)
+    sac = next(r for r in rows if (r["model"], r["scenario"]) == ("sac", "object_change"))
     # VACM beats SAC on every seed pair here: the probability of improvement is 1.
     assert sac["p_vacm_better"] == pytest.approx(1.0)
     assert sac["iqm_ci_low"] <= sac["iqm"] <= sac["iqm_ci_high"]
+    # The IQM of 0.70..0.78 trims a quarter at each end.
+    assert sac["iqm"] == pytest.approx(0.74)
     # Reproducible: the bootstrap is seeded.
-    again = table1.table1(runs, tmp_path / "again", reps=REPS)
+    again = table1.table1(made, tmp_path / "again", reps=REPS)
     assert json.dumps(again) == json.dumps(rows)
 
 

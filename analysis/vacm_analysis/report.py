@@ -147,7 +147,13 @@ def _statistics(rows: list[dict]) -> str:
             f"<tr><td>{MODEL_NAMES.get(row['model'], row['model'])}</td>"
             f"<td>{SCENARIO_NAMES.get(row['scenario'], row['scenario'])}</td>"
             + _number(row["iqm"])
-            + f"<td>[{float(row['iqm_ci_low']):.3f}, {float(row['iqm_ci_high']):.3f}]</td>"
+            + "<td>"
+            + (
+                "n/a"
+                if row["iqm_ci_low"] != row["iqm_ci_low"]  # NaN
+                else f"[{float(row['iqm_ci_low']):.3f}, {float(row['iqm_ci_high']):.3f}]"
+            )
+            + "</td>"
             + _number(row["p_vacm_better"], 2)
             + "<td>"
             + (
@@ -284,8 +290,9 @@ def report(
         _table_one(rows),
         "<h2>Statistics for few seeds</h2>",
         "<p class='note'>Interquartile mean with a 95% stratified-bootstrap interval, the "
-        "probability that VACM improves on each model (Agarwal et al. 2021, rliable), and "
-        "Welch's t-test of VACM against each model, as the paper reports.</p>",
+        "probability that VACM improves on each model (Agarwal et al. 2021, rliable; n/a "
+        "where a model has fewer than 5 seeds), and Welch's t-test of VACM against each "
+        "model, as the paper reports.</p>",
         _statistics(rows),
     ]
     if table.get("paired"):

@@ -69,6 +69,9 @@ PLACEMENT_KEYS = frozenset(
     }
 )
 BOOTSTRAP_REPS = 2000
+# rliable's statistics only from this many seeds a model: below it the IQM trims nothing
+# (it is the mean) and a bootstrap interval is the seeds' range, which reads as more.
+MIN_SEEDS_FOR_RLIABLE = 5
 BOOTSTRAP_SEED = 0  # the intervals are reproducible
 
 
@@ -193,14 +196,14 @@ def statistics(table: dict[str, dict[str, np.ndarray]], reps: int = BOOTSTRAP_RE
             random_state=np.random.RandomState(BOOTSTRAP_SEED),
         )
         improvement, improvement_ci = {}, {}
-        # With one seed a side the probability of improvement is 0, 0.5 or 1 and its
-        # bootstrap interval a point: it would read as certainty, so it is left out (n/a),
-        # as Welch's p is.
-        if len(present.get("vacm", ())) > 1:
+        # With few seeds a side the probability of improvement is a coarse fraction and its
+        # bootstrap interval the seeds' range: it would read as more than it is, so it is
+        # left out (n/a) below MIN_SEEDS_FOR_RLIABLE a side.
+        if len(present.get("vacm", ())) >= MIN_SEEDS_FOR_RLIABLE:
             pairs = {
                 m: (as_runs["vacm"], as_runs[m])
                 for m in as_runs
-                if m != "vacm" and len(present[m]) > 1
+                if m != "vacm" and len(present[m]) >= MIN_SEEDS_FOR_RLIABLE
             }
             if pairs:
                 improvement, improvement_ci = rly.get_interval_estimates(
@@ -210,6 +213,7 @@ def statistics(table: dict[str, dict[str, np.ndarray]], reps: int = BOOTSTRAP_RE
                     random_state=np.random.RandomState(BOOTSTRAP_SEED),
                 )
         for model, values in present.items():
+            enough = len(values) >= MIN_SEEDS_FOR_RLIABLE
             welch = float("nan")
             if (
                 model != "vacm"
@@ -226,9 +230,9 @@ def statistics(table: dict[str, dict[str, np.ndarray]], reps: int = BOOTSTRAP_RE
                     "mean": float(values.mean()),
                     "std": float(values.std(ddof=1)) if len(values) > 1 else float("nan"),
                     "welch_p_vacm": welch,
-                    "iqm": float(iqm[model][0]),
-                    "iqm_ci_low": float(iqm_ci[model][0, 0]),
-                    "iqm_ci_high": float(iqm_ci[model][1, 0]),
+                    "iqm": float(iqm[model][0]) if enough else float("nan"),
+                    "iqm_ci_low": float(iqm_ci[model][0, 0]) if enough else float("nan"),
+                    "iqm_ci_high": float(iqm_ci[model][1, 0]) if enough else float("nan"),
                     "p_vacm_better": float(improvement[model][0])
                     if model in improvement
                     else float("nan"),
@@ -399,7 +403,8 @@ def markdown(rows: list[dict], runs: list[EvaluatedRun], policy: str = "best") -
     lines += [
         "",
         "Interquartile mean [95% stratified-bootstrap CI]; probability that VACM improves on"
-        " the model [95% CI] (rliable):",
+        f" the model [95% CI] (rliable; n/a where a model has fewer than {MIN_SEEDS_FOR_RLIABLE}"
+        " seeds, for there the IQM is the mean and the interval the seeds' range):",
         "",
     ]
     lines += _table(rows, models, _interval_cell)
