@@ -76,7 +76,8 @@ def test_gaps_compare_only_the_points_past_the_cut_that_both_runs_have(tmp_path)
     a = run(
         "a", [(5000, 0.1), (10000, 0.5), (15000, 0.9)], [(9000, 0.2), (11000, 0.6), (12000, 0.8)]
     )
-    b = run("b", [(5000, 0.9), (10000, 0.4), (15000, 0.6), (20000, 1.0)], [(11000, 0.5)])
+    # b resumed at 4: its evaluations sit 4 env steps past a's, in the same bins.
+    b = run("b", [(5004, 0.9), (10004, 0.4), (15004, 0.6), (20004, 1.0)], [(11000, 0.5)])
     (pair,) = plots.gaps([a, b], after=7500, width=2500)
     assert pair["runs"] == ["a", "b"]
     # 5000 is before the cut and 20000 only in b: the gap is over 10000 and 15000.

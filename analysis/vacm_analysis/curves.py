@@ -10,8 +10,10 @@ Also writes the plotted data as ``curves.csv`` beside the image.
     python -m vacm_analysis gaps RUN RUN [RUN ...] --after STEPS --out gaps.json
 
 How far apart runs' curves are, pair by pair, from ``--after`` env steps on: the mean
-absolute difference of their deterministic evaluations at the env steps both evaluated,
-and of their training episodes' success averaged in bins of ``--bin`` env steps. Two runs
+absolute difference of their deterministic evaluations and of their training episodes'
+success, each averaged in bins of ``--bin`` env steps, over the bins both runs have (a
+resumed run's schedule counts from the step it resumed at, so its evaluations can sit a
+few env steps off the other runs': binning pairs them). Two runs
 of one seed differ (the learner is asynchronous), so a run is compared with the others by
 these gaps, not by equality.
 """
@@ -122,27 +124,25 @@ def curves(runs: list[Path], out: Path, window: int = 20) -> None:
     print(f"wrote {out} and {out.with_suffix('.csv')}")
 
 
-def binned_success(episodes: list[dict], after: int, width: int) -> dict[int, float]:
-    """Training episodes' mean success per bin of ``width`` env steps (the bin's start),
-    for episodes ending past ``after``."""
+def binned_success(
+    records: list[dict], after: int, width: int, key: str = "success"
+) -> dict[int, float]:
+    """Records' mean ``key`` per bin of ``width`` env steps (the bin's start), for records
+    past ``after``."""
     bins: dict[int, list[float]] = {}
-    for e in episodes:
+    for e in records:
         if e["env_steps"] > after:
-            bins.setdefault(e["env_steps"] // width * width, []).append(e["success"])
+            bins.setdefault(e["env_steps"] // width * width, []).append(e[key])
     return {start: float(np.mean(values)) for start, values in bins.items()}
 
 
 def gaps(runs: list[Path], after: int, width: int = 2500) -> list[dict]:
-    """Every pair's mean absolute gap in evaluation and binned training success past
-    ``after`` env steps, over the points both runs have (``points`` says how many)."""
+    """Every pair's mean absolute gap in binned evaluation and training success past
+    ``after`` env steps, over the bins both runs have (``points`` says how many)."""
     curves_of = {}
     for run in runs:
         metrics = read_metrics(run)
-        evals = {
-            e["env_steps"]: e["success_mean"]
-            for e in metrics.get("eval", [])
-            if e["env_steps"] > after
-        }
+        evals = binned_success(metrics.get("eval", []), after, width, "success_mean")
         curves_of[run.name] = (evals, binned_success(metrics.get("episode", []), after, width))
     if len(curves_of) != len(runs):
         raise ValueError("runs must have distinct folder names")
