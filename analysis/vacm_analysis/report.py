@@ -78,9 +78,10 @@ window.addEventListener('load', function () {
 """
 
 
-def _number(value: float | str, digits: int = 3) -> str:
-    """A table cell: the rounded number shown, the exact one in data-value."""
-    value = float(value)
+def _number(value: float | str | None, digits: int = 3) -> str:
+    """A table cell: the rounded number shown, the exact one in data-value (n/a for NaN and
+    for the JSON's null)."""
+    value = float("nan") if value is None else float(value)
     if value != value:  # NaN
         return '<td data-value="nan">n/a</td>'
     return f'<td data-value="{value!r}">{value:.{digits}f}</td>'
@@ -136,6 +137,14 @@ def _table_one(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _interval(low: float, high: float, digits: int) -> str:
+    """A table cell "[low, high]", or n/a where the interval was not computed (NaN)."""
+    low, high = float(low), float(high)
+    if low != low:  # NaN
+        return "<td>n/a</td>"
+    return f"<td>[{low:.{digits}f}, {high:.{digits}f}]</td>"
+
+
 def _statistics(rows: list[dict]) -> str:
     lines = [
         '<table id="statistics"><thead><tr><th>model</th><th>scenario</th><th>IQM</th>'
@@ -147,22 +156,9 @@ def _statistics(rows: list[dict]) -> str:
             f"<tr><td>{MODEL_NAMES.get(row['model'], row['model'])}</td>"
             f"<td>{SCENARIO_NAMES.get(row['scenario'], row['scenario'])}</td>"
             + _number(row["iqm"])
-            + "<td>"
-            + (
-                "n/a"
-                if row["iqm_ci_low"] != row["iqm_ci_low"]  # NaN
-                else f"[{float(row['iqm_ci_low']):.3f}, {float(row['iqm_ci_high']):.3f}]"
-            )
-            + "</td>"
+            + _interval(row["iqm_ci_low"], row["iqm_ci_high"], 3)
             + _number(row["p_vacm_better"], 2)
-            + "<td>"
-            + (
-                "n/a"
-                if row["p_vacm_better_ci_low"] != row["p_vacm_better_ci_low"]  # NaN
-                else f"[{float(row['p_vacm_better_ci_low']):.2f}, "
-                f"{float(row['p_vacm_better_ci_high']):.2f}]"
-            )
-            + "</td>"
+            + _interval(row["p_vacm_better_ci_low"], row["p_vacm_better_ci_high"], 2)
             + _number(row["welch_p_vacm"], 3)
             + "</tr>"
         )
@@ -189,19 +185,15 @@ def _paired(pairs: list[dict]) -> str:
             f"<tr><td>{html.escape(row['measure'])}</td>"
             f"<td>{SCENARIO_NAMES.get(row['scenario'], row['scenario'])}</td>"
             f"<td>{pair}</td><td>{row['nonzero']}</td>"
-            + _number(_nan(row["median_difference"]), 3)
-            + _number(_nan(row["p"]), 3)
-            + _number(_nan(row["p_holm"]), 3)
+            + _number(row["median_difference"], 3)
+            + _number(row["p"], 3)
+            + _number(row["p_holm"], 3)
             + f"<td>{smallest}</td>"
-            + _number(_nan(row["welch_p"]), 3)
+            + _number(row["welch_p"], 3)
             + "</tr>"
         )
     lines.append("</tbody></table>")
     return "\n".join(lines)
-
-
-def _nan(value) -> float:
-    return float("nan") if value is None else float(value)
 
 
 def _figure(source: Path, figures: Path, caption: str) -> str:

@@ -247,8 +247,9 @@ def statistics(table: dict[str, dict[str, np.ndarray]], reps: int = BOOTSTRAP_RE
     return rows
 
 
-def _number(value: float, digits: int = 3) -> str:
-    return "n/a" if np.isnan(value) else f"{value:.{digits}f}"
+def _number(value: float | None, digits: int = 3) -> str:
+    """A rounded number, or n/a for NaN and for the JSON's null."""
+    return "n/a" if value is None or np.isnan(value) else f"{value:.{digits}f}"
 
 
 def _table(rows: list[dict], models: list[str], cell) -> list[str]:
@@ -295,9 +296,17 @@ def _strict(value):
     return None if isinstance(value, float) and np.isnan(value) else value
 
 
-def summary(rows: list[dict], runs: list[EvaluatedRun], policy: str = "best") -> dict:
+def summary(
+    rows: list[dict],
+    runs: list[EvaluatedRun],
+    policy: str = "best",
+    pairs: list[dict] | None = None,
+) -> dict:
     """Table I as data (``table1.json``): per model its seeds and, per scenario, its row's
-    numbers (NaN as null); then what the table rests on, for :func:`notes`."""
+    numbers (NaN as null); then what the table rests on, for :func:`notes`, and the paired
+    comparisons (``pairs``, :func:`comparisons` of the runs where not given)."""
+    if pairs is None:
+        pairs = comparisons(runs)
     models = [m for m in MODELS if any(r["model"] == m for r in rows)]
     steps = sorted({r.env_steps for r in runs if r.env_steps is not None})
     return {
@@ -324,7 +333,7 @@ def summary(rows: list[dict], runs: list[EvaluatedRun], policy: str = "best") ->
             key: [json.loads(value) for value in values]
             for key, values in config_differences(runs).items()
         },
-        "paired": [{k: _strict(v) for k, v in row.items()} for row in comparisons(runs)],
+        "paired": [{k: _strict(v) for k, v in row.items()} for row in pairs],
     }
 
 
@@ -377,7 +386,7 @@ def paired_lines(pairs: list[dict]) -> list[str]:
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for row in pairs:
-        holm_cell = _number(_nan(row["p_holm"]))
+        holm_cell = _number(row["p_holm"])
         if row.get("significant"):
             holm_cell += " *"
         smallest = _number(row["min_p_holm"])
@@ -386,17 +395,16 @@ def paired_lines(pairs: list[dict]) -> list[str]:
         lines.append(
             f"| {row['measure']} | {SCENARIO_NAMES.get(row['scenario'], row['scenario'])} | "
             f"{MODEL_NAMES[row['first']]} - {MODEL_NAMES[row['second']]} | {row['nonzero']} | "
-            f"{_number(_nan(row['median_difference']))} | {_number(_nan(row['p']))} | "
-            f"{holm_cell} | {smallest} | {_number(_nan(row['welch_p']))} |"
+            f"{_number(row['median_difference'])} | {_number(row['p'])} | "
+            f"{holm_cell} | {smallest} | {_number(row['welch_p'])} |"
         )
     return lines
 
 
-def _nan(value) -> float:
-    return float("nan") if value is None else float(value)
-
-
-def markdown(rows: list[dict], runs: list[EvaluatedRun], policy: str = "best") -> str:
+def markdown(
+    rows: list[dict], runs: list[EvaluatedRun], policy: str = "best", data: dict | None = None
+) -> str:
+    """The table as Markdown; ``data`` is its :func:`summary`, computed here if not given."""
     models = [m for m in MODELS if any(r["model"] == m for r in rows)]
     lines = ["Success rate, mean +- std over seeds (Welch's p of VACM against the model):", ""]
     lines += _table(rows, models, _mean_cell)
@@ -408,7 +416,8 @@ def markdown(rows: list[dict], runs: list[EvaluatedRun], policy: str = "best") -
         "",
     ]
     lines += _table(rows, models, _interval_cell)
-    data = summary(rows, runs, policy)
+    if data is None:
+        data = summary(rows, runs, policy)
     for note in notes(data):
         lines += ["", note]
     pairs = paired_lines(data["paired"])
@@ -450,16 +459,16 @@ def table1(
 ) -> list[dict]:
     evaluated = [read_run(run, policy) for run in runs]
     rows = statistics(scores(evaluated), reps)
+    pairs = comparisons(evaluated)
+    data = summary(rows, evaluated, policy, pairs)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "table1.md").write_text(markdown(rows, evaluated, policy))
+    (out / "table1.md").write_text(markdown(rows, evaluated, policy, data))
     # Strict JSON (null, not NaN), so that any reader takes it.
-    data = json.dumps(summary(rows, evaluated, policy), indent=2, allow_nan=False)
-    (out / "table1.json").write_text(data + "\n")
+    (out / "table1.json").write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")
     with open(out / "table1.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    pairs = comparisons(evaluated)
     if pairs:
         with open(out / "paired.csv", "w", newline="") as handle:
             writer = csv.DictWriter(handle, fieldnames=list(pairs[0]))
