@@ -694,6 +694,17 @@ fn resume_continues_from_the_saved_step() {
         "{second_updates} updates after resuming at {saved_steps} steps with {saved_updates}: \
          the resumed run warmed up again"
     );
+    // Nor does it forgive what the stopped run was behind at its checkpoint (the learner
+    // trails the actors by up to FAST's 100 steps): both end within that lead of the
+    // budget, one update per env step past the warm-up, where a forgiven debt would add it.
+    let behind = |steps: u64, updates: u64| steps as i64 - 300 - updates as i64;
+    for (steps, updates) in [(saved_steps, saved_updates), (second_steps, second_updates)] {
+        assert!(
+            behind(steps, updates) <= 100 + 16,
+            "{updates} updates at {steps} env steps (resumed at {saved_steps} with \
+             {saved_updates}): more than the lead behind the budget"
+        );
+    }
     let runs = std::fs::read_to_string(out.join("runs.jsonl")).unwrap();
     assert_eq!(runs.lines().count(), 2);
     assert!(runs.lines().nth(1).unwrap().contains("\"resumed\":true"));

@@ -12,18 +12,22 @@ pub const STATUS_EVERY: Duration = Duration::from_secs(30);
 /// warm-up of `warmup_steps`. The learner updates while it owes; the actors wait while they
 /// are too far ahead of it.
 ///
-/// A fresh run warms up from step 0. A resumed run starts with the replay its checkpoint
-/// covered (`run.persist_replay`): it warms up only for what that replay lacks of
-/// `warmup_steps` transitions, so not at all after its first warm-up. Without a stored
-/// replay (turned off, or a run from before it was stored) it starts empty and warms up
-/// again from where it stands (on its policy's actions, not random ones). Either way it
-/// owes nothing for its earlier steps beyond the updates it made: otherwise it would owe
-/// one update per env step at once and draw them all from its first few episodes.
+/// A fresh run warms up from step 0. A resumed run whose stored replay came back with at
+/// least a warm-up's transitions (`run.persist_replay`) continues the budget of the run that
+/// stopped: it owes what that run owed at its checkpoint, including the updates it was
+/// behind by then (the learner trails the actors by up to `run.max_lead_steps`), so the two
+/// make the same number of updates by the same env step. A stored replay with fewer
+/// transitions (a checkpoint inside the first warm-up, or segments dropped as damaged)
+/// warms up for what it lacks. Without a stored replay (turned off, or a run from before it
+/// was stored) the run starts empty and warms up again from where it stands (on its
+/// policy's actions, not random ones), owing nothing for its earlier steps: otherwise it
+/// would owe its whole debt at once and draw it from its first few episodes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UpdateBudget {
     /// The env step at which the warm-up ends and updates are owed again.
     warm_until: u64,
-    start_updates: u64,
+    /// Updates owed at `warm_until`.
+    owed_at_warm_until: f64,
     updates_per_step: f64,
 }
 
@@ -31,9 +35,18 @@ impl UpdateBudget {
     /// The budget of a run standing at `env_steps` and `updates` (0 and 0, or a resumed
     /// run's counters) with `replay_transitions` in its replay.
     pub fn new(sac: &SacConfig, env_steps: u64, updates: u64, replay_transitions: usize) -> Self {
+        let lacking = sac.warmup_steps.saturating_sub(replay_transitions as u64);
+        // What the stopped run was behind by at its checkpoint; it counts only when the
+        // replay came back whole enough to skip the warm-up.
+        let behind = if lacking == 0 {
+            let owed = env_steps.saturating_sub(sac.warmup_steps) as f64 * sac.updates_per_step;
+            (owed - updates as f64).max(0.0)
+        } else {
+            0.0
+        };
         Self {
-            warm_until: env_steps + sac.warmup_steps.saturating_sub(replay_transitions as u64),
-            start_updates: updates,
+            warm_until: env_steps + lacking,
+            owed_at_warm_until: updates as f64 + behind,
             updates_per_step: sac.updates_per_step,
         }
     }
@@ -41,7 +54,7 @@ impl UpdateBudget {
     /// Updates owed after `env_steps`.
     pub fn owed(&self, env_steps: u64) -> f64 {
         let past_warm_up = env_steps.saturating_sub(self.warm_until);
-        self.start_updates as f64 + past_warm_up as f64 * self.updates_per_step
+        self.owed_at_warm_until + past_warm_up as f64 * self.updates_per_step
     }
 
     /// Whether the replay is still filling before updates (re)start.
@@ -59,6 +72,16 @@ pub enum StopReason {
     WallTime,
     /// Ctrl-C, or the caller's shutdown signal.
     Interrupted,
+}
+
+/// The first multiple of `every` past `env_steps` (never, for 0): a resumed run keeps the
+/// grid of the run that stopped, so their evaluations line up.
+fn next_multiple_after(env_steps: u64, every: u64) -> u64 {
+    if every == 0 {
+        u64::MAX
+    } else {
+        (env_steps / every + 1).saturating_mul(every)
+    }
 }
 
 /// When a run evaluates, checkpoints, reports and stops.
@@ -82,12 +105,8 @@ impl RunSchedule {
                 .then(|| Duration::from_secs_f64(run.wall_time_limit_s)),
             eval_every: run.eval_every,
             checkpoint_every: run.checkpoint_every,
-            next_eval: if run.eval_every > 0 {
-                env_steps + run.eval_every
-            } else {
-                u64::MAX
-            },
-            next_checkpoint: env_steps + run.checkpoint_every,
+            next_eval: next_multiple_after(env_steps, run.eval_every),
+            next_checkpoint: next_multiple_after(env_steps, run.checkpoint_every),
             next_status: now + STATUS_EVERY,
         }
     }
@@ -167,7 +186,31 @@ mod tests {
     }
 
     #[test]
-    fn a_resumed_run_warms_up_again_only_for_what_its_replay_lacks() {
+    fn a_resumed_run_with_its_replay_continues_the_budget_of_the_run_that_stopped() {
+        let sac = SacConfig {
+            warmup_steps: 100,
+            updates_per_step: 0.5,
+            ..SacConfig::default()
+        };
+        let uninterrupted = UpdateBudget::new(&sac, 0, 0, 0);
+        // Saved at 5000 env steps after 2300 updates, 150 behind what it owed (2450).
+        let resumed = UpdateBudget::new(&sac, 5000, 2300, 4000);
+        assert!(!resumed.warming_up(5000));
+        for env_steps in [5000, 5001, 6000, 70_000] {
+            assert_eq!(resumed.owed(env_steps), uninterrupted.owed(env_steps));
+        }
+        // Ahead of the budget (a run resumed with fewer updates per step) it owes no debt.
+        let ahead = UpdateBudget::new(&sac, 5000, 3000, 4000);
+        assert_eq!(ahead.owed(5000), 3000.0);
+        assert_eq!(ahead.owed(5200), 3100.0);
+        // A checkpoint inside the first warm-up, replay and all: the same warm-up's end.
+        let early = UpdateBudget::new(&sac, 60, 0, 60);
+        assert!(early.warming_up(99) && !early.warming_up(100));
+        assert_eq!(early.owed(300), uninterrupted.owed(300));
+    }
+
+    #[test]
+    fn a_resumed_run_without_its_replay_warms_up_again_and_owes_no_debt() {
         let sac = SacConfig {
             warmup_steps: 100,
             updates_per_step: 1.0,
@@ -181,13 +224,10 @@ mod tests {
         assert!(resumed.warming_up(5099) && !resumed.warming_up(5100));
         assert_eq!(resumed.owed(5100), 4800.0);
         assert_eq!(resumed.owed(5300), 5000.0);
-        // With its stored replay back (more than a warm-up's transitions) it owes on at once.
-        let with_replay = UpdateBudget::new(&sac, 5000, 4800, 4000);
-        assert!(!with_replay.warming_up(5000));
-        assert_eq!(with_replay.owed(5200), 5000.0);
-        // A replay of 40 transitions leaves 60 to warm up.
+        // A replay of 40 transitions (the rest dropped as damaged) leaves 60 to warm up.
         let short = UpdateBudget::new(&sac, 5000, 4800, 40);
         assert!(short.warming_up(5059) && !short.warming_up(5060));
+        assert_eq!(short.owed(5160), 4900.0);
     }
 
     #[test]
@@ -203,9 +243,13 @@ mod tests {
             .filter(|&s| schedule.checkpoint_due(s))
             .collect();
         assert_eq!(checkpoints, [400, 800]);
-        // A resumed run counts from where it stands; eval_every = 0 never evaluates.
+        // A resumed run keeps the grid of the run that stopped; eval_every = 0 never
+        // evaluates.
         let mut resumed = RunSchedule::new(&run(), 700, Instant::now());
-        assert!(!resumed.evaluation_due(900) && resumed.evaluation_due(1000));
+        assert!(!resumed.evaluation_due(899) && resumed.evaluation_due(900));
+        assert!(!resumed.checkpoint_due(799) && resumed.checkpoint_due(800));
+        let mut on_the_grid = RunSchedule::new(&run(), 600, Instant::now());
+        assert!(!on_the_grid.evaluation_due(600) && on_the_grid.evaluation_due(900));
         let mut never = RunSchedule::new(
             &RunConfig {
                 eval_every: 0,
