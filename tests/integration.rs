@@ -261,7 +261,7 @@ fn evaluates_on_held_out_seeds(model: &str, out: &Path) {
     };
     let first = read();
     let scenarios = first["scenarios"].as_object().unwrap();
-    assert_eq!(scenarios.len(), 3, "{first}");
+    assert_eq!(scenarios.len(), 4, "{first}"); // base and the three changes
     for (scenario, result) in scenarios {
         let success = result["success_mean"].as_f64().unwrap();
         assert_eq!(result["episodes"], 8);
@@ -278,7 +278,7 @@ fn evaluates_on_held_out_seeds(model: &str, out: &Path) {
         "{model} on held-out base seeds: {base:.3}"
     );
     let csv = std::fs::read_to_string(out.join("eval/best.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 3 * 8);
+    assert_eq!(csv.lines().count(), 1 + 4 * 8);
     let seed: i64 = csv
         .lines()
         .nth(1)
@@ -292,11 +292,22 @@ fn evaluates_on_held_out_seeds(model: &str, out: &Path) {
         seed >= 1 << 62,
         "held-out seeds lie in [2^62, 2^62 + 2^61): {seed}"
     );
-    assert!(eval(&[]).status.success());
+    // Spread over two workers, batch by batch: the same episodes, the same numbers.
+    let spread = eval(&["--workers", "2"]);
+    assert!(
+        spread.status.success(),
+        "{}",
+        String::from_utf8_lossy(&spread.stderr)
+    );
     assert_eq!(
         read()["scenarios"],
         first["scenarios"],
         "same run, same seed: same numbers"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("eval/best.csv")).unwrap(),
+        csv,
+        "two workers played other episodes, or scored them otherwise"
     );
     let refused = eval(&["--scenarios", "fog"]);
     assert!(!refused.status.success());

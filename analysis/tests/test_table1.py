@@ -13,7 +13,9 @@ from vacm_analysis import cli, curves, table1
 REPS = 200  # bootstrap resamples: enough for the tests' checks, and quick
 
 
-def fake_run(root, model, seed, base, object_change, env_dynamics, episodes=20, gamma=0.95):
+def fake_run(
+    root, model, seed, base, object_change, env_dynamics, episodes=20, gamma=0.95, unseen=None
+):
     run = root / f"{model}-seed{seed}"
     (run / "eval").mkdir(parents=True)
     (run / "config.toml").write_text(
@@ -21,9 +23,12 @@ def fake_run(root, model, seed, base, object_change, env_dynamics, episodes=20, 
         f"[run]\nseed = {seed}\ntorch_threads = {seed + 1}\n"
     )
     (run / "summary.json").write_text(json.dumps({"env_steps": 50_000 + seed}))
+    values = {"base": base, "object_change": object_change, "env_dynamics": env_dynamics}
+    if unseen is not None:  # runs evaluated before the column existed have none
+        values["unseen_textures"] = unseen
     scenarios = {
         name: {"success_mean": value, "success_std": 0.0, "episodes": episodes}
-        for name, value in zip(table1.SCENARIOS, (base, object_change, env_dynamics), strict=True)
+        for name, value in values.items()
     }
     (run / "eval" / "best.json").write_text(
         json.dumps({"scenarios": scenarios, "code_version": "0.1.0 (test)"})
@@ -162,3 +167,21 @@ def test_the_table_says_whether_its_runs_were_trained_alike(runs, tmp_path):
     differences = table1.summary([], [table1.read_run(r) for r in [*runs, other]])
     assert differences["config_differences"]["precision used"] == ["bfloat16", "float32", None]
     assert differences["config_differences"]["sac.gamma"] == [0.95, 0.99]
+
+
+def test_the_unseen_textures_column_where_runs_have_it(tmp_path):
+    older = [fake_run(tmp_path / "older", "sac", seed, 0.98, 0.7, 0.6) for seed in range(2)]
+    table1.table1(older, tmp_path / "older-out", reps=REPS)
+    assert (
+        "Unseen textures (not in the paper)" not in (tmp_path / "older-out/table1.md").read_text()
+    )
+    runs = [
+        fake_run(tmp_path, model, seed, 0.98, 0.7, 0.6, unseen=0.5 + 0.1 * seed)
+        for model in ("sac", "vacm")
+        for seed in range(2)
+    ]
+    rows = table1.table1(runs, tmp_path / "out", reps=REPS)
+    unseen = {r["model"]: r for r in rows if r["scenario"] == "unseen_textures"}
+    assert unseen["sac"]["mean"] == pytest.approx(0.55) and unseen["sac"]["seeds"] == 2
+    text = (tmp_path / "out" / "table1.md").read_text()
+    assert "| Unseen textures |" in text and "Unseen textures (not in the paper)" in text

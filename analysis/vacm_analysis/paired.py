@@ -111,7 +111,7 @@ def compare(
 
 
 def _scenario_order(scenario: str) -> tuple[int, str]:
-    known = ("base", "object_change", "env_dynamics")
+    known = ("base", "object_change", "env_dynamics", "unseen_textures")
     return (known.index(scenario) if scenario in known else len(known), scenario)
 
 

@@ -130,8 +130,12 @@ def _table_one(rows: list[dict]) -> str:
                     f'<td data-model="{model}" data-scenario="{scenario}" '
                     f'data-value="{mean!r}">{mean:.3f}{spread}</td>'
                 )
-            paper_mean, paper_std = PAPER_TABLE1[model][scenario]
-            cells.append(f'<td class="paper">{paper_mean:.3f} &plusmn; {paper_std:.3f}</td>')
+            paper = PAPER_TABLE1[model].get(scenario)
+            cells.append(
+                '<td class="paper">-</td>'  # a column the paper does not have
+                if paper is None
+                else f'<td class="paper">{paper[0]:.3f} &plusmn; {paper[1]:.3f}</td>'
+            )
         lines.append(f"<tr><td>{MODEL_NAMES[model]}</td><td>{seeds}</td>{''.join(cells)}</tr>")
     lines.append("</tbody></table>")
     return "\n".join(lines)

@@ -44,12 +44,20 @@ MODEL_NAMES = {
     "cognition": "Cognition Model",
     "vacm": "VACM",
 }
-SCENARIOS = ("base", "object_change", "env_dynamics")
+SCENARIOS = ("base", "object_change", "env_dynamics", "unseen_textures")
 SCENARIO_NAMES = {
     "base": "Base",
     "object_change": "Object change",
     "env_dynamics": "Environmental dynamics",
+    "unseen_textures": "Unseen textures",
 }
+# What the column the paper does not have shows (the env's UnseenTexturesConfig defaults).
+UNSEEN_TEXTURES_NOTE = (
+    "Unseen textures (not in the paper): the valve body and the floor each wear a texture of"
+    " a pattern no other family draws (rings, zigzag, Voronoi cells), from a bank of its own"
+    " seed (3; the families use 1 and 2), once per episode; marker, platform and lights as"
+    " in the base scene."
+)
 # Config keys that say where and how a run was placed, not what it learnt: runs of one
 # Table I may differ in these (and in model.kind and run.seed) and still be comparable.
 # (Workers and envs per worker are not among them: they shape the data a run collects
@@ -337,6 +345,10 @@ def summary(
     }
 
 
+def _has_scenario(table: dict, scenario: str) -> bool:
+    return any(scenario in entry["scenarios"] for entry in table["models"].values())
+
+
 def notes(table: dict) -> list[str]:
     """The lines under the table, from its :func:`summary`: seeds, episodes, env steps and
     code versions, then whether the runs' configs agree (the report shows them too)."""
@@ -352,6 +364,7 @@ def notes(table: dict) -> list[str]:
         + (f"; training env steps {steps['min']}-{steps['max']}" if steps else "")
         + f"; code version {', '.join(table['code_versions'])}.",
         POLICY_NOTES[table.get("policy", "best")],
+        *([UNSEEN_TEXTURES_NOTE] if _has_scenario(table, "unseen_textures") else []),
         "Configs differ in: "
         + "; ".join(
             f"{key} ({', '.join(json.dumps(value) for value in values)})"

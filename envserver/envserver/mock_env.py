@@ -16,7 +16,7 @@ from envserver.valve_env import (
     clipped_action,
     reset_scenario,
 )
-from envserver.visual_changes import SCENARIOS
+from envserver.visual_changes import SCENARIOS, UNSEEN_TEXTURE_PATTERNS, texture_bank
 
 IMAGE_SIZE = 32  # pixels per side
 SQUARE = 6  # side of the drawn square, pixels
@@ -28,6 +28,20 @@ JOINT_WAVE_PERIOD = 16  # steps; the joints are a clock, independent of the squa
 BLIND_OPTIMUM = 0.5
 RANDOM_SUCCESS = 11 / 30  # exact, for independent uniform a and p
 OBSERVATIONS = ("dict", "image", "vector")
+UNSEEN_BANK_SEED = 3  # as the valve env's unseen-textures bank
+UNSEEN_BANK_SIZE = 4
+
+
+_UNSEEN_BANK: list[np.ndarray] = []
+
+
+def _unseen_bank() -> list[np.ndarray]:
+    """The mock's unseen textures, made once per process."""
+    if not _UNSEEN_BANK:
+        _UNSEEN_BANK.extend(
+            texture_bank(UNSEEN_BANK_SEED, UNSEEN_BANK_SIZE, UNSEEN_TEXTURE_PATTERNS)
+        )
+    return _UNSEEN_BANK
 
 
 class MockEnv(gym.Env):
@@ -65,7 +79,9 @@ class MockEnv(gym.Env):
 
     ## Arguments
     - ``scenario``: ``"base"`` | ``"object_change"`` (the square's colour, per episode) |
-      ``"env_dynamics"`` (the background's colour, per step). They never change ``p``.
+      ``"env_dynamics"`` (the background's colour, per step) | ``"unseen_textures"`` (a
+      background texture of the valve env's unseen patterns, per episode). They never
+      change ``p``.
     - ``observation``: ``"dict"`` | ``"image"`` | ``"vector"`` (see Observation space).
     - ``episode_steps``: steps before truncation.
     - ``step_delay``: seconds each step sleeps (to test slow workers); default 0.
@@ -108,6 +124,7 @@ class MockEnv(gym.Env):
         self.action_space = spaces.Box(0.0, 1.0, (6,), np.float32)
         self._steps: int | None = None
         self._square_rgb = np.full(3, 255, np.uint8)
+        self._background: np.ndarray | None = None  # a texture, in unseen_textures
         self._position = np.zeros(2)
         self._frame = None
 
@@ -117,7 +134,7 @@ class MockEnv(gym.Env):
         else:
             background = np.full(3, BACKGROUND, np.uint8)
         image = np.empty((IMAGE_SIZE, IMAGE_SIZE, 3), np.uint8)
-        image[:] = background
+        image[:] = background if self._background is None else self._background
         span = IMAGE_SIZE - 2 * MARGIN - SQUARE
         col, row = (MARGIN + np.round(self._position * span)).astype(int)
         image[row : row + SQUARE, col : col + SQUARE] = self._square_rgb
@@ -138,6 +155,11 @@ class MockEnv(gym.Env):
         self._square_rgb = np.full(3, 255, np.uint8)
         if self.scenario == "object_change":
             self._square_rgb = self.np_random.integers(128, 256, 3).astype(np.uint8)
+        self._background = None
+        if self.scenario == "unseen_textures":
+            bank = _unseen_bank()
+            texture = bank[self.np_random.integers(len(bank))]
+            self._background = texture[:IMAGE_SIZE, :IMAGE_SIZE]
         self._position = self.np_random.uniform(0, 1, 2)
         return self._draw(), {"success": 1.0, "step": 0, "scenario": self.scenario}
 

@@ -1,4 +1,4 @@
-"""Fig. 5 of the paper as an image: the three scenarios over an episode.
+"""Fig. 5 of the paper as an image: the scenarios over an episode (fig. 5 has the first three).
 
     python -m envserver.preview --out preview.png [--seed 0] [--steps 0,8,16,...]
 
@@ -26,6 +26,7 @@ ROW_TITLES = {
     "base": "(a) Base",
     "object_change": "(b) Object change",
     "env_dynamics": "(c) Environmental dynamics",
+    "unseen_textures": "(d) Unseen textures (not in the paper)",
 }
 SCALE = 4  # upscaling factor of the large frames
 GAP = 6  # pixels between tiles

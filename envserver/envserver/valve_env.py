@@ -15,6 +15,7 @@ from envserver.visual_changes import (
     SCENARIOS,
     EnvDynamicsConfig,
     ObjectChangeConfig,
+    UnseenTexturesConfig,
     VisualChanges,
     augment_spec,
     make_config,
@@ -240,11 +241,13 @@ class ValveScrewEnv(gym.Env):
 
     ## Arguments
 
-    - ``scenario``: ``"base"`` | ``"object_change"`` | ``"env_dynamics"`` (see
-      :mod:`envserver.visual_changes`); ``reset(options={"scenario": ...})`` switches it.
-    - ``object_change``, ``env_dynamics``: dicts of the families' fields
-      (:class:`~envserver.visual_changes.ObjectChangeConfig`,
-      :class:`~envserver.visual_changes.EnvDynamicsConfig`) for harder or unseen variants.
+    - ``scenario``: ``"base"`` | ``"object_change"`` | ``"env_dynamics"`` |
+      ``"unseen_textures"`` (see :mod:`envserver.visual_changes`);
+      ``reset(options={"scenario": ...})`` switches it.
+    - ``object_change``, ``env_dynamics``, ``unseen_textures``: dicts of the families'
+      fields (:class:`~envserver.visual_changes.ObjectChangeConfig`,
+      :class:`~envserver.visual_changes.EnvDynamicsConfig`,
+      :class:`~envserver.visual_changes.UnseenTexturesConfig`) for harder or other variants.
     - ``action_mode``: ``"paper"`` | ``"robel"``.
     - ``image_size``: an int, or ``(height, width)``; ``camera``: any camera of the model.
     - ``render_quality``: ``"fast"`` (default) | ``"design"`` | ``"full"`` (see
@@ -272,6 +275,7 @@ class ValveScrewEnv(gym.Env):
         episode_steps: int = EPISODE_STEPS,
         object_change: dict[str, Any] | ObjectChangeConfig | None = None,
         env_dynamics: dict[str, Any] | EnvDynamicsConfig | None = None,
+        unseen_textures: dict[str, Any] | UnseenTexturesConfig | None = None,
         render_mode: str | None = None,
     ) -> None:
         import mujoco
@@ -300,6 +304,7 @@ class ValveScrewEnv(gym.Env):
         self.episode_steps = int(episode_steps)
         object_cfg = make_config(ObjectChangeConfig, object_change)
         dynamics_cfg = make_config(EnvDynamicsConfig, env_dynamics)
+        unseen_cfg = make_config(UnseenTexturesConfig, unseen_textures)
 
         scene = assets.valve_scene_path()
         spec = mujoco.MjSpec.from_file(str(scene))
@@ -307,7 +312,12 @@ class ValveScrewEnv(gym.Env):
             lod.use_simplified_visual_meshes(
                 spec, scene, lod.DEFAULT_CELL, assets.cache_root() / "lod"
             )
-        augment_spec(spec, dynamics_cfg.texture_bank_size, object_cfg.texture_bank_size)
+        augment_spec(
+            spec,
+            dynamics_cfg.texture_bank_size,
+            object_cfg.texture_bank_size,
+            unseen_cfg.texture_bank_size,
+        )
         self.model = spec.compile()
         if abs(self.model.opt.timestep - TIMESTEP) > 1e-12:
             raise RuntimeError(
@@ -320,7 +330,9 @@ class ValveScrewEnv(gym.Env):
         self._target_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, TARGET_BODY)
 
         self.renderer = FrameRenderer(self.model, width, height, camera, render_quality)
-        self.visuals = VisualChanges(self.model, self.renderer, object_cfg, dynamics_cfg)
+        self.visuals = VisualChanges(
+            self.model, self.renderer, object_cfg, dynamics_cfg, unseen_cfg
+        )
 
         self.observation_space = spaces.Dict(
             image=spaces.Box(0, 255, (height, width, 3), np.uint8),

@@ -9,11 +9,16 @@ Scenarios:
 - ``"env_dynamics"``: every ``change_every`` steps (default every step), the floor's texture,
   tint and tiling, the valve platform's colour, and the direction, intensity and colour of
   every light (headlight included).
+- ``"unseen_textures"``: drawn once per episode, the valve body and the floor each wear a
+  texture of a pattern no other family draws (``UNSEEN_TEXTURE_PATTERNS``), from a bank of
+  its own seed, in its own colours; marker, platform and lights stay the base scene's.
+  Neither training (base) nor in-run evaluation (base) nor the two families above ever show
+  these textures, so it measures robustness to a change nobody tuned against.
 
 Each family is a dataclass of ranges (:class:`ObjectChangeConfig`,
-:class:`EnvDynamicsConfig`); the defaults are the evaluation setting, and wider ranges,
-other marker modes or another ``texture_bank_seed`` (textures never seen in training) give
-harder or unseen variants. Everything is drawn from the generator the env seeds in
+:class:`EnvDynamicsConfig`, :class:`UnseenTexturesConfig`); the defaults are the evaluation
+setting, and wider ranges, other marker modes or another ``texture_bank_seed`` give harder
+or other variants. Everything is drawn from the generator the env seeds in
 ``reset(seed=...)``; only drawing state is touched (colours, textures, lights, render
 groups), never physics, so a seed and an action sequence give the same valve trajectory in
 every scenario.
@@ -30,14 +35,17 @@ import numpy as np
 
 from envserver.render import HIDDEN_GROUP
 
-SCENARIOS = ("base", "object_change", "env_dynamics")
+SCENARIOS = ("base", "object_change", "env_dynamics", "unseen_textures")
 MARKER_MODES = ("recolor", "remove", "cover")
 TEXTURE_SIZE = 64  # texels per side of every generated texture
 TEXTURE_PATTERNS = ("checker", "stripes", "noise", "gradient", "dots")
+# Drawn only by the unseen-textures family: shapes the other banks never contain.
+UNSEEN_TEXTURE_PATTERNS = ("rings", "zigzag", "cells")
 
 # Names this module adds to ROBEL's model (see augment_spec).
 FLOOR_TEXTURE = "vacm_floor_{}"
 VALVE_TEXTURE = "vacm_valve_{}"
+UNSEEN_TEXTURE = "vacm_unseen_{}"
 VALVE_MATERIAL = "vacm_valve"
 MARKER_COVER = "vacm_marker_cover"
 COVER_GROUP = 2  # drawn with the valve; outside the inertia groups 3-5
@@ -162,6 +170,44 @@ class EnvDynamicsConfig:
             raise ValueError(f"texture_bank_size must be >= 1, got {self.texture_bank_size!r}")
 
 
+@dataclass(frozen=True)
+class UnseenTexturesConfig:
+    """The unseen-textures family, drawn once per episode.
+
+    Attributes:
+        valve_texture_prob: probability that the valve body wears a texture of the bank.
+        floor_texture_prob: probability that the floor does (another draw from the bank).
+        texture_repeat: (low, high) tiles of the floor texture per metre (the valve's
+            material keeps its own tiling).
+        patterns: the bank's patterns, a subset of ``UNSEEN_TEXTURE_PATTERNS``.
+        texture_bank_seed: seed of the bank (the other families use 1 and 2).
+        texture_bank_size: number of textures in the bank.
+    """
+
+    valve_texture_prob: float = 1.0
+    floor_texture_prob: float = 1.0
+    texture_repeat: tuple[float, float] = (6.0, 16.0)
+    patterns: tuple[str, ...] = UNSEEN_TEXTURE_PATTERNS
+    texture_bank_seed: int = 3
+    texture_bank_size: int = 8
+
+    def __post_init__(self) -> None:
+        patterns = tuple(self.patterns)
+        if not patterns or any(p not in UNSEEN_TEXTURE_PATTERNS for p in patterns):
+            raise ValueError(
+                f"patterns must be a non-empty subset of {UNSEEN_TEXTURE_PATTERNS} (patterns "
+                f"no other family draws), got {patterns!r}"
+            )
+        object.__setattr__(self, "patterns", patterns)
+        for name in ("valve_texture_prob", "floor_texture_prob"):
+            object.__setattr__(self, name, _as_probability(name, getattr(self, name)))
+        object.__setattr__(
+            self, "texture_repeat", _as_range("texture_repeat", self.texture_repeat, 0.01, 100.0)
+        )
+        if int(self.texture_bank_size) < 1:
+            raise ValueError(f"texture_bank_size must be >= 1, got {self.texture_bank_size!r}")
+
+
 def make_config(cls, options: Any):
     """Builds a family config from ``None``, an instance, or a dict of its fields."""
     if options is None:
@@ -179,9 +225,13 @@ def make_config(cls, options: Any):
     return cls(**options)
 
 
-def make_texture(rng: np.random.Generator, size: int = TEXTURE_SIZE) -> np.ndarray:
-    """One procedural RGB texture, ``(size, size, 3)`` uint8, from one of five patterns."""
-    pattern = TEXTURE_PATTERNS[rng.integers(len(TEXTURE_PATTERNS))]
+def make_texture(
+    rng: np.random.Generator,
+    size: int = TEXTURE_SIZE,
+    patterns: tuple[str, ...] = TEXTURE_PATTERNS,
+) -> np.ndarray:
+    """One procedural RGB texture, ``(size, size, 3)`` uint8, of one of ``patterns``."""
+    pattern = patterns[rng.integers(len(patterns))]
     colour_a, colour_b = rng.uniform(0, 1, size=(2, 3))
     yy, xx = np.mgrid[0:size, 0:size] / size
     if pattern == "checker":
@@ -200,20 +250,41 @@ def make_texture(rng: np.random.Generator, size: int = TEXTURE_SIZE) -> np.ndarr
         angle = rng.uniform(0, 2 * np.pi)
         mix = np.cos(angle) * xx + np.sin(angle) * yy
         mix = (mix - mix.min()) / max(np.ptp(mix), 1e-6)
-    else:  # dots
+    elif pattern == "dots":
         cells = rng.integers(3, 9)
         fx, fy = (xx * cells) % 1 - 0.5, (yy * cells) % 1 - 0.5
         mix = (np.hypot(fx, fy) < rng.uniform(0.15, 0.45)).astype(float)
+    elif pattern == "rings":  # concentric about a random centre
+        cx, cy = rng.uniform(0, 1, size=2)
+        period = rng.uniform(0.06, 0.25)
+        mix = ((np.hypot(xx - cx, yy - cy) / period) % 1 < 0.5).astype(float)
+    elif pattern == "zigzag":  # chevrons: a triangle wave across, bands along it
+        teeth = rng.integers(2, 7)
+        bands = rng.uniform(4, 12)
+        offset = np.abs((xx * teeth) % 1 - 0.5)
+        mix = (((yy + offset) * bands) % 1 < 0.5).astype(float)
+    elif pattern == "cells":  # Voronoi cells in two colours
+        sites = rng.uniform(0, 1, size=(int(rng.integers(4, 13)), 2))
+        nearest = np.argmin(
+            np.hypot(xx[..., None] - sites[:, 0], yy[..., None] - sites[:, 1]), axis=-1
+        )
+        mix = (rng.uniform(0, 1, len(sites)) < 0.5)[nearest].astype(float)
+    else:
+        raise ValueError(f"unknown texture pattern {pattern!r}")
     rgb = colour_a * (1 - mix[..., None]) + colour_b * mix[..., None]
     return (rgb * 255).round().astype(np.uint8)
 
 
-def texture_bank(seed: int, count: int) -> list[np.ndarray]:
+def texture_bank(
+    seed: int, count: int, patterns: tuple[str, ...] = TEXTURE_PATTERNS
+) -> list[np.ndarray]:
     rng = np.random.default_rng(seed)
-    return [make_texture(rng) for _ in range(count)]
+    return [make_texture(rng, patterns=patterns) for _ in range(count)]
 
 
-def augment_spec(spec, floor_bank_size: int, valve_bank_size: int) -> None:
+def augment_spec(
+    spec, floor_bank_size: int, valve_bank_size: int, unseen_bank_size: int = 0
+) -> None:
     """Adds what the visual changes draw with to ROBEL's model spec.
 
     Bank textures (their texels are written after compiling, by :class:`VisualChanges`), a
@@ -224,7 +295,12 @@ def augment_spec(spec, floor_bank_size: int, valve_bank_size: int) -> None:
     """
     import mujoco
 
-    for name, count in ((FLOOR_TEXTURE, floor_bank_size), (VALVE_TEXTURE, valve_bank_size)):
+    banks = (
+        (FLOOR_TEXTURE, floor_bank_size),
+        (VALVE_TEXTURE, valve_bank_size),
+        (UNSEEN_TEXTURE, unseen_bank_size),
+    )
+    for name, count in banks:
         for i in range(count):
             spec.add_texture(
                 name=name.format(i),
@@ -275,6 +351,7 @@ class VisualChanges:
         renderer,
         object_change: ObjectChangeConfig,
         env_dynamics: EnvDynamicsConfig,
+        unseen_textures: UnseenTexturesConfig | None = None,
     ) -> None:
         import mujoco
 
@@ -282,6 +359,8 @@ class VisualChanges:
         self.renderer = renderer
         self.object_change = object_change
         self.env_dynamics = env_dynamics
+        # None: the model was augmented without the unseen bank, and the scenario refused.
+        self.unseen_textures = unseen_textures
 
         def ident(kind, name):
             index = mujoco.mj_name2id(model, kind, name)
@@ -302,12 +381,18 @@ class VisualChanges:
         self.valve_textures = [
             ident(tex, VALVE_TEXTURE.format(i)) for i in range(object_change.texture_bank_size)
         ]
-        banks = (
-            (self.floor_textures, env_dynamics.texture_bank_seed),
-            (self.valve_textures, object_change.texture_bank_seed),
-        )
-        for ids, seed in banks:
-            for tex_id, texels in zip(ids, texture_bank(seed, len(ids)), strict=True):
+        self.unseen = [
+            ident(tex, UNSEEN_TEXTURE.format(i))
+            for i in range(unseen_textures.texture_bank_size if unseen_textures else 0)
+        ]
+        banks = [
+            (self.floor_textures, env_dynamics.texture_bank_seed, TEXTURE_PATTERNS),
+            (self.valve_textures, object_change.texture_bank_seed, TEXTURE_PATTERNS),
+        ]
+        if unseen_textures is not None:
+            banks.append((self.unseen, unseen_textures.texture_bank_seed, unseen_textures.patterns))
+        for ids, seed, patterns in banks:
+            for tex_id, texels in zip(ids, texture_bank(seed, len(ids), patterns), strict=True):
                 start = model.tex_adr[tex_id]
                 model.tex_data[start : start + texels.size] = texels.reshape(-1)
                 renderer.upload_texture(tex_id)
@@ -363,6 +448,10 @@ class VisualChanges:
             self._episode = self._draw_object_change(rng)
         if scenario == "env_dynamics":
             self._step = self._draw_env_dynamics(rng)
+        if scenario == "unseen_textures":
+            if self.unseen_textures is None:
+                raise ValueError("this model was built without the unseen-textures bank")
+            self._episode = self._draw_unseen_textures(rng)
         return {**self._episode, **self._step}
 
     def on_step(self, scenario: str, step: int, rng: np.random.Generator) -> dict[str, Any]:
@@ -399,6 +488,25 @@ class VisualChanges:
             index = int(rng.integers(len(self.valve_textures)))
             m.mat_texid[self.valve_mat, self.rgb_role] = self.valve_textures[index]
             params["valve_texture"] = index
+        return params
+
+    def _draw_unseen_textures(self, rng: np.random.Generator) -> dict[str, Any]:
+        cfg, m = self.unseen_textures, self.model
+        params: dict[str, Any] = {}
+        for key, material, prob in (
+            ("valve_texture", self.valve_mat, cfg.valve_texture_prob),
+            ("floor_texture", self.floor_mat, cfg.floor_texture_prob),
+        ):
+            index = int(rng.integers(len(self.unseen)))  # drawn either way: one stream
+            if rng.uniform() < prob:
+                m.mat_texid[material, self.rgb_role] = self.unseen[index]
+                # A textured material shows texel x rgba: white, so the texture's own colours.
+                m.mat_rgba[material, :3] = 1.0
+                params[key] = f"unseen_{index}"
+        repeat = rng.uniform(*cfg.texture_repeat, size=2)
+        if "floor_texture" in params:
+            m.mat_texrepeat[self.floor_mat] = repeat
+            params["floor_repeat"] = repeat.round(3).tolist()
         return params
 
     def _draw_env_dynamics(self, rng: np.random.Generator) -> dict[str, Any]:

@@ -135,7 +135,7 @@ def test_spec_describes_the_worker(worker):
     assert list(spec.action.shape) == [9] and spec.action.dtype == pb.DTYPE_FLOAT32
     np.testing.assert_array_equal(from_tensor(spec.action.low), -np.ones(9, np.float32))
     assert spec.max_episode_steps == 80
-    assert list(spec.scenarios) == ["base", "object_change", "env_dynamics"]
+    assert list(spec.scenarios) == ["base", "object_change", "env_dynamics", "unseen_textures"]
     assert spec.default_scenario == "base"
     assert json.loads(spec.env_kwargs_json) == {"action_mode": "robel"}
     assert {"success", "valve_angle", "target_angle"} <= set(spec.info_keys)

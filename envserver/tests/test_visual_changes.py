@@ -6,7 +6,14 @@ import pytest
 from conftest import random_actions, rollout
 
 from envserver.policies import gait_action
-from envserver.visual_changes import SCENARIOS, texture_bank
+from envserver.visual_changes import (
+    SCENARIOS,
+    TEXTURE_PATTERNS,
+    UNSEEN_TEXTURE_PATTERNS,
+    UnseenTexturesConfig,
+    make_texture,
+    texture_bank,
+)
 
 
 def valve_mask(env) -> np.ndarray:
@@ -152,7 +159,41 @@ def test_unseen_texture_bank_changes_frames(make_env):
     assert np.abs(a.astype(int) - b).mean() > 1
 
 
-@pytest.mark.parametrize("scenario", ["object_change", "env_dynamics"])
+def test_unseen_textures_dress_the_valve_and_the_floor_once_per_episode(make_env):
+    base_env, unseen_env = make_env(), make_env(scenario="unseen_textures")
+    for seed in range(4):
+        plain, _ = base_env.reset(seed=seed)
+        dressed, info = unseen_env.reset(seed=seed)
+        assert info["visual"].keys() == {"valve_texture", "floor_texture", "floor_repeat"}
+        diff = np.abs(plain["image"].astype(int) - dressed["image"]).max(axis=2)
+        for mask in (valve_mask(base_env), floor_mask(base_env)):
+            assert mask.sum() > 50 and (diff[mask] > 10).mean() > 0.2, f"seed {seed}"
+        for action in random_actions(unseen_env.action_space, 5, seed=seed):
+            assert unseen_env.step(action)[4]["visual"] == info["visual"]
+    # Off: the base scene, pixel for pixel.
+    bare = make_env(
+        scenario="unseen_textures",
+        unseen_textures={"valve_texture_prob": 0.0, "floor_texture_prob": 0.0},
+    )
+    np.testing.assert_array_equal(
+        bare.reset(seed=0)[0]["image"], base_env.reset(seed=0)[0]["image"]
+    )
+
+
+def test_unseen_patterns_are_drawn_by_no_other_family():
+    assert not set(UNSEEN_TEXTURE_PATTERNS) & set(TEXTURE_PATTERNS)
+    # Each pattern is a two-colour picture with both colours present, and not another's.
+    for pattern in UNSEEN_TEXTURE_PATTERNS:
+        texture = make_texture(np.random.default_rng(0), patterns=(pattern,))
+        assert len(np.unique(texture.reshape(-1, 3), axis=0)) == 2, pattern
+    unseen = texture_bank(3, 8, UNSEEN_TEXTURE_PATTERNS)
+    for seen in texture_bank(1, 8) + texture_bank(2, 16):
+        assert all(not np.array_equal(seen, u) for u in unseen)
+    with pytest.raises(ValueError, match="patterns must be a non-empty subset"):
+        UnseenTexturesConfig(patterns=("checker",))
+
+
+@pytest.mark.parametrize("scenario", ["object_change", "env_dynamics", "unseen_textures"])
 def test_different_seeds_give_different_frames(make_env, scenario):
     env = make_env(scenario=scenario)
     frames = [env.reset(seed=seed)[0]["image"] for seed in range(4)]

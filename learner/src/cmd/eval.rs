@@ -49,14 +49,19 @@ pub struct EvalArgs {
     /// own: e.g. held-out visual changes such as env_dynamics={"light_intensity":[3,5]}.
     #[arg(long = "env-option")]
     pub env_option: Vec<String>,
-    /// Envs of the local worker (default: the run's envs per worker).
+    /// Envs of each local worker (default: the run's envs per worker).
     #[arg(long)]
     pub envs: Option<usize>,
-    /// A running worker to evaluate on instead of a local one (HOST:PORT).
+    /// Local workers to spread the episodes over, batch by batch (one process each, so up
+    /// to one per core pays). The numbers do not depend on it.
+    #[arg(long, default_value_t = 1, conflicts_with = "env_addr")]
+    pub workers: usize,
+    /// A running worker to evaluate on instead of local ones (HOST:PORT; repeat it to
+    /// spread the episodes over several, which must serve the same number of envs).
     #[arg(long = "env-addr")]
-    pub env_addr: Option<String>,
-    /// Where the JSON and CSV go (default RUN/eval/POLICY.{json,csv}); the local worker's
-    /// log then goes to OUT.workers/, so that the run folder is only read.
+    pub env_addr: Vec<String>,
+    /// Where the JSON and CSV go (default RUN/eval/POLICY.{json,csv}); the local workers'
+    /// logs then go to OUT.workers/, so that the run folder is only read.
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
@@ -79,40 +84,63 @@ pub async fn run(args: EvalArgs) -> Result<Vec<ScenarioResult>> {
     if args.episodes == 0 {
         return Err(LearnerError::Config("--episodes must be at least 1".into()));
     }
-    let workers = match &args.env_addr {
-        Some(_) => LocalWorkers::none(),
-        None => {
-            let mut command = WorkerCommand::for_run(
-                &run,
-                &config.run,
-                args.envs,
-                &args.env_option,
-                WorkerLogs::Eval,
-            );
-            // With --out elsewhere, the run folder (a kept run, say) is only read.
-            if let Some(out) = &args.out {
-                command.log_dir = out.with_extension("workers");
-            }
-            LocalWorkers::start(&command, 1).await?
+    if args.workers == 0 {
+        return Err(LearnerError::Config("--workers must be at least 1".into()));
+    }
+    let workers = if args.env_addr.is_empty() {
+        let mut command = WorkerCommand::for_run(
+            &run,
+            &config.run,
+            args.envs,
+            &args.env_option,
+            WorkerLogs::Eval,
+        );
+        // With --out elsewhere, the run folder (a kept run, say) is only read.
+        if let Some(out) = &args.out {
+            command.log_dir = out.with_extension("workers");
         }
+        LocalWorkers::start(&command, args.workers).await?
+    } else {
+        LocalWorkers::none()
     };
-    let address = match &args.env_addr {
-        Some(address) => address.clone(),
-        None => workers.addresses().remove(0),
+    let addresses = if args.env_addr.is_empty() {
+        workers.addresses()
+    } else {
+        args.env_addr.clone()
     };
-    workers.run(evaluate(&args, &run, &config, &address)).await
+    workers
+        .run(evaluate(&args, &run, &config, &addresses))
+        .await
+}
+
+/// One batch of K episodes: which scenario, and the K reset seeds.
+struct EpisodeBatch {
+    scenario: usize,
+    seeds: Vec<i64>,
 }
 
 async fn evaluate(
     args: &EvalArgs,
     run: &RunDir,
     config: &Config,
-    address: &str,
+    addresses: &[String],
 ) -> Result<Vec<ScenarioResult>> {
     let asked = args.scenarios.clone().unwrap_or_default();
-    let (mut client, _, nets) =
-        super::connect_with_weights(address, run, config, args.policy, &asked).await?;
-    let spec = client.spec.clone();
+    let mut connections = vec![];
+    for address in addresses {
+        let (client, _, nets) =
+            super::connect_with_weights(address, run, config, args.policy, &asked).await?;
+        connections.push((client, nets));
+    }
+    let spec = connections[0].0.spec.clone();
+    let k = spec.num_envs;
+    if let Some((other, _)) = connections.iter().find(|(c, _)| c.spec.num_envs != k) {
+        return Err(LearnerError::Config(format!(
+            "the workers serve different numbers of envs ({k} and {}): a batch of episodes \
+             must be the same on every worker",
+            other.spec.num_envs
+        )));
+    }
     let scenarios = match &args.scenarios {
         Some(asked) => asked.clone(),
         None if spec.scenarios.is_empty() => vec![String::new()],
@@ -125,31 +153,55 @@ async fn evaluate(
         "return"
     };
     let bounds = ActionBounds::new(&spec.action_low, &spec.action_high);
-    let k = spec.num_envs;
     let batches = args.episodes.div_ceil(k);
-    let mut results = vec![];
-    for scenario in &scenarios {
-        // The same held-out seeds for every scenario.
+    // Every batch of every scenario, drawn as one worker would draw them: the same held-out
+    // seeds for every scenario. Batch i goes to worker i mod N, and each episode's score
+    // depends only on its seed and the policy, so N changes nothing but the time.
+    let mut jobs = vec![];
+    for scenario in 0..scenarios.len() {
         let mut seeds = EnvSeeds::new(config.run.seed, Purpose::HeldOutResets, 0);
-        let mut per_episode = vec![];
         for batch in 0..batches {
-            let batch_seeds = match args.first_seed {
+            let seeds = match args.first_seed {
                 Some(first) => (0..k as i64)
                     .map(|i| first + (batch * k) as i64 + i)
                     .collect(),
                 None => seeds.take(k),
             };
-            let window = action::memory_window(&config.model, k);
-            let successes = action::deterministic_episodes(
-                &mut client,
-                &batch_seeds,
-                scenario,
-                window,
-                |b, w| action::act(&nets, b, w, Choice::Deterministic, &bounds),
-            )
-            .await?;
-            per_episode.extend(batch_seeds.into_iter().zip(successes));
+            jobs.push(EpisodeBatch { scenario, seeds });
         }
+    }
+    let n = connections.len();
+    let played = futures::future::try_join_all(connections.iter_mut().enumerate().map(
+        |(worker, (client, nets))| {
+            let (jobs, scenarios, bounds) = (&jobs, &scenarios, &bounds);
+            async move {
+                let mut scores = vec![];
+                for (index, job) in jobs.iter().enumerate().skip(worker).step_by(n) {
+                    let window = action::memory_window(&config.model, k);
+                    let successes = action::deterministic_episodes(
+                        client,
+                        &job.seeds,
+                        &scenarios[job.scenario],
+                        window,
+                        |b, w| action::act(nets, b, w, Choice::Deterministic, bounds),
+                    )
+                    .await?;
+                    scores.push((index, successes));
+                }
+                Ok::<_, LearnerError>(scores)
+            }
+        },
+    ))
+    .await?;
+    let mut scores: Vec<(usize, Vec<f64>)> = played.into_iter().flatten().collect();
+    scores.sort_by_key(|(index, _)| *index);
+    let mut per_scenario: Vec<Vec<(i64, f64)>> = vec![vec![]; scenarios.len()];
+    for (index, successes) in scores {
+        let job = &jobs[index];
+        per_scenario[job.scenario].extend(job.seeds.iter().copied().zip(successes));
+    }
+    let mut results = vec![];
+    for (scenario, per_episode) in scenarios.iter().zip(per_scenario) {
         let label = if scenario.is_empty() {
             "default"
         } else {
