@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 
 from envserver import preview
+from envserver.visual_changes import SCENARIOS
 
 
-def test_preview_writes_three_scenario_rows(tmp_path, capsys):
+def test_preview_writes_a_row_per_scenario(tmp_path, capsys):
     out = tmp_path / "fig5.png"
     preview.main(["--out", str(out), "--steps", "0,20,40"])
     image = cv2.imread(str(out))
@@ -15,7 +16,7 @@ def test_preview_writes_three_scenario_rows(tmp_path, capsys):
     height, width, _ = image.shape
     size = 32
     assert width == preview.GAP + 3 * (size * preview.SCALE + preview.GAP)
-    rows = preview.TITLE_HEIGHT + 3 * (
+    rows = preview.TITLE_HEIGHT + len(SCENARIOS) * (
         preview.TITLE_HEIGHT + size + preview.GAP + size * preview.SCALE + preview.GAP
     )
     assert height == rows
