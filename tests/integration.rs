@@ -260,6 +260,12 @@ fn evaluates_on_held_out_seeds(model: &str, out: &Path) {
         serde_json::from_str(&std::fs::read_to_string(out.join("eval/best.json")).unwrap()).unwrap()
     };
     let first = read();
+    // The machine's part in the numbers is recorded with them.
+    assert!(
+        matches!(first["precision"].as_str(), Some("float32" | "bfloat16"))
+            && !first["cpu"].as_str().unwrap_or_default().is_empty(),
+        "{first}"
+    );
     let scenarios = first["scenarios"].as_object().unwrap();
     assert_eq!(scenarios.len(), 4, "{first}"); // base and the three changes
     for (scenario, result) in scenarios {

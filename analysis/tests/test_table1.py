@@ -185,3 +185,23 @@ def test_the_unseen_textures_column_where_runs_have_it(tmp_path):
     assert unseen["sac"]["mean"] == pytest.approx(0.55) and unseen["sac"]["seeds"] == 2
     text = (tmp_path / "out" / "table1.md").read_text()
     assert "| Unseen textures |" in text and "Unseen textures (not in the paper)" in text
+
+
+def test_the_footnote_names_the_machines_that_trained_and_evaluated(tmp_path):
+    runs = []
+    for seed, (cpu, precision) in enumerate(
+        [("AMD EPYC", "float32"), ("AMD EPYC", "float32"), ("Xeon", "bfloat16")]
+    ):
+        run = fake_run(tmp_path, "sac", seed, 0.98, 0.7, 0.6)
+        (run / "runs.jsonl").write_text(json.dumps({"cpu": cpu, "precision": precision}) + "\n")
+        evaluation = json.loads((run / "eval" / "best.json").read_text())
+        if seed < 2:  # the third was evaluated before evaluations recorded their machine
+            evaluation |= {"cpu": "AMD EPYC", "precision": "float32"}
+        (run / "eval" / "best.json").write_text(json.dumps(evaluation))
+        runs.append(run)
+    table1.table1(runs, tmp_path / "out", reps=REPS)
+    text = (tmp_path / "out" / "table1.md").read_text()
+    assert "Trained on: AMD EPYC, float32 (2 runs); Xeon, bfloat16 (1 run)." in text
+    assert "Evaluated on: AMD EPYC, float32 (2 runs); not recorded (1 run)." in text
+    machines = json.loads((tmp_path / "out" / "table1.json").read_text())["machines"]
+    assert machines["trained"] == {"AMD EPYC, float32": 2, "Xeon, bfloat16": 1}

@@ -95,6 +95,10 @@ class EvaluatedRun:
     # Flattened config ("sac.gamma": 0.95), with the number format the run resolved
     # ("precision used": float32 or bfloat16, from runs.jsonl) where it recorded one.
     config: dict[str, object]
+    # "CPU, number format" of the machines that trained the run (runs.jsonl, one per
+    # invocation) and evaluated it (its eval JSON; older ones did not record it: empty).
+    trained_on: tuple[str, ...] = ()
+    evaluated_on: tuple[str, ...] = ()
 
 
 def read_run(run: Path, policy: str = "best") -> EvaluatedRun:
@@ -120,11 +124,13 @@ def read_run(run: Path, policy: str = "best") -> EvaluatedRun:
         for key, value in table.items()
     }
     records_path = run / "runs.jsonl"
+    trained_on: tuple[str, ...] = ()
     if records_path.is_file():
         records = [json.loads(line) for line in records_path.read_text().splitlines() if line]
         precisions = sorted({r["precision"] for r in records if "precision" in r})
         if precisions:
             flat["precision used"] = "+".join(precisions)
+        trained_on = tuple(sorted({_machine(r) for r in records if "cpu" in r}))
     return EvaluatedRun(
         path=run,
         model=config["model"]["kind"],
@@ -134,7 +140,24 @@ def read_run(run: Path, policy: str = "best") -> EvaluatedRun:
         code_version=evaluation.get("code_version", "unknown"),
         success={name: float(s["success_mean"]) for name, s in scenarios.items()},
         config=flat,
+        trained_on=trained_on,
+        evaluated_on=(_machine(evaluation),) if "cpu" in evaluation else (),
     )
+
+
+def _machine(record: dict) -> str:
+    return f"{record['cpu']}, {record.get('precision', 'unknown format')}"
+
+
+def machines(runs: list[EvaluatedRun]) -> dict[str, dict[str, int]]:
+    """How many runs each machine kind ("CPU, number format") trained and evaluated; a run
+    evaluated before evaluations recorded it counts as "not recorded"."""
+    counts: dict[str, dict[str, int]] = {"trained": {}, "evaluated": {}}
+    for run in runs:
+        for side, kinds in (("trained", run.trained_on), ("evaluated", run.evaluated_on)):
+            for kind in kinds or ("not recorded",):
+                counts[side][kind] = counts[side].get(kind, 0) + 1
+    return counts
 
 
 def config_differences(runs: list[EvaluatedRun]) -> dict[str, list[str]]:
@@ -337,12 +360,29 @@ def summary(
         "episodes": min(r.episodes for r in runs),
         "env_steps": {"min": steps[0], "max": steps[-1]} if steps else None,
         "code_versions": sorted({r.code_version for r in runs}),
+        "machines": machines(runs),
         "config_differences": {
             key: [json.loads(value) for value in values]
             for key, values in config_differences(runs).items()
         },
         "paired": [{k: _strict(v) for k, v in row.items()} for row in pairs],
     }
+
+
+def _machine_lines(counts: dict | None) -> list[str]:
+    if not counts:
+        return []
+    return [
+        f"{side.capitalize()} on: "
+        + "; ".join(f"{kind} ({n} run{'s' if n != 1 else ''})" for kind, n in kinds.items())
+        + (
+            ". A policy scores slightly differently in another number format (bfloat16 is"
+            " used only where the CPU has AMX)."
+            if side == "evaluated"
+            else "."
+        )
+        for side, kinds in counts.items()
+    ]
 
 
 def _has_scenario(table: dict, scenario: str) -> bool:
@@ -364,6 +404,7 @@ def notes(table: dict) -> list[str]:
         + (f"; training env steps {steps['min']}-{steps['max']}" if steps else "")
         + f"; code version {', '.join(table['code_versions'])}.",
         POLICY_NOTES[table.get("policy", "best")],
+        *_machine_lines(table.get("machines")),
         *([UNSEEN_TEXTURES_NOTE] if _has_scenario(table, "unseen_textures") else []),
         "Configs differ in: "
         + "; ".join(

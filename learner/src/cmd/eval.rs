@@ -267,6 +267,10 @@ fn write(
         },
         "measure": measure,
         "code_version": crate::CODE_VERSION,
+        // The machine's part in the numbers: a policy evaluated in another number format
+        // (bfloat16 where the CPU has AMX) scores a little differently.
+        "cpu": crate::platform::cpu_name(),
+        "precision": crate::runtime::train::precision_name(config),
         "scenarios": scenarios,
     });
     std::fs::write(

@@ -56,7 +56,9 @@ fn device_of(config: &Config) -> tch::Device {
     }
 }
 
-fn precision_name(config: &Config) -> &'static str {
+/// The number format the networks compute in on this machine (`run.precision` resolved:
+/// `auto` is bfloat16 only where the CPU has AMX).
+pub fn precision_name(config: &Config) -> &'static str {
     config.run.precision.resolve(device_of(config)).name()
 }
 
