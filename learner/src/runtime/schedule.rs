@@ -77,11 +77,9 @@ pub enum StopReason {
 /// The first multiple of `every` past `env_steps` (never, for 0): a resumed run keeps the
 /// grid of the run that stopped, so their evaluations line up.
 fn next_multiple_after(env_steps: u64, every: u64) -> u64 {
-    if every == 0 {
-        u64::MAX
-    } else {
-        (env_steps / every + 1).saturating_mul(every)
-    }
+    env_steps
+        .checked_div(every)
+        .map_or(u64::MAX, |periods| (periods + 1).saturating_mul(every))
 }
 
 /// When a run evaluates, checkpoints, reports and stops.
