@@ -317,7 +317,8 @@ def report(
             body.append(
                 "<p class='note'>Warm is focus. SAC and the Cognition Model: perturbation "
                 "saliency (Greydanus et al. 2018); the Vision Model and VACM: their own spatial "
-                "attention mask. Each map is drawn normalised to its own range; bars under a "
+                "attention mask. A row's maps share one colour scale, its episode's range (strips"
+                " drawn before 2026-12-19 normalised each frame to its own); bars under a "
                 "memory model's frames: its contextual attention over the 20-step window, "
                 "oldest left.</p>"
             )

@@ -2,9 +2,12 @@
 //! person can see a 32 x 32 frame, with the memory models' contextual attention drawn as
 //! bars under each frame (oldest step left, newest right).
 //!
-//! Each map is normalised to its own range, minimum to maximum (a constant map draws as the
-//! bare frame); a pixel is the frame blended with the heat colour, the more the higher the
-//! map there.
+//! An episode's maps share one colour scale, its minimum to its 99.5th percentile over every
+//! step (an episode whose maps are all one constant draws as bare frames), so within a row
+//! of a strip, and across a GIF, a paler frame is one where the model cared less about any
+//! pixel than at its peaks; rows (models, whose maps are of different kinds) are scaled
+//! apart. A
+//! pixel is the frame blended with the heat colour, the more the higher the map there.
 //! Each bar's height is its weight over the largest weight of that window; a uniform
 //! window (every weight 1/W) draws as equal bars.
 
@@ -50,11 +53,57 @@ pub fn heat_colour(v: f32) -> [u8; 3] {
     std::array::from_fn(|k| ((ca[k] + t * (cb[k] - ca[k])) * 255.0).round() as u8)
 }
 
-/// The frame (H x W x 3 bytes) with `map` (H x W) over it, each pixel `scale` x `scale`.
-pub fn overlay(frame: &[u8], map: &[f32], h: u32, w: u32, scale: u32) -> RgbImage {
-    let finite = || map.iter().cloned().filter(|v| v.is_finite());
-    let max = finite().fold(f32::MIN, f32::max);
-    let min = finite().fold(f32::MAX, f32::min);
+/// The colour scale of maps: their finite minimum and maximum.
+pub fn map_range<'a>(maps: impl IntoIterator<Item = &'a [f32]>) -> (f32, f32) {
+    maps.into_iter()
+        .flatten()
+        .filter(|v| v.is_finite())
+        .fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)))
+}
+
+/// Where an episode's scale tops out: this quantile of all its map values, so that a few
+/// spikes (perturbation saliency has them) do not leave every other frame bare; values
+/// above draw at full heat.
+const SCALE_QUANTILE: f64 = 0.995;
+
+/// An episode's colour scale: from the minimum over every step's drawn map to its
+/// `SCALE_QUANTILE` quantile (the maximum where that quantile is the minimum).
+fn episode_range(episode: &Explained) -> (f32, f32) {
+    robust_range(
+        episode
+            .steps
+            .iter()
+            .flat_map(|s| s.drawn.iter().copied())
+            .collect(),
+    )
+}
+
+/// The finite minimum of `values` and their `SCALE_QUANTILE` quantile (or maximum).
+fn robust_range(mut values: Vec<f32>) -> (f32, f32) {
+    values.retain(|v| v.is_finite());
+    let (min, max) = map_range([values.as_slice()]);
+    if values.is_empty() {
+        return (min, max);
+    }
+    let at = ((values.len() - 1) as f64 * SCALE_QUANTILE).round() as usize;
+    let (_, top, _) = values.select_nth_unstable_by(at, f32::total_cmp);
+    if *top > min {
+        (min, *top)
+    } else {
+        (min, max)
+    }
+}
+
+/// The frame (H x W x 3 bytes) with `map` (H x W) over it, each pixel `scale` x `scale`,
+/// coloured on the scale `(min, max)`.
+pub fn overlay(
+    frame: &[u8],
+    map: &[f32],
+    h: u32,
+    w: u32,
+    scale: u32,
+    (min, max): (f32, f32),
+) -> RgbImage {
     RgbImage::from_fn(w * scale, h * scale, |x, y| {
         let (r, c) = ((y / scale) as usize, (x / scale) as usize);
         let i = r * w as usize + c;
@@ -94,11 +143,12 @@ pub fn context_bars(weights: &[f32], width: u32) -> RgbImage {
     bars
 }
 
-/// One cell: a step's overlay, with its attention bars under it when it has them.
-fn cell(episode: &Explained, step: usize, scale: u32) -> RgbImage {
+/// One cell: a step's overlay on the colour scale `range`, with its attention bars under it
+/// when it has them.
+fn cell(episode: &Explained, step: usize, scale: u32, range: (f32, f32)) -> RgbImage {
     let record = &episode.steps[step];
     let [h, w] = episode.frame_hw;
-    let picture = overlay(&record.frame, &record.drawn, h, w, scale);
+    let picture = overlay(&record.frame, &record.drawn, h, w, scale, range);
     let Some(weights) = &record.context else {
         return picture;
     };
@@ -173,7 +223,10 @@ pub fn strip(episodes: &[Explained], steps: &[usize], scale: u32) -> RgbImage {
     grid(
         episodes
             .iter()
-            .map(|e| steps.iter().map(|&s| cell(e, s, scale)).collect())
+            .map(|e| {
+                let range = episode_range(e);
+                steps.iter().map(|&s| cell(e, s, scale, range)).collect()
+            })
             .collect(),
         &episodes.iter().map(|e| e.model.clone()).collect::<Vec<_>>(),
         &steps.iter().map(|s| format!("t={s}")).collect::<Vec<_>>(),
@@ -188,9 +241,14 @@ pub fn episode_gif(episodes: &[Explained], scale: u32, path: &Path) -> Result<()
     let mut encoder = GifEncoder::new_with_speed(std::io::BufWriter::new(file), 10);
     encoder.set_repeat(Repeat::Infinite)?;
     let names: Vec<String> = episodes.iter().map(|e| e.model.clone()).collect();
+    let ranges: Vec<(f32, f32)> = episodes.iter().map(episode_range).collect();
     for step in 0..length {
         let picture = grid(
-            vec![episodes.iter().map(|e| cell(e, step, scale)).collect()],
+            vec![episodes
+                .iter()
+                .zip(&ranges)
+                .map(|(e, &range)| cell(e, step, scale, range))
+                .collect()],
             &[format!("t={step:02}")],
             &names,
         );
@@ -211,7 +269,7 @@ mod tests {
         let mut map = vec![0.0f32; 16];
         map[6] = 2.0; // row 1, column 2
         map[5] = 1.0;
-        let picture = overlay(&frame, &map, 4, 4, 3);
+        let picture = overlay(&frame, &map, 4, 4, 3, map_range([map.as_slice()]));
         assert_eq!(picture.dimensions(), (12, 12));
         let red =
             |x: u32, y: u32| picture.get_pixel(x, y)[0] as i32 - picture.get_pixel(x, y)[2] as i32;
@@ -220,13 +278,44 @@ mod tests {
         assert_eq!(picture.get_pixel(0, 0), &Rgb([128, 128, 128]));
         assert!(red(3 + 1, 3 + 1) < red(2 * 3 + 1, 3 + 1));
         // A constant map draws the bare frame.
-        let bare = overlay(&frame, &[0.3; 16], 4, 4, 1);
+        let bare = overlay(
+            &frame,
+            &[0.3; 16],
+            4,
+            4,
+            1,
+            map_range([[0.3f32; 16].as_slice()]),
+        );
         assert!(bare.pixels().all(|p| p == &Rgb([128, 128, 128])));
+        // On a shared scale, a map of half the episode's peak draws paler than the peak:
+        // a frame is not its own hot spot.
+        let half: Vec<f32> = map.iter().map(|v| v / 2.0).collect();
+        let range = map_range([map.as_slice(), half.as_slice()]);
+        assert_eq!(range, (0.0, 2.0));
+        let paler = overlay(&frame, &half, 4, 4, 3, range);
+        let peak = overlay(&frame, &map, 4, 4, 3, range);
+        let warm = |p: &RgbImage| p.get_pixel(7, 4)[0] as i32 - p.get_pixel(7, 4)[2] as i32;
+        assert!(warm(&paler) < warm(&peak), "{:?}", paler.get_pixel(7, 4));
         // Warm is high: red at the top, dark blue at the bottom.
         let [r, g, b] = heat_colour(1.0);
         assert!(r > 200 && g == 0 && b == 0, "{:?}", [r, g, b]);
         let [r, g, b] = heat_colour(0.0);
         assert!(r == 0 && g == 0 && b > 100, "{:?}", [r, g, b]);
+    }
+
+    #[test]
+    fn a_few_spikes_do_not_set_the_scale_and_a_sparse_map_keeps_its_peak() {
+        // 1000 values over [0, 1), one spike at 100: the scale tops out near 1.
+        let mut values: Vec<f32> = (0..1000).map(|i| i as f32 / 1000.0).collect();
+        values.push(100.0);
+        let (min, top) = robust_range(values);
+        assert_eq!(min, 0.0);
+        assert!((0.99..1.0).contains(&top), "{top}");
+        // Nearly all zeros: the quantile is the minimum, so the maximum scales instead.
+        let mut sparse = vec![0.0f32; 1000];
+        sparse[3] = 5.0;
+        sparse.push(f32::NAN);
+        assert_eq!(robust_range(sparse), (0.0, 5.0));
     }
 
     #[test]

@@ -16,8 +16,9 @@
 //! - The memory models also show their contextual attention over the window (oldest left).
 //!
 //! The policy runs in float32 here whatever `run.precision` says: bfloat16 rounding would
-//! put a noise floor under small perturbation scores. Each map is drawn normalised to its
-//! own range (per frame); the JSON keeps the raw values at the map's own resolution.
+//! put a noise floor under small perturbation scores. An episode's maps are drawn on one
+//! colour scale, the episode's range (`draw`); the JSON keeps the raw values at the map's
+//! own resolution.
 
 pub mod draw;
 pub mod font;
