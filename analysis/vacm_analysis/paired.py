@@ -57,14 +57,20 @@ def drops(scores: dict[str, dict[int, float]]) -> dict[str, dict[int, float]]:
 
 
 def compare(
-    by_model: dict[str, dict[str, dict[int, float]]], measure: str = "success"
+    by_model: dict[str, dict[str, dict[int, float]]],
+    measure: str = "success",
+    order: tuple[str, ...] = (),
 ) -> list[dict]:
     """Every pair of models in every scenario of ``by_model`` (model -> scenario -> seed ->
     value): the paired exact signed-rank test with Holm across the scenario's pairs, the
-    smallest p its n allows, and Welch's test beside it."""
+    smallest p its n allows, and Welch's test beside it. Scenarios come in ``order``, any
+    others after them by name."""
     from scipy import stats
 
-    scenarios = sorted({s for v in by_model.values() for s in v}, key=_scenario_order)
+    def position(scenario: str) -> tuple[int, str]:
+        return (order.index(scenario) if scenario in order else len(order), scenario)
+
+    scenarios = sorted({s for v in by_model.values() for s in v}, key=position)
     rows = []
     for scenario in scenarios:
         pairs = [
@@ -108,11 +114,6 @@ def compare(
             row["significant"] = bool(p_holm < ALPHA) if not np.isnan(p_holm) else False
         rows += scenario_rows
     return rows
-
-
-def _scenario_order(scenario: str) -> tuple[int, str]:
-    known = ("base", "object_change", "env_dynamics", "unseen_textures")
-    return (known.index(scenario) if scenario in known else len(known), scenario)
 
 
 def seeds_needed(pairs: int, alpha: float = ALPHA) -> int:

@@ -203,7 +203,9 @@ def comparisons(runs: list[EvaluatedRun]) -> list[dict]:
     from base to each changed scenario (:func:`vacm_analysis.paired.compare`)."""
     success = by_seed(runs)
     dropped = {model: paired.drops(scores_) for model, scores_ in success.items()}
-    return paired.compare(success, "success") + paired.compare(dropped, "drop")
+    return paired.compare(success, "success", SCENARIOS) + paired.compare(
+        dropped, "drop", SCENARIOS
+    )
 
 
 def statistics(table: dict[str, dict[str, np.ndarray]], reps: int = BOOTSTRAP_REPS) -> list[dict]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import gymnasium as gym
@@ -32,16 +33,10 @@ UNSEEN_BANK_SEED = 3  # as the valve env's unseen-textures bank
 UNSEEN_BANK_SIZE = 4
 
 
-_UNSEEN_BANK: list[np.ndarray] = []
-
-
+@functools.cache
 def _unseen_bank() -> list[np.ndarray]:
     """The mock's unseen textures, made once per process."""
-    if not _UNSEEN_BANK:
-        _UNSEEN_BANK.extend(
-            texture_bank(UNSEEN_BANK_SEED, UNSEEN_BANK_SIZE, UNSEEN_TEXTURE_PATTERNS)
-        )
-    return _UNSEEN_BANK
+    return texture_bank(UNSEEN_BANK_SEED, UNSEEN_BANK_SIZE, UNSEEN_TEXTURE_PATTERNS)
 
 
 class MockEnv(gym.Env):

@@ -70,6 +70,11 @@ def _as_range(name: str, value: Any, low: float, high: float) -> tuple[float, fl
     return lo, hi
 
 
+def _check_bank_size(size: Any) -> None:
+    if int(size) < 1:
+        raise ValueError(f"texture_bank_size must be >= 1, got {size!r}")
+
+
 def _as_probability(name: str, value: Any) -> float:
     value = float(value)
     if not 0.0 <= value <= 1.0:
@@ -113,8 +118,7 @@ class ObjectChangeConfig:
         )
         for name in ("valve_recolor_prob", "valve_texture_prob", "color_strength"):
             object.__setattr__(self, name, _as_probability(name, getattr(self, name)))
-        if int(self.texture_bank_size) < 1:
-            raise ValueError(f"texture_bank_size must be >= 1, got {self.texture_bank_size!r}")
+        _check_bank_size(self.texture_bank_size)
 
 
 @dataclass(frozen=True)
@@ -166,8 +170,7 @@ class EnvDynamicsConfig:
             raise ValueError(
                 f"light_direction_jitter must be >= 0, got {self.light_direction_jitter!r}"
             )
-        if int(self.texture_bank_size) < 1:
-            raise ValueError(f"texture_bank_size must be >= 1, got {self.texture_bank_size!r}")
+        _check_bank_size(self.texture_bank_size)
 
 
 @dataclass(frozen=True)
@@ -204,8 +207,7 @@ class UnseenTexturesConfig:
         object.__setattr__(
             self, "texture_repeat", _as_range("texture_repeat", self.texture_repeat, 0.01, 100.0)
         )
-        if int(self.texture_bank_size) < 1:
-            raise ValueError(f"texture_bank_size must be >= 1, got {self.texture_bank_size!r}")
+        _check_bank_size(self.texture_bank_size)
 
 
 def make_config(cls, options: Any):
@@ -282,9 +284,7 @@ def texture_bank(
     return [make_texture(rng, patterns=patterns) for _ in range(count)]
 
 
-def augment_spec(
-    spec, floor_bank_size: int, valve_bank_size: int, unseen_bank_size: int = 0
-) -> None:
+def augment_spec(spec, floor_bank_size: int, valve_bank_size: int, unseen_bank_size: int) -> None:
     """Adds what the visual changes draw with to ROBEL's model spec.
 
     Bank textures (their texels are written after compiling, by :class:`VisualChanges`), a
@@ -351,7 +351,7 @@ class VisualChanges:
         renderer,
         object_change: ObjectChangeConfig,
         env_dynamics: EnvDynamicsConfig,
-        unseen_textures: UnseenTexturesConfig | None = None,
+        unseen_textures: UnseenTexturesConfig,
     ) -> None:
         import mujoco
 
@@ -359,7 +359,6 @@ class VisualChanges:
         self.renderer = renderer
         self.object_change = object_change
         self.env_dynamics = env_dynamics
-        # None: the model was augmented without the unseen bank, and the scenario refused.
         self.unseen_textures = unseen_textures
 
         def ident(kind, name):
@@ -382,15 +381,13 @@ class VisualChanges:
             ident(tex, VALVE_TEXTURE.format(i)) for i in range(object_change.texture_bank_size)
         ]
         self.unseen = [
-            ident(tex, UNSEEN_TEXTURE.format(i))
-            for i in range(unseen_textures.texture_bank_size if unseen_textures else 0)
+            ident(tex, UNSEEN_TEXTURE.format(i)) for i in range(unseen_textures.texture_bank_size)
         ]
-        banks = [
+        banks = (
             (self.floor_textures, env_dynamics.texture_bank_seed, TEXTURE_PATTERNS),
             (self.valve_textures, object_change.texture_bank_seed, TEXTURE_PATTERNS),
-        ]
-        if unseen_textures is not None:
-            banks.append((self.unseen, unseen_textures.texture_bank_seed, unseen_textures.patterns))
+            (self.unseen, unseen_textures.texture_bank_seed, unseen_textures.patterns),
+        )
         for ids, seed, patterns in banks:
             for tex_id, texels in zip(ids, texture_bank(seed, len(ids), patterns), strict=True):
                 start = model.tex_adr[tex_id]
@@ -449,8 +446,6 @@ class VisualChanges:
         if scenario == "env_dynamics":
             self._step = self._draw_env_dynamics(rng)
         if scenario == "unseen_textures":
-            if self.unseen_textures is None:
-                raise ValueError("this model was built without the unseen-textures bank")
             self._episode = self._draw_unseen_textures(rng)
         return {**self._episode, **self._step}
 

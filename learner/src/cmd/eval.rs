@@ -87,7 +87,7 @@ pub async fn run(args: EvalArgs) -> Result<Vec<ScenarioResult>> {
     if args.workers == 0 {
         return Err(LearnerError::Config("--workers must be at least 1".into()));
     }
-    let workers = if args.env_addr.is_empty() {
+    let (workers, addresses) = if args.env_addr.is_empty() {
         let mut command = WorkerCommand::for_run(
             &run,
             &config.run,
@@ -99,14 +99,11 @@ pub async fn run(args: EvalArgs) -> Result<Vec<ScenarioResult>> {
         if let Some(out) = &args.out {
             command.log_dir = out.with_extension("workers");
         }
-        LocalWorkers::start(&command, args.workers).await?
+        let workers = LocalWorkers::start(&command, args.workers).await?;
+        let addresses = workers.addresses();
+        (workers, addresses)
     } else {
-        LocalWorkers::none()
-    };
-    let addresses = if args.env_addr.is_empty() {
-        workers.addresses()
-    } else {
-        args.env_addr.clone()
+        (LocalWorkers::none(), args.env_addr.clone())
     };
     workers
         .run(evaluate(&args, &run, &config, &addresses))

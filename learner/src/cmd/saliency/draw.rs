@@ -6,8 +6,8 @@
 //! step (an episode whose maps are all one constant draws as bare frames), so within a row
 //! of a strip, and across a GIF, a paler frame is one where the model cared less about any
 //! pixel than at its peaks; rows (models, whose maps are of different kinds) are scaled
-//! apart. A
-//! pixel is the frame blended with the heat colour, the more the higher the map there.
+//! apart. A pixel is the frame blended with the heat colour, the more the higher the map
+//! there.
 //! Each bar's height is its weight over the largest weight of that window; a uniform
 //! window (every weight 1/W) draws as equal bars.
 
