@@ -196,6 +196,16 @@ fn explains_an_episode(model: &str, out: &Path) {
     assert_eq!(steps[0]["map"].as_array().unwrap().len(), side * side);
     let memory = model == "cognition" || model == "vacm";
     assert_eq!(steps[0]["context"].is_array(), memory);
+    // What a replay needs (envserver.segmentation): the env, its options, the seed, and a
+    // checksum of every frame (frames change as the square moves).
+    assert_eq!(episode["episode_seed"], 7);
+    assert!(episode["env"].as_str().unwrap().contains("Mock"));
+    assert!(episode["env_options"].is_array());
+    let checksums: std::collections::HashSet<u64> = steps
+        .iter()
+        .map(|s| s["frame_crc32c"].as_u64().unwrap())
+        .collect();
+    assert!(checksums.len() > 1, "{model}: one checksum for every frame");
     // A policy that reads the square looks at the image: its map is not flat.
     let values: Vec<f64> = steps
         .iter()

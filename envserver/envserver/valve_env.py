@@ -12,6 +12,8 @@ from envserver import assets, lod
 from envserver.render import QUALITIES as RENDER_QUALITIES
 from envserver.render import FrameRenderer
 from envserver.visual_changes import (
+    MARKER_COVER,
+    MARKER_SITE,
     SCENARIOS,
     EnvDynamicsConfig,
     ObjectChangeConfig,
@@ -72,6 +74,45 @@ CRITIC_INFO_KEYS = (
     "valve_angle_cos3",
     "valve_angle_sin3",
 )
+
+
+# The scene's parts, as saliency is measured on them (``metadata["segment_parts"]``):
+# ``part_segmentation()`` gives, per pixel of the observation, the index of the part drawn
+# there, 0 ("background") where nothing is. A geom or site takes its body's part (ROBEL's
+# collision copies, "_FFL12", their original's) unless it is named below.
+SEGMENT_PARTS = (
+    "background",
+    "floor",
+    "claw_base",
+    "fingers",
+    "fingertips",
+    "valve_base",
+    "valve",
+    "marker",
+    "target",
+)
+PART_OF_BODY = {
+    "world": "floor",
+    "mount": "claw_base",
+    "dclaw": "claw_base",
+    "ffbase": "claw_base",
+    "mfbase": "claw_base",
+    "thbase": "claw_base",
+    "ff10": "fingers",
+    "ffl11": "fingers",
+    "mf20": "fingers",
+    "mfl21": "fingers",
+    "th30": "fingers",
+    "thl31": "fingers",
+    "ffl12": "fingertips",
+    "mfl22": "fingertips",
+    "thl32": "fingertips",
+    "object": "valve_base",
+    "valve_base": "valve_base",
+    "valve": "valve",
+    "target": "target",
+}
+PART_OF_NAMED = {MARKER_SITE: "marker", MARKER_COVER: "marker"}
 
 
 def privileged_state(valve: float, target: float, error: float) -> dict[str, float]:
@@ -239,6 +280,13 @@ class ValveScrewEnv(gym.Env):
     drawn for this frame. ``metadata["critic_info_keys"]`` declares the privileged state to
     the service (``Spec.critic_info_keys``).
 
+    ## Parts
+
+    ``metadata["segment_parts"]`` names the scene's parts (``SEGMENT_PARTS``: floor, claw
+    base, fingers, fingertips, valve base, valve, marker, target, and the background), and
+    ``part_segmentation()`` says which one each pixel of the last observation shows, for
+    measuring where a policy looks (``envserver.segmentation``).
+
     ## Arguments
 
     - ``scenario``: ``"base"`` | ``"object_change"`` | ``"env_dynamics"`` |
@@ -262,6 +310,7 @@ class ValveScrewEnv(gym.Env):
         "render_fps": int(round(1 / CONTROL_DT)),
         "scenarios": SCENARIOS,
         "critic_info_keys": CRITIC_INFO_KEYS,
+        "segment_parts": SEGMENT_PARTS,
     }
 
     def __init__(
@@ -346,6 +395,7 @@ class ValveScrewEnv(gym.Env):
         self._target_angle = 0.0
         self._frame: np.ndarray | None = None
         self._visual_params: dict[str, Any] = {}
+        self._part_of_object: dict[int, np.ndarray] | None = None
 
     # -- task ------------------------------------------------------------------------------
 
@@ -436,6 +486,48 @@ class ValveScrewEnv(gym.Env):
     @property
     def target_error(self) -> float:
         return float(wrap_angle(self._target_angle - self.valve_angle))
+
+    def part_segmentation(self) -> np.ndarray:
+        """Per pixel of the last observation, the index in ``SEGMENT_PARTS`` of the part
+        drawn there: (H, W) uint8, 0 where nothing is."""
+        if self._frame is None:
+            raise RuntimeError("part_segmentation before the first reset")
+        if self._part_of_object is None:
+            self._part_of_object = self._part_lookup()
+        types, ids = self.renderer.segment(self.data)
+        parts = np.zeros(types.shape, np.uint8)
+        for kind, lookup in self._part_of_object.items():
+            drawn = (types == kind) & (ids >= 0)
+            parts[drawn] = lookup[ids[drawn]]
+        return parts
+
+    def _part_lookup(self) -> dict[int, np.ndarray]:
+        """Part indices of every geom and site, by MuJoCo object type."""
+        mujoco, model = self._mujoco, self.model
+        index = {name: i for i, name in enumerate(SEGMENT_PARTS)}
+
+        def part(kind, count, body_of):
+            parts = np.zeros(count, np.uint8)
+            for i in range(count):
+                name = mujoco.mj_id2name(model, kind, i)
+                body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body_of[i])
+                key = body.lstrip("_").lower()
+                if name in PART_OF_NAMED:
+                    parts[i] = index[PART_OF_NAMED[name]]
+                elif key in PART_OF_BODY:
+                    parts[i] = index[PART_OF_BODY[key]]
+                else:
+                    raise RuntimeError(f"body {body!r} of ROBEL's model has no part")
+            return parts
+
+        return {
+            int(mujoco.mjtObj.mjOBJ_GEOM): part(
+                mujoco.mjtObj.mjOBJ_GEOM, model.ngeom, model.geom_bodyid
+            ),
+            int(mujoco.mjtObj.mjOBJ_SITE): part(
+                mujoco.mjtObj.mjOBJ_SITE, model.nsite, model.site_bodyid
+            ),
+        }
 
     def _observe(self) -> dict[str, np.ndarray]:
         # Positions (not dynamics) of the state mj_step left, with the new target pose and

@@ -61,6 +61,10 @@ pub fn map_range<'a>(maps: impl IntoIterator<Item = &'a [f32]>) -> (f32, f32) {
         .fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)))
 }
 
+/// The colour scale, in words, for the maps' JSON.
+pub const NORMALISATION: &str = "one colour scale per row (run): from the minimum of the \
+    episode's drawn maps (bare frame) to their 99.5th percentile (full heat)";
+
 /// Where an episode's scale tops out: this quantile of all its map values, so that a few
 /// spikes (perturbation saliency has them) do not leave every other frame bare; values
 /// above draw at full heat.

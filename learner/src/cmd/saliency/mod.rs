@@ -18,7 +18,9 @@
 //! The policy runs in float32 here whatever `run.precision` says: bfloat16 rounding would
 //! put a noise floor under small perturbation scores. An episode's maps are drawn on one
 //! colour scale, the episode's range (`draw`); the JSON keeps the raw values at the map's
-//! own resolution.
+//! own resolution, and per step the action sent and a CRC-32C of the frame seen, so that
+//! the episode can be played again elsewhere (`envserver.segmentation` does, to measure
+//! each map's mass on the parts of the scene the env names).
 
 pub mod draw;
 pub mod font;
@@ -55,8 +57,12 @@ pub struct SaliencyArgs {
     pub scenario: String,
     /// The episode's reset seed (default: the first held-out evaluation seed of seed 0,
     /// one that no training or in-run evaluation uses).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "episodes")]
     pub episode_seed: Option<i64>,
+    /// Episodes to play: the first N held-out evaluation seeds of seed 0, one JSON each;
+    /// the strip and the GIF show the first.
+    #[arg(long, default_value_t = 1)]
+    pub episodes: usize,
     /// Steps shown in the strip, comma-separated (default: 8 spread over the episode).
     #[arg(long, value_delimiter = ',')]
     pub steps: Vec<usize>,
@@ -116,6 +122,8 @@ pub struct StepRecord {
     /// The observed frame, H x W x C bytes (not in the JSON: the GIF shows it).
     #[serde(skip)]
     pub frame: Vec<u8>,
+    /// CRC-32C of `frame`'s bytes: a replay of the episode checks it saw the same frame.
+    pub frame_crc32c: u32,
     /// The map at its own resolution, rows first (raw values: the perturbation grid's
     /// scores, or the attention mask's values in [0, 1] over the feature map).
     pub map: Vec<f32>,
@@ -137,6 +145,12 @@ pub struct StepRecord {
 pub struct Explained {
     pub run: PathBuf,
     pub model: String,
+    /// The env it played, and the gymnasium.make options its worker had (the run's, then
+    /// `--env-option`'s), KEY=VALUE.
+    pub env: String,
+    pub env_options: Vec<String>,
+    /// The episode's reset seed.
+    pub episode_seed: i64,
     pub kind: MapKind,
     /// The frames' rows and columns.
     pub frame_hw: [u32; 2],
@@ -315,6 +329,7 @@ pub async fn explain_episode(
         }
         steps.push(StepRecord {
             step: steps.len(),
+            frame_crc32c: crc32c::crc32c(&batch.images),
             frame: batch.images.clone(),
             map: to_vec(&explained.native),
             map_hw: [explained.native.size()[0], explained.native.size()[1]],
@@ -364,10 +379,15 @@ pub async fn run(args: SaliencyArgs) -> Result<Vec<Explained>> {
         stride: args.stride,
         ..Default::default()
     };
-    let seed = args
-        .episode_seed
-        .unwrap_or_else(|| EnvSeeds::new(0, Purpose::HeldOutResets, 0).take(1)[0]);
-    let mut explained = vec![];
+    if args.episodes == 0 {
+        return Err(LearnerError::Config("--episodes must be at least 1".into()));
+    }
+    let seeds = match args.episode_seed {
+        Some(seed) => vec![seed],
+        None => EnvSeeds::new(0, Purpose::HeldOutResets, 0).take(args.episodes),
+    };
+    // by_run[r][e]: run r's episode e.
+    let mut by_run: Vec<Vec<Explained>> = vec![];
     for run in &runs {
         let run_dir = RunDir::new(run);
         let mut config = run_dir.read_config()?;
@@ -381,59 +401,83 @@ pub async fn run(args: SaliencyArgs) -> Result<Vec<Explained>> {
         );
         let workers = LocalWorkers::start(&command, 1).await?;
         let address = workers.addresses().remove(0);
-        let (kind, frame_hw, steps) = workers
+        let (kind, frame_hw, episodes) = workers
             .run(explain_run(
                 &run_dir,
                 &config,
                 &address,
                 &args,
-                seed,
+                &seeds,
                 &perturbation,
             ))
             .await?;
-        let episode = Explained {
-            run: run.clone(),
-            model: config.model.kind.name().into(),
-            kind,
-            frame_hw,
-            steps,
-        };
-        println!(
-            "{:<40} {:<9} {} steps, success {:.3} ({:?} maps)",
-            run.display(),
-            episode.model,
-            episode.steps.len(),
-            episode.success(),
-            kind
-        );
-        explained.push(episode);
+        let mut explained = vec![];
+        for (&seed, steps) in seeds.iter().zip(episodes) {
+            let episode = Explained {
+                run: run.clone(),
+                model: config.model.kind.name().into(),
+                env: command.env.clone(),
+                env_options: command.options.clone(),
+                episode_seed: seed,
+                kind,
+                frame_hw,
+                steps,
+            };
+            println!(
+                "{:<40} {:<9} seed {seed}: {} steps, success {:.3} ({:?} maps)",
+                run.display(),
+                episode.model,
+                episode.steps.len(),
+                episode.success(),
+                kind
+            );
+            explained.push(episode);
+        }
+        by_run.push(explained);
     }
     let out = args.out.clone().unwrap_or_else(|| match &args.run {
         Some(run) => RunDir::new(run).saliency(),
         None => PathBuf::from("saliency"),
     });
     std::fs::create_dir_all(&out)?;
-    let length = explained.iter().map(|e| e.steps.len()).min().unwrap_or(0);
-    let shown = strip_steps(&args.steps, length)?;
-    let stem = out.join(format!("saliency-{}-seed{seed}", args.scenario));
-    draw::strip(&explained, &shown, args.scale).save(stem.with_extension("png"))?;
-    draw::episode_gif(&explained, args.gif_scale, &stem.with_extension("gif"))?;
-    let data = serde_json::json!({
-        "scenario": args.scenario,
-        "episode_seed": seed,
-        "policy": args.policy.name(),
-        "perturbation": perturbation,
-        "strip_steps": shown,
-        "normalisation": "each map drawn from its own minimum (bare frame) to its own maximum (full heat)",
-        "code_version": crate::CODE_VERSION,
-        "runs": explained,
-    });
-    std::fs::write(
-        stem.with_extension("json"),
-        serde_json::to_string(&data).unwrap_or_default(),
-    )?;
-    println!("written to {}.{{png,gif,json}}", stem.display());
-    Ok(explained)
+    let mut first = vec![];
+    for (index, &seed) in seeds.iter().enumerate() {
+        let explained: Vec<Explained> = by_run.iter().map(|r| r[index].clone()).collect();
+        let stem = out.join(format!("saliency-{}-seed{seed}", args.scenario));
+        let length = explained.iter().map(|e| e.steps.len()).min().unwrap_or(0);
+        let shown = strip_steps(&args.steps, length)?;
+        if index == 0 {
+            draw::strip(&explained, &shown, args.scale).save(stem.with_extension("png"))?;
+            draw::episode_gif(&explained, args.gif_scale, &stem.with_extension("gif"))?;
+        }
+        let data = serde_json::json!({
+            "scenario": args.scenario,
+            "episode_seed": seed,
+            "policy": args.policy.name(),
+            "perturbation": perturbation,
+            "strip_steps": shown,
+            "normalisation": draw::NORMALISATION,
+            "code_version": crate::CODE_VERSION,
+            "runs": explained,
+        });
+        std::fs::write(
+            stem.with_extension("json"),
+            serde_json::to_string(&data).unwrap_or_default(),
+        )?;
+        if index == 0 {
+            println!("written to {}.{{png,gif,json}}", stem.display());
+            first = explained;
+        }
+    }
+    if seeds.len() > 1 {
+        println!(
+            "and {} more episodes' maps to {}",
+            seeds.len() - 1,
+            out.join(format!("saliency-{}-seed*.json", args.scenario))
+                .display()
+        );
+    }
+    Ok(first)
 }
 
 async fn explain_run(
@@ -441,16 +485,22 @@ async fn explain_run(
     config: &Config,
     address: &str,
     args: &SaliencyArgs,
-    seed: i64,
+    seeds: &[i64],
     perturbation: &Perturbation,
-) -> Result<(MapKind, [u32; 2], Vec<StepRecord>)> {
+) -> Result<(MapKind, [u32; 2], Vec<Vec<StepRecord>>)> {
     let (mut client, _, nets) =
         crate::cmd::connect_with_weights(address, run, config, args.policy, [&args.scenario])
             .await?;
-    let (kind, steps) =
-        explain_episode(&nets, &mut client, seed, &args.scenario, perturbation).await?;
+    let mut kind = MapKind::Perturbation;
+    let mut episodes = vec![];
+    for &seed in seeds {
+        let (played, steps) =
+            explain_episode(&nets, &mut client, seed, &args.scenario, perturbation).await?;
+        kind = played;
+        episodes.push(steps);
+    }
     let [h, w, _] = image_shape(&nets);
-    Ok((kind, [h as u32, w as u32], steps))
+    Ok((kind, [h as u32, w as u32], episodes))
 }
 
 /// The image's (H, W, C): saliency runs only on networks with an encoder (the episode's
