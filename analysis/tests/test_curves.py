@@ -98,3 +98,22 @@ def test_gaps_command_writes_json_and_refuses_a_single_run(tmp_path, capsys):
     assert "a vs b" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         cli.main(["gaps", str(a)])
+
+
+def test_a_run_comes_back_from_its_figures_csv(tmp_path):
+    run = fake_run(tmp_path / "a", [0.4 + i / 100 for i in range(30)])
+    (run / "best").mkdir()
+    best = {"success": 0.9, "episodes": 4, "env_steps": 2400, "updates": 700}
+    (run / "best" / "best.json").write_text(json.dumps(best))
+    first = tmp_path / "first.png"
+    plots.curves([run], first, window=5)
+    # Drawn again from the CSV alone, beside a new run: the old run's rows are the same.
+    second = tmp_path / "second.png"
+    new = fake_run(tmp_path / "b", [0.5] * 10)
+    cli.main(["curves", f"{first.with_suffix('.csv')}:a", str(new), "--out", str(second)])
+    with open(first.with_suffix(".csv")) as a, open(second.with_suffix(".csv")) as b:
+        before = list(csv.DictReader(a))
+        after = [r for r in csv.DictReader(b) if r["run"] == "a"]
+    assert after == before and len(before) == 30 + 1 + 1
+    with pytest.raises(SystemExit):
+        cli.main(["curves", f"{first.with_suffix('.csv')}:nobody", "--out", str(second)])

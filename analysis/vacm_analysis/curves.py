@@ -1,11 +1,13 @@
 """Figures of training runs, from their ``metrics.jsonl``.
 
     python -m vacm_analysis curves RUN [RUN ...] --out curves.png
+    python -m vacm_analysis curves RUN OLD-FIGURE.csv:OLD-RUN --out curves.png
 
 Learning curves: success rate (eq. 6, mean over each episode) against env steps and against
 wall time, one line per run (training episodes smoothed over 20 episodes; deterministic
 evaluations as markers, the one whose weights the run kept in ``best/`` as a star).
-Also writes the plotted data as ``curves.csv`` beside the image.
+Also writes the plotted data as ``curves.csv`` beside the image; a run whose folder is gone
+is drawn again from such a CSV (``FIGURE.csv:RUN``, the CSV's ``run`` column).
 
     python -m vacm_analysis gaps RUN RUN [RUN ...] --after STEPS --out gaps.json
 
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import csv
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +52,71 @@ def smooth(values: np.ndarray, window: int) -> np.ndarray:
     return np.convolve(values, kernel, mode="valid")
 
 
-def curves(runs: list[Path], out: Path, window: int = 20) -> None:
+@dataclass
+class Curve:
+    """One run's plotted data: training episodes, deterministic evaluations and the kept
+    best policy, wall time in hours from the run's first record."""
+
+    label: str
+    train: list[tuple[int, float, float]] = field(default_factory=list)  # steps, hours, success
+    evals: list[tuple[int, float, float]] = field(default_factory=list)
+    best: tuple[int, float | None, float] | None = None
+
+
+def run_curve(run: Path) -> Curve:
+    """A run folder's curve, from its ``metrics.jsonl`` and ``best/best.json``."""
+    metrics = read_metrics(run)
+    start = min(r["time"] for kind in metrics.values() for r in kind)
+    curve = Curve(run.name)
+    curve.train = [
+        (e["env_steps"], (e["time"] - start) / 3600, e["success"])
+        for e in metrics.get("episode", [])
+    ]
+    evals = metrics.get("eval", [])
+    curve.evals = [(e["env_steps"], (e["time"] - start) / 3600, e["success_mean"]) for e in evals]
+    best = read_best(run)
+    if best is not None:
+        # Where the first evaluation at least that good was recorded, for the time panel.
+        match = next((e for e in evals if e["env_steps"] == best["env_steps"]), None)
+        hours = None if match is None else (match["time"] - start) / 3600
+        curve.best = (best["env_steps"], hours, best["success"])
+    return curve
+
+
+def csv_curve(path: Path, name: str) -> Curve:
+    """Run ``name``'s curve from a CSV this module wrote beside an earlier figure (so a run
+    whose folder is gone can be drawn again beside new ones)."""
+    curve = Curve(name)
+    with open(path) as handle:
+        for row in csv.DictReader(handle):
+            if row["run"] != name:
+                continue
+            hours = float(row["wall_s"]) / 3600 if row["wall_s"] else None
+            point = (int(row["env_steps"]), hours, float(row["success"]))
+            if row["kind"] == "train":
+                curve.train.append(point)
+            elif row["kind"] == "eval":
+                curve.evals.append(point)
+            elif row["kind"] == "best":
+                curve.best = point
+    if not curve.train and not curve.evals:
+        raise ValueError(f"{path} has no rows of run {name!r}")
+    return curve
+
+
+def read_curve(source: str | Path) -> Curve:
+    """A run folder, or ``FIGURE.csv:RUN`` for run RUN of an earlier figure's data."""
+    text = str(source)
+    path, sep, name = text.rpartition(":")
+    if sep and path.endswith(".csv"):
+        return csv_curve(Path(path), name)
+    run = Path(text)
+    if not (run / "metrics.jsonl").is_file():
+        raise ValueError(f"{run} has no metrics.jsonl (nor is it FIGURE.csv:RUN)")
+    return run_curve(run)
+
+
+def curves(runs: list[Path | str | Curve], out: Path, window: int = 20) -> None:
     """Two panels: success against env steps, and against wall time in hours (from the
     run's first record; a resumed run's pause shows as a gap)."""
     import matplotlib
@@ -60,50 +127,33 @@ def curves(runs: list[Path], out: Path, window: int = 20) -> None:
     figure, (by_steps, by_time) = plt.subplots(1, 2, figsize=(12, 4.2), dpi=120, sharey=True)
     rows = []
     for run in runs:
-        metrics = read_metrics(run)
-        label = run.name
-        start = min(r["time"] for kind in metrics.values() for r in kind)
+        curve = run if isinstance(run, Curve) else read_curve(run)
+        label = curve.label
         color = None
-        episodes = metrics.get("episode", [])
-        if episodes:
-            steps = np.array([e["env_steps"] for e in episodes])
-            hours = (np.array([e["time"] for e in episodes]) - start) / 3600
-            success = np.array([e["success"] for e in episodes])
+        if curve.train:
+            steps, hours, success = (
+                np.array(c, dtype=float) for c in zip(*curve.train, strict=True)
+            )
             smoothed = smooth(success, window)
             cut = len(steps) - len(smoothed)
             (line,) = by_steps.plot(steps[cut:], smoothed, label=f"{label} (training)")
             color = line.get_color()
             by_time.plot(hours[cut:], smoothed, color=color)
-            rows += [
-                (label, "train", s, round(h * 3600, 1), v)
-                for s, h, v in zip(steps, hours, success, strict=True)
-            ]
-        evals = metrics.get("eval", [])
-        if evals:
-            steps = [e["env_steps"] for e in evals]
-            hours = [(e["time"] - start) / 3600 for e in evals]
-            means = [e["success_mean"] for e in evals]
+            rows += [(label, "train", s, _seconds(h), v) for s, h, v in curve.train]
+        if curve.evals:
+            steps, hours, means = zip(*curve.evals, strict=True)
             (line,) = by_steps.plot(
                 steps, means, "o--", color=color, label=f"{label} (deterministic eval)"
             )
-            by_time.plot(hours, means, "o--", color=line.get_color())
-            rows += [
-                (label, "eval", s, round(h * 3600, 1), v)
-                for s, h, v in zip(steps, hours, means, strict=True)
-            ]
-        best = read_best(run)
-        if best is not None:
-            # The weights the run kept in best/ (where the first evaluation at least that
-            # good was recorded, for the wall-time panel).
-            match = next(
-                (e for e in evals if e["env_steps"] == best["env_steps"]),
-                None,
-            )
-            by_steps.plot(best["env_steps"], best["success"], "*", ms=13, color=color)
-            if match is not None:
-                hours_best = (match["time"] - start) / 3600
-                by_time.plot(hours_best, best["success"], "*", ms=13, color=color)
-            rows.append((label, "best", best["env_steps"], None, best["success"]))
+            color = line.get_color()
+            by_time.plot(hours, means, "o--", color=color)
+            rows += [(label, "eval", s, _seconds(h), v) for s, h, v in curve.evals]
+        if curve.best is not None:
+            steps, hours, success = curve.best
+            by_steps.plot(steps, success, "*", ms=13, color=color)
+            if hours is not None:
+                by_time.plot(hours, success, "*", ms=13, color=color)
+            rows.append((label, "best", steps, None, success))
     for axis in (by_steps, by_time):
         axis.axhline(0.4175, color="grey", lw=0.8, ls=":", label="zero action (0.418)")
         axis.axhline(0.890, color="grey", lw=0.8, ls="-.", label="scripted gait (0.89)")
@@ -122,6 +172,10 @@ def curves(runs: list[Path], out: Path, window: int = 20) -> None:
         writer.writerow(["run", "kind", "env_steps", "wall_s", "success"])
         writer.writerows(rows)
     print(f"wrote {out} and {out.with_suffix('.csv')}")
+
+
+def _seconds(hours: float | None) -> float | None:
+    return None if hours is None else round(hours * 3600, 1)
 
 
 def binned_success(
@@ -238,15 +292,12 @@ def model_curves(runs: list[Path], out: Path) -> list[dict]:
 
 def add_parser(commands) -> None:
     curve = commands.add_parser("curves", help="success rate against env steps and wall time")
-    curve.add_argument("runs", nargs="+", type=Path)
+    curve.add_argument("runs", nargs="+", metavar="RUN | FIGURE.csv:RUN")
     curve.add_argument("--out", type=Path, required=True)
     curve.add_argument("--window", type=int, default=20)
 
     def handle(args) -> None:
-        for run in args.runs:
-            if not (run / "metrics.jsonl").is_file():
-                raise ValueError(f"{run} has no metrics.jsonl")
-        curves(args.runs, args.out, args.window)
+        curves([read_curve(run) for run in args.runs], args.out, args.window)
 
     curve.set_defaults(handler=handle)
 
