@@ -63,6 +63,21 @@ def reproduction(tmp_path):
             }
         )
     )
+    # What vacm_analysis saliency-parts writes (its own test checks the numbers).
+    (saliency / "parts").mkdir()
+    picture(saliency / "parts" / "parts.png")
+    cells = [
+        {"model": m, "scenario": "object_change", "part": part, "runs": 3, "episodes": 15}
+        | {"mass": mass, "mass_ci_low": low, "mass_ci_high": high, "area": area}
+        for m, part, mass, low, high, area in (
+            ("sac", "marker", 0.106, 0.05, 0.16, 0.023),
+            ("sac", "claw_base", 0.0, None, None, 0.0),
+            ("vacm", "marker", 0.016, None, None, 0.023),
+        )
+    ]
+    (saliency / "parts" / "parts.json").write_text(
+        json.dumps({"parts": ["claw_base", "marker"], "cells": cells})
+    )
     out = tmp_path / "report"
     index = report.report(results, out, runs, saliency)
     return index, results
@@ -92,11 +107,16 @@ def test_the_page_stands_alone(reproduction):
     assert not re.search(r"(src|href)=\"(https?:)?//", text), "a remote reference"
     assert "@import" not in text and "url(" not in text
     sources = re.findall(r'<img src="([^"]+)"', text)
-    assert len(sources) == 2 + 2  # table1.png, curves.png, the strip and the GIF
+    # table1.png, curves.png, the strip, the GIF and the saliency-parts chart
+    assert len(sources) == 2 + 2 + 1
     for source in sources:
         assert (index.parent / source).is_file(), source
     assert "0.989 &plusmn; 0.005" in text  # the paper's SAC base cell
     assert "sac-seed2: config.toml" in text
+    # The measured saliency: a part's mass with its interval, a part no frame showed left out.
+    assert '<td data-part="marker" data-of="sac"' in text and "0.106 [0.05, 0.16]" in text
+    assert 'data-part="claw_base"' not in text
+    assert "sac looks at the marker" in text
     # What the table rests on, under its title.
     assert "SAC 3 (0, 1, 2)" in text and "Every run has the same config" in text
 
@@ -124,9 +144,9 @@ def test_chromium_loads_every_picture_and_the_numbers_are_the_csvs(reproduction,
     ).stdout
     page = Page()
     page.feed(dumped)
-    assert len(page.images) == 4
+    assert len(page.images) == 5
     assert all(image.get("data-loaded") == "1" for image in page.images), page.images
-    assert page.body.get("data-images") == "4 4"
+    assert page.body.get("data-images") == "5 5"
     with open(results / "table1.csv") as handle:
         rows = {(r["model"], r["scenario"]): float(r["mean"]) for r in csv.DictReader(handle)}
     shown = {(c["data-model"], c["data-scenario"]): float(c["data-value"]) for c in page.cells}

@@ -93,7 +93,11 @@ def test_a_map_on_the_valve_puts_all_its_mass_there(tmp_path):
     paths.append(explained_json(tmp_path, "runs/b", "sac", "env_dynamics", 3, None))
     out = tmp_path / "parts" / "parts.png"
     cli.main(["saliency-parts", *map(str, paths), "--out", str(out)])
-    cells = json.loads(out.with_suffix(".json").read_text())["cells"]
+    # Strict JSON: NaN would stop a browser's JSON.parse.
+    cells = json.loads(
+        out.with_suffix(".json").read_text(),
+        parse_constant=lambda name: pytest.fail(f"{name} in the JSON"),
+    )["cells"]
     valve = {c["model"]: c for c in cells if c["part"] == "valve"}
     # Replayed frame by frame, the valve's pixels are exactly where the map was.
     assert valve["vision"]["mass"] == pytest.approx(1.0)
@@ -101,7 +105,7 @@ def test_a_map_on_the_valve_puts_all_its_mass_there(tmp_path):
     assert valve["vision"]["concentration"] > 2
     # A noise map's mass is about the area; one run has no interval.
     assert valve["sac"]["mass"] == pytest.approx(valve["sac"]["area"], abs=0.02)
-    assert np.isnan(valve["sac"]["mass_ci_low"])
+    assert valve["sac"]["mass_ci_low"] is None
     assert out.stat().st_size > 10_000
     assert (tmp_path / "parts" / "parts-runs.csv").read_text().count("\n") == 3 * len(
         SEGMENT_PARTS

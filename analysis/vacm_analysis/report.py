@@ -230,6 +230,68 @@ def _saliency(folder: Path, figures: Path) -> list[str]:
     return parts
 
 
+# Figs. 4 and 6's claims, which the measured masses stand beside.
+SALIENCY_CLAIMS = {
+    "sac": "the marker",
+    "vision": "the object (valve)",
+    "cognition": "the operation points (fingertips)",
+    "vacm": "object and operation points together",
+}
+
+
+def _saliency_parts(parts_json: Path, figures: Path) -> list[str]:
+    """The measured saliency (``vacm_analysis saliency-parts``): per scenario a table of
+    each model's mass on each part [95% CI over runs], the part's area beside it."""
+    data = json.loads(parts_json.read_text())
+    cells = data["cells"]
+    body = [
+        "<h2>Saliency measured: each model's map on each part of the scene</h2>",
+        "<p class='note'>The share of a step's map (upsampled as drawn, less its minimum, "
+        "normalised to sum 1) on each part the env names, mean over runs with a 95% "
+        "bootstrap CI over runs (none below 2 runs); <em>area</em> is the part's share of "
+        "the pixels, what a map blind to the image would give. The paper's claims (figs. 4, "
+        "6): " + "; ".join(f"{m} looks at {c}" for m, c in SALIENCY_CLAIMS.items()) + ".</p>",
+    ]
+    scenarios = list(dict.fromkeys(c["scenario"] for c in cells))
+    models = list(dict.fromkeys(c["model"] for c in cells))
+    for scenario in scenarios:
+        here = [c for c in cells if c["scenario"] == scenario]
+        runs = {c["model"]: (c["runs"], c["episodes"]) for c in here}
+        head = "".join(
+            f"<th>{html.escape(m)} ({runs[m][0]} runs, {runs[m][1]} episodes)</th>"
+            for m in models
+            if m in runs
+        )
+        lines = [
+            f"<h3>{html.escape(SCENARIO_NAMES.get(scenario, scenario))}</h3>",
+            f'<table class="parts"><thead><tr><th>part</th><th>area</th>{head}</tr></thead><tbody>',
+        ]
+        for part in data["parts"]:
+            row = {c["model"]: c for c in here if c["part"] == part}
+            if not row or max(c["area"] for c in row.values()) == 0:
+                continue  # a part no frame showed
+            area = next(iter(row.values()))["area"]
+            tds = []
+            for model in models:
+                if model not in row:
+                    continue
+                cell = row[model]
+                low, high = cell["mass_ci_low"], cell["mass_ci_high"]
+                interval = "" if low is None else f" [{low:.2f}, {high:.2f}]"
+                tds.append(
+                    f'<td data-part="{html.escape(part)}" data-of="{html.escape(model)}" '
+                    f'data-scenario="{html.escape(scenario)}" data-value="{cell["mass"]:.4f}">'
+                    f"{cell['mass']:.3f}{interval}</td>"
+                )
+            lines.append(f"<tr><td>{html.escape(part)}</td><td>{area:.3f}</td>{''.join(tds)}</tr>")
+        lines.append("</tbody></table>")
+        body.append("\n".join(lines))
+    chart = parts_json.with_suffix(".png")
+    if chart.is_file():
+        body.append(_figure(chart, figures, "Saliency mass per part, by scenario and model"))
+    return body
+
+
 def _runs(runs: Path) -> str:
     lines = [
         '<table id="runs"><thead><tr><th>run</th><th>model</th><th>seed</th>'
@@ -323,6 +385,9 @@ def report(
                 "oldest left.</p>"
             )
             body.extend(parts)
+        parts_json = saliency / "parts" / "parts.json"
+        if parts_json.is_file():
+            body.extend(_saliency_parts(parts_json, figures))
     if runs is not None and runs.is_dir():
         body += ["<h2>Runs</h2>", _runs(runs)]
     page = (

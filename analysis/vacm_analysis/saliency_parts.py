@@ -209,7 +209,14 @@ def write(names: tuple[str, ...], records: list[dict], rows: list[dict], out: Pa
                     [r["model"], r["run"], r["scenario"], r["episodes"], r["steps"], part]
                     + [f"{r['mass'][index]:.5f}", f"{r['area'][index]:.5f}"]
                 )
-    out.with_suffix(".json").write_text(json.dumps({"parts": list(names), "cells": rows}, indent=1))
+    # Strict JSON (a browser reads it): an undefined CI or concentration is null, not NaN.
+    cells = [
+        {k: None if isinstance(v, float) and np.isnan(v) else v for k, v in row.items()}
+        for row in rows
+    ]
+    out.with_suffix(".json").write_text(
+        json.dumps({"parts": list(names), "cells": cells}, indent=1, allow_nan=False)
+    )
     draw(names, rows, out.with_suffix(".png"))
 
 

@@ -114,7 +114,18 @@ class EnvService(pb_grpc.EnvServiceServicer):
         self.observation = observation_entries(first.observation_space)
         if not isinstance(first.action_space, gym.spaces.Box):
             raise SpaceError(f"action space {first.action_space} is not a Box")
+        # A float action space is served as float32 whatever the env's own float type
+        # (DMC's, through shimmy, is float64): learners send float32, cast back per step.
+        self.env_action_dtype = first.action_space.dtype
         self.action_space = first.action_space
+        if (
+            np.issubdtype(self.env_action_dtype, np.floating)
+            and self.env_action_dtype != np.float32
+        ):
+            space = first.action_space
+            self.action_space = gym.spaces.Box(
+                space.low.astype(np.float32), space.high.astype(np.float32), space.shape, np.float32
+            )
         self.scenarios = tuple(first.unwrapped.metadata.get("scenarios", ()))
         self.default_scenario = getattr(first.unwrapped, "scenario", "")
         # Info keys: the numeric scalars of a reset's info. This probe reset also proves
@@ -337,7 +348,8 @@ class EnvService(pb_grpc.EnvServiceServicer):
         observations, infos, finals, failures = [], [], [], []
         for index, env in enumerate(self.envs):
             try:
-                observation, reward, term, trunc, info = env.step(actions[index])
+                action = actions[index].astype(self.env_action_dtype, copy=False)
+                observation, reward, term, trunc, info = env.step(action)
                 if term or trunc:
                     final_observation = observation
                     observation, reset_info = env.reset()

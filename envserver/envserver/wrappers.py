@@ -20,8 +20,9 @@ Reserved env options (the service applies them and does not pass them to ``gym.m
 
 Any env a package registers is served by gymnasium's ``"module:EnvId"`` form of the id
 (``--env my_package.envs:MyTask-v0`` imports ``my_package.envs`` first, which registers
-it), so a user's own env needs no change here; DMC tasks come through ``shimmy``
-(``--env dm_control/cartpole-swingup-v0`` with ``pixels=84``).
+it), so a user's own env needs no change here. DMC tasks come through ``shimmy``, in their
+own venv (``scripts/setup_dmc.sh``): ``--env dm_control/cartpole-swingup-v0`` with
+``pixels=84`` renders camera 0 at 84 x 84, as DrQ and the PlaNet benchmark do.
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ from gymnasium import spaces
 WRAPPER_OPTIONS = ("pixels", "frame_stack", "action_repeat")
 
 
+DMC_PREFIX = "dm_control/"
+
+
 def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
     """``gym.make(env_id, **kwargs)`` with the reserved options applied as wrappers."""
     kwargs = dict(env_kwargs)
@@ -44,7 +48,15 @@ def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
     action_repeat = _positive(kwargs.pop("action_repeat", 1), "action_repeat")
     if pixels is not None:
         kwargs.setdefault("render_mode", "rgb_array")
+    if env_id.startswith(DMC_PREFIX):
+        _import_shimmy()
+        if pixels is not None:
+            # DrQ's and PlaNet's frames: camera 0 rendered at the frame size itself.
+            height, width = _frame_size(pixels)
+            kwargs.setdefault("render_kwargs", {"width": width, "height": height, "camera_id": 0})
     env = gym.make(env_id, **kwargs)
+    if env_id.startswith(DMC_PREFIX):
+        env = FoldSeed(env)
     if action_repeat > 1:
         env = ActionRepeat(env, action_repeat)
     if pixels is not None:
@@ -52,6 +64,18 @@ def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
     if frame_stack > 1:
         env = FrameStack(env, frame_stack)
     return env
+
+
+def _import_shimmy() -> None:
+    """shimmy registers the dm_control/ ids when imported (it declares no gymnasium entry
+    point)."""
+    try:
+        import shimmy  # noqa: F401
+    except ImportError as error:
+        raise gym.error.Error(
+            f"{DMC_PREFIX} envs need shimmy and dm-control ({error}): run scripts/setup_dmc.sh "
+            "and serve them with .venv-dmc/bin/python (VACM_PYTHON for the learner's workers)"
+        ) from None
 
 
 def _positive(value: Any, name: str) -> int:
@@ -70,6 +94,18 @@ def _frame_size(pixels: Any) -> tuple[int, int]:
     ):
         raise ValueError(f"pixels must be N or [H, W] with positive integers, got {pixels!r}")
     return int(pixels[0]), int(pixels[1])
+
+
+class FoldSeed(gym.Wrapper):
+    """Reset seeds folded into [0, 2**32): dm_control (through shimmy) refuses any other,
+    and the learner's are any int64. Seeds that differ by a multiple of 2**32 meet."""
+
+    SEED_RANGE = 2**32
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            seed %= self.SEED_RANGE
+        return self.env.reset(seed=seed, options=options)
 
 
 class ActionRepeat(gym.Wrapper):

@@ -166,6 +166,38 @@ def test_serves_other_gymnasium_ids(worker):
         EnvService("test/Undeclared-v0", 1)
 
 
+def test_a_float64_action_space_is_served_as_float32(worker):
+    # As shimmy's DMC envs declare theirs: the learner sends float32.
+    gym.register(
+        "test/Float64Action-v0",
+        entry_point=lambda: Float64Action(gym.make("Pendulum-v1")),
+        max_episode_steps=200,
+    )
+    address, service = worker("test/Float64Action-v0", 2)
+    assert service.spec().action.dtype == pb.DTYPE_FLOAT32
+    remote = RemoteVectorEnv(address)
+    local = reference_envs("Pendulum-v1", 2)
+    try:
+        np.testing.assert_array_equal(remote.reset(seed=3)[0], local.reset(seed=3)[0])
+        actions = np.array([[0.5], [-1.0]], np.float32)
+        np.testing.assert_array_equal(remote.step(actions)[0], local.step(actions)[0])
+    finally:
+        remote.close()
+        local.close()
+
+
+class Float64Action(gym.ActionWrapper):
+    """Pendulum with its action space declared float64; it refuses any other dtype."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.action_space = gym.spaces.Box(-2.0, 2.0, (1,), np.float64)
+
+    def action(self, action):
+        assert action.dtype == np.float64, action.dtype
+        return action.astype(np.float32)
+
+
 class UndeclaredCriticKey(gym.Env):
     """Declares a critic info key that its info never carries."""
 

@@ -1,5 +1,7 @@
 """Serving an env from pixels: rendering, frame stack and action repeat as env options."""
 
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -7,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 from envserver.registration import MOCK_ID
 from envserver.service import EnvService
-from envserver.wrappers import make_env
+from envserver.wrappers import FoldSeed, make_env
 
 
 def test_pixels_stack_and_repeat_give_drq_s_observation():
@@ -56,3 +58,33 @@ def test_action_repeat_sums_the_rewards_of_the_repeated_steps():
 def test_bad_wrapper_options_are_named(options, message):
     with pytest.raises(ValueError, match=message):
         make_env("Pendulum-v1", options)
+
+
+def test_a_dmc_id_without_shimmy_says_where_to_get_it(monkeypatch):
+    # As in this venv, which holds the valve env's mujoco (dm-control lives in .venv-dmc).
+    monkeypatch.setitem(sys.modules, "shimmy", None)
+    with pytest.raises(gym.error.Error, match="scripts/setup_dmc.sh"):
+        make_env("dm_control/cartpole-swingup-v0", {"pixels": 84})
+
+
+class _Only32BitSeeds(gym.Wrapper):
+    """dm_control's rule, on Pendulum: a reset seed outside [0, 2**32) is refused."""
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None and not 0 <= seed < 2**32:
+            raise ValueError("Seed must be between 0 and 2**32 - 1")
+        return self.env.reset(seed=seed, options=options)
+
+
+def test_a_dmc_env_takes_any_int64_seed_folded_into_its_range():
+    folded = FoldSeed(_Only32BitSeeds(gym.make("Pendulum-v1")))
+    for seed in (-1, 2**63 - 1, 6705506247848403057):
+        first, _ = folded.reset(seed=seed)
+        again, _ = folded.reset(seed=seed)
+        np.testing.assert_array_equal(first, again)
+    with pytest.raises(ValueError, match="2\\*\\*32"):
+        _Only32BitSeeds(gym.make("Pendulum-v1")).reset(seed=-1)
+    # Distinct seeds stay distinct episodes.
+    a, _ = folded.reset(seed=-1)
+    b, _ = folded.reset(seed=-2)
+    assert not np.array_equal(a, b)

@@ -190,6 +190,10 @@ struct ActorState {
     evaluations_done: u64,
     /// The slot's number of the Session open now.
     session: u64,
+    /// Whether the Session open now has made a step: one that fails before its first
+    /// (a worker that refuses every reset) keeps the backoff growing instead of
+    /// reconnecting twice a second.
+    stepped: bool,
 }
 
 /// Runs until the run stops: connects, acts, reconnects.
@@ -204,6 +208,7 @@ pub async fn run(ctx: ActorContext) {
         resets_to_skip: ctx.resets.load(Ordering::SeqCst),
         evaluations_done: ctx.common.coordination.evaluations_closed(),
         session: 0,
+        stepped: false,
     };
     let mut backoff = Backoff::new();
     while !ctx.common.coordination.stopping() {
@@ -221,7 +226,7 @@ pub async fn run(ctx: ActorContext) {
                     session: state.session,
                     address: ctx.address.clone(),
                 });
-                backoff.reset();
+                state.stepped = false;
                 serve(&ctx, &mut client, &mut state).await
             }
             Err(e) => Err(e),
@@ -229,6 +234,9 @@ pub async fn run(ctx: ActorContext) {
         let Err(error) = outcome else { return };
         if ctx.common.coordination.stopping() {
             return;
+        }
+        if state.stepped {
+            backoff.reset();
         }
         warn!(worker = ctx.worker, address = %ctx.address, %error, "env worker dropped; its open episodes are discarded");
         let _ = ctx.common.messages.send(ActorMessage::Dropped {
@@ -252,6 +260,7 @@ async fn serve(ctx: &ActorContext, client: &mut EnvClient, state: &mut ActorStat
         if round > state.evaluations_done {
             let successes = evaluate(ctx, client, round).await?;
             state.evaluations_done = round;
+            state.stepped = true;
             let _ = ctx.common.messages.send(ActorMessage::Evaluation {
                 worker: ctx.worker,
                 round,
@@ -406,6 +415,7 @@ async fn train(ctx: &ActorContext, client: &mut EnvClient, state: &mut ActorStat
         let acted = ctx.act(&batch, envs.window.as_mut(), choice);
         let next = client.step(&acted.actions).await?;
         ctx.common.coordination.count_env_steps(k as u64);
+        state.stepped = true;
         for finished in envs.after_step(ctx, &acted, &next, &mut state.rng)? {
             let message = ActorMessage::Episode {
                 worker: ctx.worker,

@@ -69,6 +69,9 @@ pub struct LearnerParts {
     pub restored: Option<Restored>,
     pub run: RunDir,
     pub progress: bool,
+    /// What the progress line's score is: "success" where the env reports it, else
+    /// "return" (episode return).
+    pub score_name: &'static str,
 }
 
 pub struct Learner {
@@ -103,6 +106,7 @@ impl Learner {
             restored,
             run,
             progress,
+            score_name,
         } = parts;
         let env_steps = state.counters.env_steps;
         let mut metrics = Metrics::open(&run)?;
@@ -117,7 +121,13 @@ impl Learner {
         }
         Ok(Self {
             metrics,
-            reporter: Reporter::new(progress, config.run.steps, env_steps, sac.updates),
+            reporter: Reporter::new(
+                progress,
+                config.run.steps,
+                env_steps,
+                sac.updates,
+                score_name,
+            ),
             schedule: RunSchedule::new(&config.run, env_steps, Instant::now()),
             connected: BTreeSet::new(),
             config,
@@ -531,6 +541,7 @@ mod tests {
             sac,
             run: RunDir::new(&out),
             progress: false,
+            score_name: "success",
         })
         .unwrap();
         let thread = std::thread::spawn(move || learner.run());

@@ -93,10 +93,18 @@ pub struct Reporter {
     waited: Duration,
     window: StatusWindow,
     pub recent: RecentSuccess,
+    /// "success" or "return": what `recent` averages.
+    score_name: &'static str,
 }
 
 impl Reporter {
-    pub fn new(progress: bool, total_steps: u64, env_steps: u64, updates: u64) -> Self {
+    pub fn new(
+        progress: bool,
+        total_steps: u64,
+        env_steps: u64,
+        updates: u64,
+        score_name: &'static str,
+    ) -> Self {
         let bar = if progress {
             ProgressBar::new(total_steps)
         } else {
@@ -120,6 +128,7 @@ impl Reporter {
             waited: Duration::ZERO,
             window: StatusWindow::new(started, env_steps),
             recent: RecentSuccess::default(),
+            score_name,
         }
     }
 
@@ -144,7 +153,8 @@ impl Reporter {
     pub fn show(&self, env_steps: u64, updates: u64, alpha: f64) {
         self.bar.set_position(env_steps.min(self.total_steps));
         self.bar.set_message(format!(
-            "success {:.3} | updates {updates} | alpha {alpha:.3}",
+            "{} {:.3} | updates {updates} | alpha {alpha:.3}",
+            self.score_name,
             self.recent.mean()
         ));
     }
@@ -154,14 +164,22 @@ impl Reporter {
         let rates = self
             .window
             .advance(Instant::now(), env_steps, self.total_steps);
-        info!(
-            env_steps,
-            updates,
-            success = format!("{:.3}", self.recent.mean()),
-            rate = format!("{:.1}/s", rates.env_steps_per_s),
-            eta_s = rates.eta_s as u64,
-            "status"
-        );
+        let recent = format!("{:.3}", self.recent.mean());
+        let rate = format!("{:.1}/s", rates.env_steps_per_s);
+        let eta_s = rates.eta_s as u64;
+        // Two fields, so that a success is never read as a return or the other way round.
+        if self.score_name == "success" {
+            info!(env_steps, updates, success = recent, rate, eta_s, "status");
+        } else {
+            info!(
+                env_steps,
+                updates,
+                episode_return = recent,
+                rate,
+                eta_s,
+                "status"
+            );
+        }
     }
 
     /// A `train` record. `env_wait_share` comes from the actors: the share of their time
@@ -235,7 +253,7 @@ mod tests {
 
     #[test]
     fn train_records_carry_the_update_and_the_rates() {
-        let reporter = Reporter::new(false, 100, 0, 0);
+        let reporter = Reporter::new(false, 100, 0, 0, "success");
         let stats = UpdateStats {
             critic_loss: 1.5,
             ..Default::default()

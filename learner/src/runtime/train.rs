@@ -270,6 +270,11 @@ async fn run_with_workers(
         restored,
         run: options.run.clone(),
         progress: options.progress,
+        score_name: if spec.reports_success() {
+            "success"
+        } else {
+            "return"
+        },
     })?;
     let mut fleet = Fleet::new(ActorTemplate {
         coordination: coordination.clone(),
