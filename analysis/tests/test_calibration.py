@@ -49,3 +49,29 @@ def test_final_scores_are_each_runs_last_evaluation(tmp_path):
 def test_a_folder_without_runs_is_refused(tmp_path):
     with pytest.raises(ValueError, match="no LABEL-seedN runs"):
         calibration.collect(tmp_path)
+
+
+def test_published_curves_sit_beside_ours_in_env_steps(tmp_path):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    learner_run(runs / "sac-cartpole-swingup-seed0", [100.0, 250.0])  # policy steps 2k, 4k
+    published = tmp_path / "bench.csv"
+    with open(published, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["step", "episode", "episode_reward", "env", "seed", "agent"])
+        for seed in (1, 2):
+            for step, reward in ((0, 10.0), (16000, 180.0 + seed), (32000, 270.0), (48000, 999)):
+                writer.writerow([step, step // 1000, reward, "cartpole_swingup", seed, "DrQ"])
+        writer.writerow([16000, 16, 5.0, "walker_walk", 1, "DrQ"])
+    out = tmp_path / "dmc.png"
+    cli.main(
+        ["calibration", str(runs), "--out", str(out), "--action-repeat", "8"]
+        + ["--reference", str(published), "--max-steps", "32000"]
+    )
+    summary = json.loads(out.with_suffix(".json").read_text())
+    # Policy steps times the repeat; the published curves cut at the same budget.
+    assert summary["sac-cartpole-swingup"]["seeds"]["0"] == {"env_steps": 32000, "score": 250.0}
+    assert summary["DrQ (published)"]["mean"] == pytest.approx(270.0)
+    assert summary["DrQ (published)"]["runs"] == 2
+    with pytest.raises(ValueError, match="no rows of env 'reacher'"):
+        calibration.read_published(published, "reacher", "DrQ")

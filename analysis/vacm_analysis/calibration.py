@@ -11,6 +11,18 @@ against env steps, one colour per label, with the published number as a line) an
 it, ``FIGURE.csv`` (long: ``label``, ``seed``, ``env_steps``, ``score``) and
 ``FIGURE.json`` (per label: the final scores of its seeds, their mean and standard
 deviation). The final score is the last evaluation, of the policy the run ended with.
+
+Against published per-seed curves (DrQ's ``data/dmc_planet_bench.csv``):
+
+    python -m vacm_analysis calibration runs/dmc --out FIGURE.png --action-repeat 8 \
+        --reference dmc_planet_bench.csv --reference-env cartpole_swingup \
+        --reference-agent DrQ --max-steps 100000
+
+``--action-repeat`` turns the learner's policy steps into env steps (every repeated step
+counts, as the PlaNet benchmark counts them); the reference's rows (columns ``env``,
+``agent``, ``seed``, ``episode_reward`` and ``step`` in env steps, or ``true_step`` in
+millions of them) become one more label, cut at ``--max-steps`` like every curve, so that
+its "final" is its score at the budget drawn.
 """
 
 from __future__ import annotations
@@ -27,25 +39,56 @@ from vacm_analysis.diagnosis import read_records
 RUN_NAME = re.compile(r"^(?P<label>.+)-seed(?P<seed>\d+)$")
 
 
-def read_curve(run: Path) -> list[tuple[int, float]]:
-    """(env steps, score) of a run's deterministic evaluations, in order."""
+def read_curve(run: Path, action_repeat: int = 1) -> list[tuple[int, float]]:
+    """(env steps, score) of a run's deterministic evaluations, in order; a learner run's
+    steps times ``action_repeat`` (it counts policy steps)."""
     if (run / "curve.csv").exists():
         with open(run / "curve.csv") as f:
             return [(int(r["env_steps"]), float(r["return_mean"])) for r in csv.DictReader(f)]
     if not (run / "metrics.jsonl").exists():
         raise ValueError(f"{run} has neither curve.csv (SB3) nor metrics.jsonl (vacm train)")
     evaluations = read_records(run).get("eval", [])
-    return [(int(r["env_steps"]), float(r["success_mean"])) for r in evaluations]
+    return [(int(r["env_steps"]) * action_repeat, float(r["success_mean"])) for r in evaluations]
 
 
-def collect(folder: Path) -> dict[str, dict[int, list[tuple[int, float]]]]:
+def read_published(path: Path, env: str, agent: str) -> dict[int, list[tuple[int, float]]]:
+    """seed -> (env steps, episode reward) of one env and agent in a long published CSV."""
+    curves: dict[int, list[tuple[int, float]]] = {}
+    with open(path) as f:
+        for row in csv.DictReader(f):
+            if row["env"] != env or row["agent"] != agent:
+                continue
+            if "true_step" in row:
+                steps = round(float(row["true_step"]) * 1e6)
+            else:
+                steps = int(float(row["step"]))
+            curves.setdefault(int(row["seed"]), []).append((steps, float(row["episode_reward"])))
+    if not curves:
+        raise ValueError(f"{path} has no rows of env {env!r} and agent {agent!r}")
+    return {seed: sorted(curve) for seed, curve in sorted(curves.items())}
+
+
+def cut(runs, max_steps: int | None):
+    """Every curve up to ``max_steps`` env steps (a curve left empty drops its seed)."""
+    if max_steps is None:
+        return runs
+    out = {}
+    for label, seeds in runs.items():
+        kept = {s: [(e, v) for e, v in c if e <= max_steps] for s, c in seeds.items()}
+        kept = {s: c for s, c in kept.items() if c}
+        if kept:
+            out[label] = kept
+    return out
+
+
+def collect(folder: Path, action_repeat: int = 1) -> dict[str, dict[int, list[tuple[int, float]]]]:
     """label -> seed -> curve, for every ``LABEL-seedN`` run in ``folder`` with one."""
     runs: dict[str, dict[int, list[tuple[int, float]]]] = {}
     for run in sorted(p for p in folder.iterdir() if p.is_dir()):
         match = RUN_NAME.match(run.name)
         if not match:
             continue
-        curve = read_curve(run)
+        curve = read_curve(run, action_repeat)
         if curve:
             runs.setdefault(match["label"], {})[int(match["seed"])] = curve
     if not runs:
@@ -107,7 +150,11 @@ def write(runs, out: Path, published: float | None, title: str) -> dict:
 
 
 def run(args) -> None:
-    runs = collect(args.folder)
+    runs = collect(args.folder, args.action_repeat)
+    if args.reference is not None:
+        label = f"{args.reference_agent} (published)"
+        runs[label] = read_published(args.reference, args.reference_env, args.reference_agent)
+    runs = cut(runs, args.max_steps)
     summary = write(runs, args.out, args.published, args.title)
     for label, stats in summary.items():
         if label == "published":
@@ -126,4 +173,13 @@ def add_parser(commands) -> None:
         "--published", type=float, default=None, help="a published score to draw as a line"
     )
     parser.add_argument("--title", default="Pendulum-v1 from states, SAC")
+    parser.add_argument(
+        "--action-repeat", type=int, default=1, help="env steps per learner (policy) step"
+    )
+    parser.add_argument(
+        "--reference", type=Path, default=None, metavar="CSV", help="published per-seed curves"
+    )
+    parser.add_argument("--reference-env", default="cartpole_swingup")
+    parser.add_argument("--reference-agent", default="DrQ")
+    parser.add_argument("--max-steps", type=int, default=None, help="cut every curve here")
     parser.set_defaults(handler=run)
