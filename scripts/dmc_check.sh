@@ -45,7 +45,7 @@ for seed in ${SEEDS:-0 1 2}; do
       --env "dm_control/$task-v0" --env-option pixels=84 --env-option frame_stack=3
       --env-option action_repeat="$repeat" --out "$run" "${drq[@]}" "${limit[@]}")
   fi
-  VACM_PYTHON=.venv-dmc/bin/python ${VACM_BIN:-target/release/vacm} "${args[@]}" >"$run.log" 2>&1 &
+  VACM_PYTHON=.venv-dmc/bin/python ${VACM_BIN:-target/release/vacm} "${args[@]}" >>"$run.log" 2>&1 &  # a resume appends
   pids+=($!)
 done
 trap 'kill -INT "${pids[@]}" 2>/dev/null; wait' INT TERM
