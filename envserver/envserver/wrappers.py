@@ -48,14 +48,15 @@ def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
     action_repeat = _positive(kwargs.pop("action_repeat", 1), "action_repeat")
     if pixels is not None:
         kwargs.setdefault("render_mode", "rgb_array")
-    if env_id.startswith(DMC_PREFIX):
+    dmc = env_id.startswith(DMC_PREFIX)
+    if dmc:
         _import_shimmy()
         if pixels is not None:
             # DrQ's and PlaNet's frames: camera 0 rendered at the frame size itself.
             height, width = _frame_size(pixels)
             kwargs.setdefault("render_kwargs", {"width": width, "height": height, "camera_id": 0})
     env = gym.make(env_id, **kwargs)
-    if env_id.startswith(DMC_PREFIX):
+    if dmc:
         env = FoldSeed(env)
     if action_repeat > 1:
         env = ActionRepeat(env, action_repeat)

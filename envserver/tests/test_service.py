@@ -147,15 +147,7 @@ def test_spec_describes_the_worker(worker):
 
 def test_serves_other_gymnasium_ids(worker):
     address, _ = worker("Pendulum-v1", 2)
-    remote = RemoteVectorEnv(address)
-    local = reference_envs("Pendulum-v1", 2)
-    try:
-        np.testing.assert_array_equal(remote.reset(seed=3)[0], local.reset(seed=3)[0])
-        actions = np.array([[0.5], [-1.0]], np.float32)
-        np.testing.assert_array_equal(remote.step(actions)[0], local.step(actions)[0])
-    finally:
-        remote.close()
-        local.close()
+    assert_serves_pendulum(address)
     with pytest.raises(SpaceError, match="not a Box"):
         EnvService("CartPole-v1", 1)
     # Pendulum declares no privileged state; an env that declares a key its info lacks is
@@ -175,6 +167,11 @@ def test_a_float64_action_space_is_served_as_float32(worker):
     )
     address, service = worker("test/Float64Action-v0", 2)
     assert service.spec().action.dtype == pb.DTYPE_FLOAT32
+    assert_serves_pendulum(address)
+
+
+def assert_serves_pendulum(address):
+    """The worker at ``address`` plays 2 envs exactly as 2 local Pendulum-v1 envs do."""
     remote = RemoteVectorEnv(address)
     local = reference_envs("Pendulum-v1", 2)
     try:

@@ -69,9 +69,9 @@ pub struct LearnerParts {
     pub restored: Option<Restored>,
     pub run: RunDir,
     pub progress: bool,
-    /// What the progress line's score is: "success" where the env reports it, else
-    /// "return" (episode return).
-    pub score_name: &'static str,
+    /// Whether the env reports success: the progress line's score is a success, else an
+    /// episode return.
+    pub reports_success: bool,
 }
 
 pub struct Learner {
@@ -106,7 +106,7 @@ impl Learner {
             restored,
             run,
             progress,
-            score_name,
+            reports_success,
         } = parts;
         let env_steps = state.counters.env_steps;
         let mut metrics = Metrics::open(&run)?;
@@ -126,7 +126,7 @@ impl Learner {
                 config.run.steps,
                 env_steps,
                 sac.updates,
-                score_name,
+                reports_success,
             ),
             schedule: RunSchedule::new(&config.run, env_steps, Instant::now()),
             connected: BTreeSet::new(),
@@ -541,7 +541,7 @@ mod tests {
             sac,
             run: RunDir::new(&out),
             progress: false,
-            score_name: "success",
+            reports_success: true,
         })
         .unwrap();
         let thread = std::thread::spawn(move || learner.run());

@@ -93,8 +93,8 @@ pub struct Reporter {
     waited: Duration,
     window: StatusWindow,
     pub recent: RecentSuccess,
-    /// "success" or "return": what `recent` averages.
-    score_name: &'static str,
+    /// Whether `recent` averages successes (the env reports them) or episode returns.
+    reports_success: bool,
 }
 
 impl Reporter {
@@ -103,7 +103,7 @@ impl Reporter {
         total_steps: u64,
         env_steps: u64,
         updates: u64,
-        score_name: &'static str,
+        reports_success: bool,
     ) -> Self {
         let bar = if progress {
             ProgressBar::new(total_steps)
@@ -128,7 +128,7 @@ impl Reporter {
             waited: Duration::ZERO,
             window: StatusWindow::new(started, env_steps),
             recent: RecentSuccess::default(),
-            score_name,
+            reports_success,
         }
     }
 
@@ -154,7 +154,11 @@ impl Reporter {
         self.bar.set_position(env_steps.min(self.total_steps));
         self.bar.set_message(format!(
             "{} {:.3} | updates {updates} | alpha {alpha:.3}",
-            self.score_name,
+            if self.reports_success {
+                "success"
+            } else {
+                "return"
+            },
             self.recent.mean()
         ));
     }
@@ -168,7 +172,7 @@ impl Reporter {
         let rate = format!("{:.1}/s", rates.env_steps_per_s);
         let eta_s = rates.eta_s as u64;
         // Two fields, so that a success is never read as a return or the other way round.
-        if self.score_name == "success" {
+        if self.reports_success {
             info!(env_steps, updates, success = recent, rate, eta_s, "status");
         } else {
             info!(
@@ -253,7 +257,7 @@ mod tests {
 
     #[test]
     fn train_records_carry_the_update_and_the_rates() {
-        let reporter = Reporter::new(false, 100, 0, 0, "success");
+        let reporter = Reporter::new(false, 100, 0, 0, true);
         let stats = UpdateStats {
             critic_loss: 1.5,
             ..Default::default()

@@ -270,11 +270,7 @@ async fn run_with_workers(
         restored,
         run: options.run.clone(),
         progress: options.progress,
-        score_name: if spec.reports_success() {
-            "success"
-        } else {
-            "return"
-        },
+        reports_success: spec.reports_success(),
     })?;
     let mut fleet = Fleet::new(ActorTemplate {
         coordination: coordination.clone(),
