@@ -153,13 +153,13 @@ impl Reporter {
     pub fn show(&self, env_steps: u64, updates: u64, alpha: f64) {
         self.bar.set_position(env_steps.min(self.total_steps));
         self.bar.set_message(format!(
-            "{} {:.3} | updates {updates} | alpha {alpha:.3}",
+            "{} {} | updates {updates} | alpha {alpha:.3}",
             if self.reports_success {
                 "success"
             } else {
                 "return"
             },
-            self.recent.mean()
+            recent_score(self.recent.mean())
         ));
     }
 
@@ -168,7 +168,7 @@ impl Reporter {
         let rates = self
             .window
             .advance(Instant::now(), env_steps, self.total_steps);
-        let recent = format!("{:.3}", self.recent.mean());
+        let recent = recent_score(self.recent.mean());
         let rate = format!("{:.1}/s", rates.env_steps_per_s);
         let eta_s = rates.eta_s as u64;
         // Two fields, so that a success is never read as a return or the other way round.
@@ -215,6 +215,16 @@ impl Reporter {
     }
 }
 
+/// The recent score as shown: `-` until an episode has ended (after a start or a resume the
+/// window is empty, and `NaN` reads like a fault).
+fn recent_score(mean: f64) -> String {
+    if mean.is_nan() {
+        "-".to_string()
+    } else {
+        format!("{mean:.3}")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -229,6 +239,12 @@ mod tests {
         assert_eq!(recent.mean(), 1.0);
         recent.push(0.0);
         assert!((recent.mean() - 0.95).abs() < 1e-12);
+    }
+
+    #[test]
+    fn an_empty_window_shows_a_dash_not_nan() {
+        assert_eq!(recent_score(RecentSuccess::default().mean()), "-");
+        assert_eq!(recent_score(0.25), "0.250");
     }
 
     #[test]
