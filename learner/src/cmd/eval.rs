@@ -11,6 +11,8 @@
 //! scene, `--policy last` those it ended with. On the base scene a reset is deterministic:
 //! the held-out base episode is the very episode `best/` was chosen on, so `best/`'s base
 //! score is selected, not held out (its changed scenarios' scores are held out).
+//! `--snapshot STEPS` loads a checkpoint copy kept at STEPS env steps instead: a shorter
+//! budget's final policy, from the same run.
 
 use std::path::PathBuf;
 
@@ -34,6 +36,12 @@ pub struct EvalArgs {
     /// Which weights: best (selected on the in-run evaluations) or last.
     #[arg(long, value_enum, default_value_t = Weights::Best)]
     pub policy: Weights,
+    /// Instead of --policy, a kept checkpoint copy (`RUN/snapshots/STEPS/`, written with
+    /// `run.keep_checkpoints`): the policy a run with a budget of STEPS env steps would have
+    /// ended with, so that one long run also scores every shorter budget. Results go to
+    /// RUN/eval/snapshot-STEPS.{json,csv}.
+    #[arg(long, conflicts_with = "policy")]
+    pub snapshot: Option<u64>,
     /// Scenarios, comma-separated (default: every scenario the env offers, or its one
     /// scene, labelled "default", for an env without scenarios).
     #[arg(long, value_delimiter = ',')]
@@ -64,6 +72,15 @@ pub struct EvalArgs {
     /// logs then go to OUT.workers/, so that the run folder is only read.
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+impl EvalArgs {
+    fn chosen_policy(&self) -> super::Policy {
+        match self.snapshot {
+            Some(steps) => super::Policy::Snapshot(steps),
+            None => super::Policy::Kept(self.policy),
+        }
+    }
 }
 
 /// One scenario's result.
@@ -126,7 +143,7 @@ async fn evaluate(
     let mut connections = vec![];
     for address in addresses {
         let (client, _, nets) =
-            super::connect_with_weights(address, run, config, args.policy, &asked).await?;
+            super::connect_with_weights(address, run, config, args.chosen_policy(), &asked).await?;
         connections.push((client, nets));
     }
     let spec = connections[0].0.spec.clone();
@@ -238,7 +255,7 @@ fn write(
     let base = args
         .out
         .clone()
-        .unwrap_or_else(|| run.eval(args.policy.name()));
+        .unwrap_or_else(|| run.eval(&args.chosen_policy().label()));
     if let Some(parent) = base.parent() {
         std::fs::create_dir_all(parent)?;
     }
@@ -253,7 +270,7 @@ fn write(
         .collect();
     let summary = json!({
         "run": args.run,
-        "policy": args.policy.name(),
+        "policy": args.chosen_policy().label(),
         "model": config.model.kind.name(),
         "seed": config.run.seed,
         "env": env,

@@ -19,6 +19,25 @@ use crate::runtime::checkpoint::{self, Weights};
 use crate::runtime::env_shape::dims_of;
 use crate::runtime::run_dir::RunDir;
 
+/// Which weights a command loads: one of the sets a run keeps, or a kept checkpoint copy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Policy {
+    Kept(Weights),
+    /// `RUN/snapshots/STEPS/` (`run.keep_checkpoints`): the weights a run with a budget of
+    /// STEPS env steps would have ended with.
+    Snapshot(u64),
+}
+
+impl Policy {
+    /// The name results are filed under: `best`, `last` or `snapshot-STEPS`.
+    pub fn label(self) -> String {
+        match self {
+            Policy::Kept(weights) => weights.name().to_string(),
+            Policy::Snapshot(steps) => format!("snapshot-{steps}"),
+        }
+    }
+}
+
 /// What `eval`, `saliency` and `diagnose` start from: a Session with the worker at
 /// `address` (which must offer `scenarios`), the networks' sizes from its spec, and the
 /// run's `weights` loaded at those sizes.
@@ -26,7 +45,7 @@ pub async fn connect_with_weights<'a>(
     address: &str,
     run: &RunDir,
     config: &Config,
-    weights: Weights,
+    policy: Policy,
     scenarios: impl IntoIterator<Item = &'a String>,
 ) -> Result<(EnvClient, Dims, Networks)> {
     let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
@@ -34,13 +53,23 @@ pub async fn connect_with_weights<'a>(
     client.spec.check_scenarios(scenarios)?;
     let (dims, _) = dims_of(&client.spec, config)?;
     let spec = &client.spec;
-    let nets = checkpoint::load_weights(
-        run,
-        weights,
-        config,
-        &spec.action_low,
-        &spec.action_high,
-        &dims,
-    )?;
+    let nets = match policy {
+        Policy::Kept(weights) => checkpoint::load_weights(
+            run,
+            weights,
+            config,
+            &spec.action_low,
+            &spec.action_high,
+            &dims,
+        )?,
+        Policy::Snapshot(steps) => checkpoint::load_snapshot(
+            run,
+            steps,
+            config,
+            &spec.action_low,
+            &spec.action_high,
+            &dims,
+        )?,
+    };
     Ok((client, dims, nets))
 }

@@ -210,6 +210,44 @@ pub fn load_weights(
     }
 }
 
+/// The networks of the checkpoint copy a run kept at `steps` env steps
+/// (`RUN/snapshots/STEPS/`); a missing one is an error that lists those kept.
+pub fn load_snapshot(
+    run: &RunDir,
+    steps: u64,
+    config: &Config,
+    action_low: &[f32],
+    action_high: &[f32],
+    dims: &Dims,
+) -> Result<Networks> {
+    let path = run.snapshots().join(steps.to_string());
+    if !path.join("state.json").is_file() {
+        let mut kept: Vec<u64> = std::fs::read_dir(run.snapshots())
+            .map(|entries| {
+                entries
+                    .filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
+                    .collect()
+            })
+            .unwrap_or_default();
+        kept.sort_unstable();
+        let kept = if kept.is_empty() {
+            "none (the run did not set run.keep_checkpoints)".to_string()
+        } else {
+            kept.iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        return Err(LearnerError::Config(format!(
+            "no snapshot at {steps} env steps in {}; kept: {kept}",
+            run.snapshots().display()
+        )));
+    }
+    let (nets, state) = checkpoint_networks(&path, config, action_low, action_high, dims)?;
+    info!(env_steps = state.counters.env_steps, path = %path.display(), "loaded a snapshot");
+    Ok(nets)
+}
+
 /// Where `publish` moves the folder it replaces while it renames the new one in.
 fn previous_of(target: &Path) -> PathBuf {
     let name = target
@@ -516,6 +554,47 @@ mod tests {
                 && !previous_of(&run.checkpoint()).exists()
         );
         save(&run, &saved, &state).unwrap(); // and the next save goes through
+        std::fs::remove_dir_all(root).unwrap();
+    }
+
+    #[test]
+    fn a_kept_copy_loads_by_its_env_steps_and_a_missing_one_names_those_kept() {
+        let config = Config::default();
+        let dims = VALVE;
+        let root = std::env::temp_dir().join(format!("vacm-snapshot-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let run = RunDir::new(&root);
+        let fresh = || crate::rng::stream(5, crate::rng::Purpose::Learner, 0);
+        let error_of =
+            |steps| match load_snapshot(&run, steps, &config, &[0.0; 6], &[1.0; 6], &dims) {
+                Ok(_) => panic!("a snapshot at {steps} env steps loaded"),
+                Err(e) => e.to_string(),
+            };
+        let missing = error_of(5000);
+        assert!(missing.contains("run.keep_checkpoints"), "{missing}");
+        // Two checkpoints kept aside, with different weights: the one asked for loads.
+        let mut first = None;
+        for (seed, steps) in [(1, 5000), (2, 10000)] {
+            tch::manual_seed(seed);
+            let sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+            save(&run, &sac, &State::fresh(fresh(), 1)).unwrap();
+            keep_copy(&run, steps).unwrap();
+            first.get_or_insert(sac);
+        }
+        let first = first.unwrap();
+        let loaded = load_snapshot(&run, 5000, &config, &[0.0; 6], &[1.0; 6], &dims).unwrap();
+        let vector = Tensor::randn([2, 9], (Kind::Float, Device::Cpu));
+        let images = Tensor::randint(255, [2, 32, 32, 3], (Kind::Uint8, Device::Cpu));
+        let features =
+            |nets: &Networks| tch::no_grad(|| nets.observation_features(Some(&images), &vector).0);
+        let gap = (features(&first.nets) - features(&loaded))
+            .abs()
+            .max()
+            .double_value(&[]);
+        assert_eq!(gap, 0.0, "the 5000-step copy, not the last checkpoint");
+        let missing = error_of(7000);
+        assert!(missing.contains("kept: 5000, 10000"), "{missing}");
         std::fs::remove_dir_all(root).unwrap();
     }
 

@@ -488,9 +488,14 @@ async fn explain_run(
     seeds: &[i64],
     perturbation: &Perturbation,
 ) -> Result<(MapKind, [u32; 2], Vec<Vec<StepRecord>>)> {
-    let (mut client, _, nets) =
-        crate::cmd::connect_with_weights(address, run, config, args.policy, [&args.scenario])
-            .await?;
+    let (mut client, _, nets) = crate::cmd::connect_with_weights(
+        address,
+        run,
+        config,
+        crate::cmd::Policy::Kept(args.policy),
+        [&args.scenario],
+    )
+    .await?;
     let mut kind = MapKind::Perturbation;
     let mut episodes = vec![];
     for &seed in seeds {
