@@ -12,7 +12,9 @@
 # 1e-3, initial temperature 0.1, target rate 0.01, an actor update every second critic
 # update, 1000 random policy steps first, random shifts of 4 pixels, rewards unscaled, no
 # gradient clip, white exploration noise, single transitions, acting held to the updates
-# (one update per policy step, the lead held to 1 step). What stays ours: the
+# (one update per policy step, the lead held to 1 step), and float32 arithmetic as DrQ's
+# (PRECISION=auto would pick bfloat16 where the CPU has AMX: faster, but Q values in the
+# hundreds round to steps of 1-4 there). What stays ours: the
 # 2-layer 16/32-channel encoder (DrQ: 4 layers of 32 and a 50-D feature), 256 hidden units
 # (DrQ: 1024), batch 256 (DrQ: 512), and the asynchronous actor and learner over gRPC.
 # Then: .venv/bin/python -m vacm_analysis curves runs/dmc/* --out FIGURE.png (x: policy
@@ -32,6 +34,7 @@ drq=(--set sac.gamma=0.99 --set sac.n_step=1 --set sac.actor_lr=1e-3 --set sac.c
   --set sac.warmup_steps=1000 --set sac.random_shift=4 --set sac.reward_scale=1.0
   --set sac.grad_clip=1e9 --set sac.noise_correlation=0.0 --set sac.sequence_without_memory=1
   --set run.max_lead_steps=1 --set run.weight_sync_every=1 --set run.torch_threads=1
+  --set run.precision="${PRECISION:-float32}"
   --set run.eval_every=$((10000 / repeat)) --set run.eval_episodes=5
   --set run.checkpoint_every=$((10000 / repeat)))
 pids=()
