@@ -1,8 +1,8 @@
 """``python -m vacm_analysis COMMAND ...``: ``curves`` (:mod:`vacm_analysis.curves`),
 ``table1`` (:mod:`vacm_analysis.table1`), ``report`` (:mod:`vacm_analysis.report`),
 ``diagnosis`` (:mod:`vacm_analysis.diagnosis`), ``calibration``
-(:mod:`vacm_analysis.calibration`) and ``saliency-parts``
-(:mod:`vacm_analysis.saliency_parts`).
+(:mod:`vacm_analysis.calibration`), ``saliency-parts``
+(:mod:`vacm_analysis.saliency_parts`) and ``milestones`` (:mod:`vacm_analysis.milestones`).
 
 Each module declares its own subcommand (``add_parser``); only this one gathers them, so
 that none of them imports another's command line.
@@ -12,7 +12,15 @@ from __future__ import annotations
 
 import argparse
 
-from vacm_analysis import calibration, curves, diagnosis, report, saliency_parts, table1
+from vacm_analysis import (
+    calibration,
+    curves,
+    diagnosis,
+    milestones,
+    report,
+    saliency_parts,
+    table1,
+)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -28,6 +36,7 @@ def main(argv: list[str] | None = None) -> None:
     diagnosis.add_parser(commands)
     calibration.add_parser(commands)
     saliency_parts.add_parser(commands)
+    milestones.add_parser(commands)
     args = parser.parse_args(argv)
     try:
         args.handler(args)
