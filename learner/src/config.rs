@@ -172,6 +172,14 @@ pub struct SacConfig {
     /// With `reset_every`: reset the encoder, the memory and the auxiliary head too (all of
     /// the networks, as D'Oro et al. 2023 do), not only the heads.
     pub reset_representation: bool,
+    /// The rate of a running average of the policy's weights (the representation and the
+    /// actor), taken after every update: w_avg <- (1 - rate) w_avg + rate w (Polyak-Ruppert
+    /// averaging; Nikishin et al. 2018 average RL weights so). Training never reads it; the
+    /// checkpoint keeps it and `vacm eval --averaged` scores it, a final policy that does not
+    /// hang on the last few updates (1 / rate is its horizon in updates; not in the paper).
+    /// A reset (`reset_every`) leaves the average alone. 0: none (the default until
+    /// evidence adopts it).
+    pub policy_average: f64,
 }
 
 impl Default for SacConfig {
@@ -203,6 +211,7 @@ impl Default for SacConfig {
             alpha_floor: 0.0,
             reset_every: 0,
             reset_representation: false,
+            policy_average: 0.0,
         }
     }
 }

@@ -109,6 +109,8 @@ pub struct Sac {
     /// The last actor update's (actor loss, alpha loss, entropy), reported by the critic
     /// updates in between (`sac.actor_every`).
     last_actor: (f64, f64, f64),
+    /// The running average of the online networks (`sac.policy_average`), checkpointed.
+    pub average: Option<Networks>,
 }
 
 impl Sac {
@@ -139,6 +141,11 @@ impl Sac {
                 t.copy_(&online[&name]);
             }
         });
+        let average = (config.sac.policy_average > 0.0).then(|| {
+            let average = Networks::new(config, dims, device);
+            copy_networks(&average, &nets);
+            average
+        });
         let alpha_store = VarStore::new(device);
         let log_alpha = alpha_store.root().var(
             "log_alpha",
@@ -164,6 +171,7 @@ impl Sac {
             updates: 0,
             resets: vec![],
             last_actor: (0.0, 0.0, 0.0),
+            average,
         }
     }
 
@@ -266,6 +274,18 @@ impl Sac {
         let (actor_loss, alpha_loss, entropy) = self.last_actor;
 
         polyak(self.target.store(), &self.nets.representation, sac.tau);
+        if let Some(average) = &self.average {
+            polyak(
+                &average.representation,
+                &self.nets.representation,
+                sac.policy_average,
+            );
+            polyak(
+                &average.actor_store,
+                &self.nets.actor_store,
+                sac.policy_average,
+            );
+        }
         self.updates += 1;
         UpdateStats {
             critic_loss: critic_loss.double_value(&[]),
@@ -364,6 +384,14 @@ impl Sac {
                 .into_iter()
                 .map(|(n, t)| (format!("target.{n}"), t)),
         );
+        if let Some(average) = &self.average {
+            out.extend(
+                average
+                    .named_variables()
+                    .into_iter()
+                    .map(|(n, t)| (format!("average.{n}"), t)),
+            );
+        }
         out.push(("alpha.log_alpha".into(), self.log_alpha.shallow_clone()));
         out.extend(self.critic_optimizer.state("optim.critic"));
         out.extend(self.actor_optimizer.state("optim.actor"));
@@ -382,10 +410,30 @@ impl Sac {
             self.log_alpha.copy_(saved.get("alpha.log_alpha")?);
             Ok(())
         })?;
+        if let Some(average) = &self.average {
+            // A checkpoint from before the average was turned on starts it at the online
+            // weights.
+            if saved.0.keys().any(|k| k.starts_with("average.")) {
+                average.load_variables(&saved.0, "average.")?;
+            } else {
+                copy_networks(average, &self.nets);
+            }
+        }
         self.critic_optimizer.load_state("optim.critic", &saved)?;
         self.actor_optimizer.load_state("optim.actor", &saved)?;
         self.alpha_optimizer.load_state("optim.alpha", &saved)
     }
+}
+
+/// Sets every variable of `to` to `from`'s (networks of one config).
+fn copy_networks(to: &Networks, from: &Networks) {
+    let from: std::collections::HashMap<String, Tensor> =
+        from.named_variables().into_iter().collect();
+    tch::no_grad(|| {
+        for (name, mut t) in to.named_variables() {
+            t.copy_(&from[&name]);
+        }
+    });
 }
 
 #[cfg(test)]
@@ -433,6 +481,65 @@ mod tests {
         polyak(&target, &online, 0.25);
         assert!((t.mean(Kind::Float).double_value(&[]) - 0.4375).abs() < 1e-6);
         assert!((o.mean(Kind::Float).double_value(&[]) - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_policy_average_follows_the_updates_and_survives_a_checkpoint() {
+        use crate::algo::networks::VALVE as dims;
+        let mut config = Config::default();
+        config.model.kind = crate::config::ModelKind::Sac;
+        config.sac.batch = 32;
+        config.sac.actor_every = 1;
+        config.sac.policy_average = 0.25;
+        tch::manual_seed(3);
+        let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        let vars = |nets: &Networks| -> std::collections::HashMap<String, Tensor> {
+            nets.named_variables()
+                .into_iter()
+                .map(|(n, t)| (n, t.detach().copy()))
+                .collect()
+        };
+        let before = vars(&sac.nets);
+        assert_eq!(vars(sac.average.as_ref().unwrap()).len(), before.len());
+        let mut rng = crate::rng::stream(5, crate::rng::Purpose::Learner, 0);
+        let replay =
+            crate::algo::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+        sac.update(&replay.sample(&mut rng, 8, 4, 0));
+        let after = vars(&sac.nets);
+        let average = vars(sac.average.as_ref().unwrap());
+        let mut moved = 0;
+        for (name, avg) in &average {
+            // One step from the initial weights: 0.75 w_0 + 0.25 w_1.
+            let expected = &before[name] * 0.75 + &after[name] * 0.25;
+            let gap = (avg - expected).abs().max().double_value(&[]);
+            assert!(gap < 1e-6, "{name}: {gap}");
+            if (&after[name] - &before[name]).abs().max().double_value(&[]) > 0.0 {
+                moved += 1;
+            }
+        }
+        assert!(moved > 0, "the update moved no weight");
+        // A checkpoint round trip restores the average, not the online weights.
+        let saved = sac.state_tensors();
+        assert!(saved.iter().any(|(n, _)| n.starts_with("average.actor")));
+        let mut loaded = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        loaded
+            .load_state_tensors(saved.iter().map(|(n, t)| (n.clone(), t.copy())).collect())
+            .unwrap();
+        for (name, t) in vars(loaded.average.as_ref().unwrap()) {
+            assert_eq!((&t - &average[&name]).abs().max().double_value(&[]), 0.0);
+        }
+        // One written before the average was on starts it at the online weights.
+        let older = saved
+            .into_iter()
+            .filter(|(n, _)| !n.starts_with("average."));
+        loaded.load_state_tensors(older.collect()).unwrap();
+        for (name, t) in vars(loaded.average.as_ref().unwrap()) {
+            assert_eq!((&t - &after[&name]).abs().max().double_value(&[]), 0.0);
+        }
+        config.sac.policy_average = 0.0;
+        assert!(Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu)
+            .average
+            .is_none());
     }
 
     #[test]

@@ -12,7 +12,8 @@
 //! the held-out base episode is the very episode `best/` was chosen on, so `best/`'s base
 //! score is selected, not held out (its changed scenarios' scores are held out).
 //! `--snapshot STEPS` loads a checkpoint copy kept at STEPS env steps instead: a shorter
-//! budget's final policy, from the same run.
+//! budget's final policy, from the same run. `--averaged` loads the running average of the
+//! policy's weights a run with `sac.policy_average` keeps (at the end, or at --snapshot).
 
 use std::path::PathBuf;
 
@@ -42,6 +43,11 @@ pub struct EvalArgs {
     /// RUN/eval/snapshot-STEPS.{json,csv}.
     #[arg(long, conflicts_with = "policy")]
     pub snapshot: Option<u64>,
+    /// Instead of --policy, the running average of the policy's weights that a run with
+    /// `sac.policy_average` keeps: at its last checkpoint, or at --snapshot. Results go to
+    /// RUN/eval/averaged.* (snapshot-STEPS-averaged.* with --snapshot).
+    #[arg(long, conflicts_with = "policy")]
+    pub averaged: bool,
     /// Scenarios, comma-separated (default: every scenario the env offers, or its one
     /// scene, labelled "default", for an env without scenarios).
     #[arg(long, value_delimiter = ',')]
@@ -76,9 +82,10 @@ pub struct EvalArgs {
 
 impl EvalArgs {
     fn chosen_policy(&self) -> super::Policy {
-        match self.snapshot {
-            Some(steps) => super::Policy::Snapshot(steps),
-            None => super::Policy::Kept(self.policy),
+        match (self.averaged, self.snapshot) {
+            (true, snapshot) => super::Policy::Averaged(snapshot),
+            (false, Some(steps)) => super::Policy::Snapshot(steps),
+            (false, None) => super::Policy::Kept(self.policy),
         }
     }
 }

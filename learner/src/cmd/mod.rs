@@ -19,21 +19,28 @@ use crate::runtime::checkpoint::{self, Weights};
 use crate::runtime::env_shape::dims_of;
 use crate::runtime::run_dir::RunDir;
 
-/// Which weights a command loads: one of the sets a run keeps, or a kept checkpoint copy.
+/// Which weights a command loads: one of the sets a run keeps, a kept checkpoint copy, or
+/// the running average of the policy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Policy {
     Kept(Weights),
     /// `RUN/snapshots/STEPS/` (`run.keep_checkpoints`): the weights a run with a budget of
     /// STEPS env steps would have ended with.
     Snapshot(u64),
+    /// The running average of the policy (`sac.policy_average`) in the last checkpoint, or
+    /// in the snapshot at the given env steps.
+    Averaged(Option<u64>),
 }
 
 impl Policy {
-    /// The name results are filed under: `best`, `last` or `snapshot-STEPS`.
+    /// The name results are filed under: `best`, `last`, `snapshot-STEPS`, `averaged` or
+    /// `snapshot-STEPS-averaged`.
     pub fn label(self) -> String {
         match self {
             Policy::Kept(weights) => weights.name().to_string(),
             Policy::Snapshot(steps) => format!("snapshot-{steps}"),
+            Policy::Averaged(None) => "averaged".to_string(),
+            Policy::Averaged(Some(steps)) => format!("snapshot-{steps}-averaged"),
         }
     }
 }
@@ -57,6 +64,14 @@ pub async fn connect_with_weights<'a>(
         Policy::Kept(weights) => checkpoint::load_weights(
             run,
             weights,
+            config,
+            &spec.action_low,
+            &spec.action_high,
+            &dims,
+        )?,
+        Policy::Averaged(snapshot) => checkpoint::load_average(
+            run,
+            snapshot,
             config,
             &spec.action_low,
             &spec.action_high,

@@ -12,7 +12,9 @@
 //!   generator, `best`, `network_resets`.
 //! - 2: `format`; `replay`, the stored episodes it covers; `torch_seed`, the seed torch's
 //!   generator was given as the checkpoint was written (so a resumed run draws the same
-//!   noise as the run would have).
+//!   noise as the run would have). Where the run keeps a running average of its policy
+//!   (`sac.policy_average`) it also holds `average.*` tensors; one without them (written
+//!   before the average was turned on) starts the average at the online weights.
 //!
 //! Besides the checkpoint to resume from, a run keeps `best/`: the acting networks (no
 //! targets, no optimizers) of its best deterministic evaluation so far, with `best.json`
@@ -220,6 +222,50 @@ pub fn load_snapshot(
     action_high: &[f32],
     dims: &Dims,
 ) -> Result<Networks> {
+    let path = snapshot_path(run, steps)?;
+    let (nets, state) = checkpoint_networks(&path, config, action_low, action_high, dims)?;
+    info!(env_steps = state.counters.env_steps, path = %path.display(), "loaded a snapshot");
+    Ok(nets)
+}
+
+/// The running average of the policy (`sac.policy_average`) that a run's last checkpoint
+/// holds, or its copy kept at `snapshot` env steps; an error where the run kept none.
+pub fn load_average(
+    run: &RunDir,
+    snapshot: Option<u64>,
+    config: &Config,
+    action_low: &[f32],
+    action_high: &[f32],
+    dims: &Dims,
+) -> Result<Networks> {
+    if config.sac.policy_average <= 0.0 {
+        return Err(LearnerError::Config(
+            "the run kept no average of its policy (its sac.policy_average is 0)".into(),
+        ));
+    }
+    let path = match snapshot {
+        Some(steps) => snapshot_path(run, steps)?,
+        None => {
+            recover(&run.checkpoint())?;
+            run.checkpoint()
+        }
+    };
+    let tensors = Tensor::read_safetensors(path.join(TENSORS)).map_err(|e| error(&path, e))?;
+    if !tensors.iter().any(|(name, _)| name.starts_with("average.")) {
+        return Err(error(
+            &path,
+            "holds no average of the policy (written before sac.policy_average was set)",
+        ));
+    }
+    let mut sac = Sac::new(config, dims, action_low, action_high, tch::Device::Cpu);
+    let state = load_from(&path, &mut sac)?;
+    info!(env_steps = state.counters.env_steps, path = %path.display(), "loaded the policy's average");
+    sac.average
+        .ok_or_else(|| LearnerError::Config("sac.policy_average is 0".into()))
+}
+
+/// `RUN/snapshots/STEPS/`, or an error that lists the snapshots kept.
+fn snapshot_path(run: &RunDir, steps: u64) -> Result<PathBuf> {
     let path = run.snapshots().join(steps.to_string());
     if !path.join("state.json").is_file() {
         let mut kept: Vec<u64> = std::fs::read_dir(run.snapshots())
@@ -243,9 +289,7 @@ pub fn load_snapshot(
             run.snapshots().display()
         )));
     }
-    let (nets, state) = checkpoint_networks(&path, config, action_low, action_high, dims)?;
-    info!(env_steps = state.counters.env_steps, path = %path.display(), "loaded a snapshot");
-    Ok(nets)
+    Ok(path)
 }
 
 /// Where `publish` moves the folder it replaces while it renames the new one in.
@@ -595,6 +639,55 @@ mod tests {
         assert_eq!(gap, 0.0, "the 5000-step copy, not the last checkpoint");
         let missing = error_of(7000);
         assert!(missing.contains("kept: 5000, 10000"), "{missing}");
+        std::fs::remove_dir_all(root).unwrap();
+    }
+
+    #[test]
+    fn the_policy_average_loads_only_where_the_run_kept_one() {
+        let mut config = Config::default();
+        let dims = VALVE;
+        let root = std::env::temp_dir().join(format!("vacm-average-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let run = RunDir::new(&root);
+        let state = State::fresh(crate::rng::stream(5, crate::rng::Purpose::Learner, 0), 1);
+        let error_of =
+            |config: &Config| match load_average(&run, None, config, &[0.0; 6], &[1.0; 6], &dims) {
+                Ok(_) => panic!("an average loaded"),
+                Err(e) => e.to_string(),
+            };
+        assert!(error_of(&config).contains("sac.policy_average is 0"));
+        // A checkpoint written without the average, read with a config that asks for one.
+        save(
+            &run,
+            &Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu),
+            &state,
+        )
+        .unwrap();
+        config.sac.policy_average = 0.01;
+        assert!(
+            error_of(&config).contains("holds no average"),
+            "{}",
+            error_of(&config)
+        );
+        let sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+        // An average apart from the online weights, so the test can tell which one loaded.
+        let average = sac.average.as_ref().unwrap();
+        tch::no_grad(|| {
+            for (_, mut t) in average.named_variables() {
+                let _ = t.g_add_scalar_(0.5);
+            }
+        });
+        save(&run, &sac, &state).unwrap();
+        let loaded = load_average(&run, None, &config, &[0.0; 6], &[1.0; 6], &dims).unwrap();
+        let loaded_vars: std::collections::HashMap<String, Tensor> =
+            loaded.named_variables().into_iter().collect();
+        for (name, t) in average.named_variables() {
+            assert_eq!(
+                (&t - &loaded_vars[&name]).abs().max().double_value(&[]),
+                0.0
+            );
+        }
         std::fs::remove_dir_all(root).unwrap();
     }
 

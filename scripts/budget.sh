@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# Today's defaults run past the screening budget, to B env steps, with every checkpoint
+# kept: one run a seed, side by side (each 1 worker x 4 envs, 1 torch thread). Each run
+# then gives two scores of the final-policy kind: its snapshot at the screening budget
+# (SCREEN, 70k), scored as a SCREEN-step run's final policy (`vacm eval --snapshot`), and
+# its final policy at B (`vacm eval --policy last`), both one deterministic base episode.
+# Nothing in training reads the budget, so the two are one run's two budgets. Appends a
+# row for each to docs/experiments/screening.csv (or $TABLE): setting `base` at SCREEN,
+# `budgetBk` at B; a run stopped short of B (its wall-time limit) gets no B row.
+#   scripts/budget.sh 100 101                   # B = 120k, SCREEN = 70k
+#   STEPS=150000 LIMIT=36000 scripts/budget.sh 102
+#   SCORE_ONLY=1 scripts/budget.sh 104 105      # score runs that already ended
+#   VACM_BIN=/path/to/a-copy scripts/budget.sh ...   # a build copied aside
+# Runs land in runs/evidence-sac-seedSEED-base (as scripts/evidence.sh names them); a run
+# stopped early resumes from its checkpoint when run again.
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$root"
+[ $# -ge 1 ] || { echo "usage: scripts/budget.sh SEED [SEED ...]" >&2; exit 2; }
+model=${MODEL:-sac}
+steps=${STEPS:-120000}
+screen=${SCREEN:-70000}
+bin=${VACM_BIN:-target/release/vacm}
+if [ -z "${SCORE_ONLY:-}" ]; then
+  runs=()
+  for seed in "$@"; do runs+=("$model:$seed"); done
+  VACM_BIN=$bin STEPS=$steps RUNS="${runs[*]}" SUFFIX=-base \
+    EXTRA="--set run.precision=float32 ${EXTRA:-}" scripts/evidence.sh "${LIMIT:-36000}"
+fi
+table=${TABLE:-docs/experiments/screening.csv}
+[ -f "$table" ] || echo "model,seed,setting,env_steps,final_base_success,passes,code_version" >"$table"
+for seed in "$@"; do
+  run=runs/evidence-$model
+  [ "$seed" = 0 ] || run+="-seed$seed"
+  run+=-base
+  # The first checkpoint copy at or past SCREEN (checkpoints land a few env steps past
+  # their multiple: one batch of the worker's envs).
+  snapshot=$(ls "$run/snapshots" | sort -n | awk -v s="$screen" '$1 >= s { print; exit }')
+  [ -n "$snapshot" ] || { echo "$run: no snapshot at or past $screen env steps" >&2; exit 1; }
+  "$bin" eval --run "$run" --snapshot "$snapshot" --scenarios base --episodes 1 >/dev/null
+  "$bin" eval --run "$run" --policy last --scenarios base --episodes 1 >/dev/null
+  python3 - "$run" "$model" "$seed" "$snapshot" "$steps" >>"$table" <<'EOF'
+import json, sys
+run, model, seed, snapshot, budget = sys.argv[1:]
+summary = json.load(open(f"{run}/summary.json"))
+version = summary["best_eval"]["code_version"] if summary.get("best_eval") else ""
+def score(name):
+    return json.load(open(f"{run}/eval/{name}.json"))["scenarios"]["base"]["success_mean"]
+at_screen = score(f"snapshot-{snapshot}")
+print(f"{model},{seed},base,{snapshot},{at_screen:.4f},{int(at_screen >= 0.9)},{version}")
+if summary["env_steps"] >= int(budget):
+    final = score("last")
+    label = f"budget{int(budget) // 1000}k"
+    print(f"{model},{seed},{label},{summary['env_steps']},{final:.4f},{int(final >= 0.9)},{version}")
+else:
+    print(f"{run}: stopped at {summary['env_steps']} env steps, short of {budget}: no budget row",
+          file=sys.stderr)
+EOF
+done
+tail -n 4 "$table"
