@@ -6,7 +6,9 @@
 # its final policy at B (`vacm eval --policy last`), both one deterministic base episode.
 # Nothing in training reads the budget, so the two are one run's two budgets. Appends a
 # row for each to docs/experiments/screening.csv (or $TABLE): setting `base` at SCREEN,
-# `budgetBk` at B; a run stopped short of B (its wall-time limit) gets no B row.
+# `budgetBk` at B; a run stopped short of B (its wall-time limit) gets no B row. A run with
+# `sac.policy_average` (EXTRA="--set sac.policy_average=0.0005") adds its average's scores
+# at both budgets (`base-averaged`, `budgetBk-averaged`).
 #   scripts/budget.sh 100 101                   # B = 120k, SCREEN = 70k
 #   STEPS=150000 LIMIT=36000 scripts/budget.sh 102
 #   SCORE_ONLY=1 scripts/budget.sh 104 105      # score runs that already ended
@@ -39,19 +41,30 @@ for seed in "$@"; do
   [ -n "$snapshot" ] || { echo "$run: no snapshot at or past $screen env steps" >&2; exit 1; }
   "$bin" eval --run "$run" --snapshot "$snapshot" --scenarios base --episodes 1 >/dev/null
   "$bin" eval --run "$run" --policy last --scenarios base --episodes 1 >/dev/null
+  # A run with sac.policy_average also scores its average at both budgets.
+  if python3 -c 'import sys, tomllib; sys.exit(tomllib.load(open(sys.argv[1], "rb"))["sac"].get("policy_average", 0) <= 0)' "$run/config.toml"; then
+    "$bin" eval --run "$run" --snapshot "$snapshot" --averaged --scenarios base --episodes 1 >/dev/null
+    "$bin" eval --run "$run" --averaged --scenarios base --episodes 1 >/dev/null
+  fi
   python3 - "$run" "$model" "$seed" "$snapshot" "$steps" >>"$table" <<'EOF'
-import json, sys
+import json, os, sys
 run, model, seed, snapshot, budget = sys.argv[1:]
 summary = json.load(open(f"{run}/summary.json"))
 version = summary["best_eval"]["code_version"] if summary.get("best_eval") else ""
 def score(name):
     return json.load(open(f"{run}/eval/{name}.json"))["scenarios"]["base"]["success_mean"]
-at_screen = score(f"snapshot-{snapshot}")
-print(f"{model},{seed},base,{snapshot},{at_screen:.4f},{int(at_screen >= 0.9)},{version}")
+averaged = os.path.exists(f"{run}/eval/averaged.json")
+def row(setting, steps, name):
+    value = score(name)
+    print(f"{model},{seed},{setting},{steps},{value:.4f},{int(value >= 0.9)},{version}")
+row("base", snapshot, f"snapshot-{snapshot}")
+if averaged:
+    row("base-averaged", snapshot, f"snapshot-{snapshot}-averaged")
 if summary["env_steps"] >= int(budget):
-    final = score("last")
     label = f"budget{int(budget) // 1000}k"
-    print(f"{model},{seed},{label},{summary['env_steps']},{final:.4f},{int(final >= 0.9)},{version}")
+    row(label, summary["env_steps"], "last")
+    if averaged:
+        row(f"{label}-averaged", summary["env_steps"], "averaged")
 else:
     print(f"{run}: stopped at {summary['env_steps']} env steps, short of {budget}: no budget row",
           file=sys.stderr)
