@@ -106,7 +106,21 @@ fn train_on_mock(model: &str, steps: u64, out: &Path, extra: &[&str]) -> std::pr
 
 fn trains_and_reads_pixels(model: &str) {
     let out = scratch(model);
-    let output = train_on_mock(model, 2500, &out, &["--seed", "1"]);
+    // SAC's run also keeps an average of its policy and its checkpoints (neither changes
+    // training), for `vacm eval --averaged` and `--snapshot`.
+    let kept: &[&str] = if model == "sac" {
+        &[
+            "--set",
+            "sac.policy_average=0.01",
+            "--set",
+            "run.keep_checkpoints=true",
+            "--set",
+            "run.checkpoint_every=1000",
+        ]
+    } else {
+        &[]
+    };
+    let output = train_on_mock(model, 2500, &out, &[&["--seed", "1"], kept].concat());
     // Logs to a pipe carry no terminal colour codes.
     assert!(!output.stderr.contains(&0x1b), "colour codes in piped logs");
     let summary = summary(&output);
@@ -145,6 +159,9 @@ fn trains_and_reads_pixels(model: &str) {
     assert!(!records(&out, "train").is_empty() && !records(&out, "episode").is_empty());
     assert!(std::fs::read_dir(out.join("tensorboard")).unwrap().count() == 1);
     evaluates_on_held_out_seeds(model, &out);
+    if model == "sac" {
+        scores_an_average_and_a_shorter_budget(&out);
+    }
     explains_an_episode(model, &out);
     let _ = std::fs::remove_dir_all(out);
 }
@@ -328,6 +345,75 @@ fn evaluates_on_held_out_seeds(model: &str, out: &Path) {
     let refused = eval(&["--scenarios", "fog"]);
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("unknown scenario \"fog\""));
+}
+
+/// `vacm eval --averaged` and `--snapshot STEPS`: the policy's average and an earlier
+/// budget's policy, each filed under its own name; a snapshot not kept is refused by name.
+fn scores_an_average_and_a_shorter_budget(out: &Path) {
+    let run = out.to_str().unwrap();
+    let mut kept: Vec<u64> = std::fs::read_dir(out.join("snapshots"))
+        .expect("run.keep_checkpoints kept copies")
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
+        .collect();
+    kept.sort_unstable();
+    assert!(
+        kept.len() >= 2,
+        "checkpoints every 1000 env steps: {kept:?}"
+    );
+    let first = kept[0].to_string();
+    let base = |name: &str| -> f64 {
+        let path = out.join(format!("eval/{name}.json"));
+        let json: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert_eq!(json["policy"], name, "{json}");
+        json["scenarios"]["base"]["success_mean"].as_f64().unwrap()
+    };
+    for (extra, name) in [
+        (vec!["--averaged"], "averaged".to_string()),
+        (vec!["--snapshot", &first], format!("snapshot-{first}")),
+        (
+            vec!["--snapshot", &first, "--averaged"],
+            format!("snapshot-{first}-averaged"),
+        ),
+    ] {
+        let mut args = vec![
+            "eval",
+            "--run",
+            run,
+            "--scenarios",
+            "base",
+            "--episodes",
+            "4",
+        ];
+        args.extend(extra);
+        let output = vacm(&args);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        assert!((0.0..=1.0).contains(&base(&name)), "{name}");
+    }
+    // The average over the last ~100 updates reads the square as the final weights do.
+    assert!(
+        base("averaged") > BLIND_OPTIMUM,
+        "averaged: {}",
+        base("averaged")
+    );
+    let refused = vacm(&[
+        "eval",
+        "--run",
+        run,
+        "--snapshot",
+        "7",
+        "--scenarios",
+        "base",
+    ]);
+    assert!(!refused.status.success());
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        stderr.contains("no snapshot at 7 env steps") && stderr.contains(&first),
+        "{stderr}"
+    );
 }
 
 #[test]
