@@ -142,8 +142,8 @@ impl Sac {
             }
         });
         let average = (config.sac.policy_average > 0.0).then(|| {
-            let average = Networks::new(config, dims, device);
-            copy_networks(&average, &nets);
+            let mut average = Networks::new(config, dims, device);
+            copy_networks(&mut average, &nets);
             average
         });
         let alpha_store = VarStore::new(device);
@@ -410,7 +410,7 @@ impl Sac {
             self.log_alpha.copy_(saved.get("alpha.log_alpha")?);
             Ok(())
         })?;
-        if let Some(average) = &self.average {
+        if let Some(average) = &mut self.average {
             // A checkpoint from before the average was turned on starts it at the online
             // weights.
             if saved.0.keys().any(|k| k.starts_with("average.")) {
@@ -426,14 +426,12 @@ impl Sac {
 }
 
 /// Sets every variable of `to` to `from`'s (networks of one config).
-fn copy_networks(to: &Networks, from: &Networks) {
-    let from: std::collections::HashMap<String, Tensor> =
-        from.named_variables().into_iter().collect();
-    tch::no_grad(|| {
-        for (name, mut t) in to.named_variables() {
-            t.copy_(&from[&name]);
-        }
-    });
+fn copy_networks(to: &mut Networks, from: &Networks) {
+    // A copy between stores of the same shapes failing is a bug, not data.
+    to.representation
+        .copy(&from.representation)
+        .and_then(|()| to.actor_store.copy(&from.actor_store))
+        .expect("copying networks of identical shapes");
 }
 
 #[cfg(test)]

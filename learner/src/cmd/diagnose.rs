@@ -168,15 +168,8 @@ fn sources(args: &DiagnoseArgs) -> Result<Vec<Source>> {
     let Some(dir) = &args.snapshots else {
         return Ok(vec![(args.policy.name().into(), None, None)]);
     };
-    let mut found: Vec<(u64, PathBuf)> = std::fs::read_dir(dir)
-        .map_err(|e| LearnerError::Config(format!("--snapshots {}: {e}", dir.display())))?
-        .filter_map(|entry| {
-            let path = entry.ok()?.path();
-            let steps = path.file_name()?.to_str()?.parse::<u64>().ok()?;
-            path.join("state.json").is_file().then_some((steps, path))
-        })
-        .collect();
-    found.sort();
+    let found = checkpoint::kept_copies(dir)
+        .map_err(|e| LearnerError::Config(format!("--snapshots {}: {e}", dir.display())))?;
     if found.is_empty() {
         return Err(LearnerError::Config(format!(
             "--snapshots {}: no STEPS/state.json folders",

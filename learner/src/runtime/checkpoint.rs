@@ -266,30 +266,35 @@ pub fn load_average(
 
 /// `RUN/snapshots/STEPS/`, or an error that lists the snapshots kept.
 fn snapshot_path(run: &RunDir, steps: u64) -> Result<PathBuf> {
-    let path = run.snapshots().join(steps.to_string());
-    if !path.join("state.json").is_file() {
-        let mut kept: Vec<u64> = std::fs::read_dir(run.snapshots())
-            .map(|entries| {
-                entries
-                    .filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
-                    .collect()
-            })
-            .unwrap_or_default();
-        kept.sort_unstable();
-        let kept = if kept.is_empty() {
-            "none (the run did not set run.keep_checkpoints)".to_string()
-        } else {
-            kept.iter()
-                .map(u64::to_string)
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        return Err(LearnerError::Config(format!(
-            "no snapshot at {steps} env steps in {}; kept: {kept}",
-            run.snapshots().display()
-        )));
+    let kept = kept_copies(&run.snapshots()).unwrap_or_default();
+    if let Some((_, path)) = kept.iter().find(|(s, _)| *s == steps) {
+        return Ok(path.clone());
     }
-    Ok(path)
+    let kept = if kept.is_empty() {
+        "none (the run did not set run.keep_checkpoints)".to_string()
+    } else {
+        kept.iter()
+            .map(|(s, _)| s.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    Err(LearnerError::Config(format!(
+        "no snapshot at {steps} env steps in {}; kept: {kept}",
+        run.snapshots().display()
+    )))
+}
+
+/// The checkpoint copies in `dir` (`DIR/STEPS/state.json`), in order of env steps.
+pub fn kept_copies(dir: &Path) -> std::io::Result<Vec<(u64, PathBuf)>> {
+    let mut found: Vec<(u64, PathBuf)> = std::fs::read_dir(dir)?
+        .filter_map(|entry| {
+            let path = entry.ok()?.path();
+            let steps = path.file_name()?.to_str()?.parse::<u64>().ok()?;
+            path.join(STATE).is_file().then_some((steps, path))
+        })
+        .collect();
+    found.sort();
+    Ok(found)
 }
 
 /// Where `publish` moves the folder it replaces while it renames the new one in.
