@@ -345,6 +345,48 @@ fn evaluates_on_held_out_seeds(model: &str, out: &Path) {
     let refused = eval(&["--scenarios", "fog"]);
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("unknown scenario \"fog\""));
+    // On workers of 2 envs instead of 4: the same base episodes, scored alike (each env's
+    // actions are its own, whatever its batch).
+    let base_csv = |name: &str| -> Vec<String> {
+        std::fs::read_to_string(out.join(format!("eval/{name}.csv")))
+            .unwrap()
+            .lines()
+            .filter(|line| line.starts_with("base,"))
+            .map(String::from)
+            .collect()
+    };
+    let halves = eval(&["--envs", "2", "--scenarios", "base"]);
+    assert!(
+        halves.status.success(),
+        "{}",
+        String::from_utf8_lossy(&halves.stderr)
+    );
+    let on_four: Vec<String> = csv
+        .lines()
+        .filter(|l| l.starts_with("base,"))
+        .map(String::from)
+        .collect();
+    assert_eq!(
+        base_csv("best"),
+        on_four,
+        "{model}: a batch of 2 envs scored otherwise"
+    );
+    // With --action-noise: its own file, the noise recorded, and a bad one refused by name.
+    let noisy = eval(&["--scenarios", "base", "--action-noise", "0.001"]);
+    assert!(
+        noisy.status.success(),
+        "{}",
+        String::from_utf8_lossy(&noisy.stderr)
+    );
+    let noise: Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("eval/best-noise1e-3.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(noise["action_noise"].as_f64(), Some(0.001));
+    assert_eq!(base_csv("best-noise1e-3").len(), 8);
+    let refused = eval(&["--action-noise", "1.5"]);
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--action-noise 1.5"));
 }
 
 /// `vacm eval --averaged` and `--snapshot STEPS`: the policy's average and an earlier

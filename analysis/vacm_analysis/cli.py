@@ -2,7 +2,8 @@
 ``table1`` (:mod:`vacm_analysis.table1`), ``report`` (:mod:`vacm_analysis.report`),
 ``diagnosis`` (:mod:`vacm_analysis.diagnosis`), ``calibration``
 (:mod:`vacm_analysis.calibration`), ``saliency-parts``
-(:mod:`vacm_analysis.saliency_parts`) and ``milestones`` (:mod:`vacm_analysis.milestones`).
+(:mod:`vacm_analysis.saliency_parts`), ``milestones`` (:mod:`vacm_analysis.milestones`)
+and ``score-noise`` (:mod:`vacm_analysis.score_noise`).
 
 Each module declares its own subcommand (``add_parser``); only this one gathers them, so
 that none of them imports another's command line.
@@ -19,6 +20,7 @@ from vacm_analysis import (
     milestones,
     report,
     saliency_parts,
+    score_noise,
     table1,
 )
 
@@ -37,6 +39,7 @@ def main(argv: list[str] | None = None) -> None:
     calibration.add_parser(commands)
     saliency_parts.add_parser(commands)
     milestones.add_parser(commands)
+    score_noise.add_parser(commands)
     args = parser.parse_args(argv)
     try:
         args.handler(args)

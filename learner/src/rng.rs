@@ -36,6 +36,9 @@ pub enum Purpose {
     EvaluationResets,
     /// Reset seeds of evaluations of a trained policy, per worker slot.
     HeldOutResets,
+    /// `vacm eval --action-noise`: one stream per episode, indexed by nothing but its
+    /// reset seed (taken as the generator's seed).
+    ActionNoise,
 }
 
 impl Purpose {
@@ -46,6 +49,7 @@ impl Purpose {
             Purpose::TrainingResets => 2,
             Purpose::EvaluationResets => 3,
             Purpose::HeldOutResets => 4,
+            Purpose::ActionNoise => 5,
         }
     }
 
@@ -56,7 +60,7 @@ impl Purpose {
             Purpose::TrainingResets => Some(0..SPAN),
             Purpose::EvaluationResets => Some(SPAN..2 * SPAN),
             Purpose::HeldOutResets => Some(2 * SPAN..3 * SPAN),
-            Purpose::Learner | Purpose::Acting => None,
+            Purpose::Learner | Purpose::Acting | Purpose::ActionNoise => None,
         }
     }
 }

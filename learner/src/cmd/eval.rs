@@ -22,7 +22,7 @@ use serde_json::json;
 
 use crate::config::Config;
 use crate::error::{LearnerError, Result};
-use crate::rng::{EnvSeeds, Purpose};
+use crate::rng::{normals, stream, EnvSeeds, Purpose};
 use crate::runtime::action::{self, ActionBounds, Choice};
 use crate::runtime::checkpoint::Weights;
 use crate::runtime::eval_rounds::mean_and_std;
@@ -63,6 +63,14 @@ pub struct EvalArgs {
     /// own: e.g. held-out visual changes such as env_dynamics={"light_intensity":[3,5]}.
     #[arg(long = "env-option")]
     pub env_option: Vec<String>,
+    /// Gaussian noise of this standard deviation, in the policy's squashed [-1, 1] action
+    /// units, added to every action (then clipped), drawn afresh for each episode from its
+    /// reset seed. A deterministic episode of contacts is one point of a chaotic system: a
+    /// noise far below any effect on the task (1e-4 is 0.005% of the range) shows how far
+    /// the score itself moves, i.e. what one episode's score can tell. Results go to
+    /// RUN/eval/POLICY-noiseSIGMA.* (SIGMA as 1e-4).
+    #[arg(long = "action-noise", default_value_t = 0.0)]
+    pub action_noise: f64,
     /// Envs of each local worker (default: the run's envs per worker).
     #[arg(long)]
     pub envs: Option<usize>,
@@ -81,6 +89,18 @@ pub struct EvalArgs {
 }
 
 impl EvalArgs {
+    /// The results' name: the policy's label, and the noise where there is any.
+    fn label(&self) -> String {
+        let policy = self.chosen_policy().label();
+        if self.action_noise > 0.0 {
+            // No dot in the name: the files are NAME.json and NAME.csv (1e-4, 2p5e-4).
+            let sigma = format!("{:e}", self.action_noise).replace('.', "p");
+            format!("{policy}-noise{sigma}")
+        } else {
+            policy
+        }
+    }
+
     fn chosen_policy(&self) -> super::Policy {
         match (self.averaged, self.snapshot) {
             (true, snapshot) => super::Policy::Averaged(snapshot),
@@ -110,6 +130,12 @@ pub async fn run(args: EvalArgs) -> Result<Vec<ScenarioResult>> {
     }
     if args.workers == 0 {
         return Err(LearnerError::Config("--workers must be at least 1".into()));
+    }
+    if !(0.0..1.0).contains(&args.action_noise) {
+        return Err(LearnerError::Config(format!(
+            "--action-noise {}: a standard deviation in [0, 1) (squashed action units)",
+            args.action_noise
+        )));
     }
     let (workers, addresses) = if args.env_addr.is_empty() {
         let mut command = WorkerCommand::for_run(
@@ -195,16 +221,35 @@ async fn evaluate(
     let played = futures::future::try_join_all(connections.iter_mut().enumerate().map(
         |(worker, (client, nets))| {
             let (jobs, scenarios, bounds) = (&jobs, &scenarios, &bounds);
+            let sigma = args.action_noise as f32;
             async move {
                 let mut scores = vec![];
                 for (index, job) in jobs.iter().enumerate().skip(worker).step_by(n) {
                     let window = action::memory_window(&config.model, k);
+                    // Each episode's noise from its own seed: the same whatever K or N.
+                    let mut noise: Vec<_> = job
+                        .seeds
+                        .iter()
+                        .map(|&seed| stream(seed as u64, Purpose::ActionNoise, 0))
+                        .collect();
+                    let du = bounds.dims();
                     let successes = action::deterministic_episodes(
                         client,
                         &job.seeds,
                         &scenarios[job.scenario],
                         window,
-                        |b, w| action::act(nets, b, w, Choice::Deterministic, bounds),
+                        |env, b, w| {
+                            let acted = action::act(nets, b, w, Choice::Deterministic, bounds);
+                            if sigma > 0.0 {
+                                let draws: Vec<f32> = normals(&mut noise[env], du)
+                                    .iter()
+                                    .map(|e| e * sigma)
+                                    .collect();
+                                action::perturbed(acted, &draws, bounds)
+                            } else {
+                                acted
+                            }
+                        },
                     )
                     .await?;
                     scores.push((index, successes));
@@ -259,10 +304,7 @@ fn write(
     measure: &str,
     results: &[ScenarioResult],
 ) -> Result<()> {
-    let base = args
-        .out
-        .clone()
-        .unwrap_or_else(|| run.eval(&args.chosen_policy().label()));
+    let base = args.out.clone().unwrap_or_else(|| run.eval(&args.label()));
     if let Some(parent) = base.parent() {
         std::fs::create_dir_all(parent)?;
     }
@@ -287,6 +329,7 @@ fn write(
             None => "held-out [2^62, 2^62 + 2^61)".into(),
         },
         "measure": measure,
+        "action_noise": args.action_noise,
         "code_version": crate::CODE_VERSION,
         // The machine's part in the numbers: a policy evaluated in another number format
         // (bfloat16 where the CPU has AMX) scores a little differently.

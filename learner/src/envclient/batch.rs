@@ -58,6 +58,20 @@ impl Batch {
             .unwrap_or_else(|| self.images.len() / image_bytes.max(1))
     }
 
+    /// Env `env`'s observation alone, as a batch of one (of `envs`): images and vector,
+    /// nothing else.
+    pub fn one_env(&self, env: usize, envs: usize) -> Batch {
+        let slice = |len: usize| {
+            let each = len / envs.max(1);
+            env * each..(env + 1) * each
+        };
+        Batch {
+            images: self.images[slice(self.images.len())].to_vec(),
+            vector: self.vector[slice(self.vector.len())].to_vec(),
+            ..Default::default()
+        }
+    }
+
     pub fn info(&self, key: &str) -> Option<&[f64]> {
         self.info
             .iter()

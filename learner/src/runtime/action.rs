@@ -36,6 +36,11 @@ impl ActionBounds {
         }
     }
 
+    /// The action's dimensions.
+    pub fn dims(&self) -> usize {
+        self.low.len()
+    }
+
     /// Maps squashed actions (K, du) in [-1, 1] onto the bounds, as the actor's
     /// log-probability assumes (`actor::to_bounds`).
     pub fn to_env(&self, squashed: &Tensor) -> Tensor {
@@ -111,25 +116,65 @@ pub fn memory_window(model: &ModelConfig, envs: usize) -> Option<Window> {
     })
 }
 
+/// The K envs' actions, each env's computed alone (a batch of one, with its own memory
+/// window). A batched forward pass rounds differently for different batch sizes (the
+/// kernels differ), and an episode of contacts amplifies a last-digit difference, so a
+/// deterministic score would otherwise depend on how many envs its worker serves
+/// (`vacm eval --envs`, `vacm diagnose` on one env).
+pub fn act_each(
+    batch: &Batch,
+    windows: &mut [Option<Window>],
+    mut act: impl FnMut(usize, &Batch, Option<&mut Window>) -> Acted,
+) -> Vec<f32> {
+    let k = windows.len();
+    windows
+        .iter_mut()
+        .enumerate()
+        .flat_map(|(i, window)| act(i, &batch.one_env(i, k), window.as_mut()).actions)
+        .collect()
+}
+
+/// `acted` with `noise` (as many entries, in the squashed [-1, 1] units) added to its
+/// squashed actions, clipped to [-1, 1], and mapped onto the env's bounds again.
+pub fn perturbed(acted: Acted, noise: &[f32], bounds: &ActionBounds) -> Acted {
+    let squashed: Vec<f32> = acted
+        .squashed
+        .iter()
+        .zip(noise)
+        .map(|(u, e)| (u + e).clamp(-1.0, 1.0))
+        .collect();
+    let du = bounds.dims().max(1);
+    let tensor = Tensor::from_slice(&squashed).view([(squashed.len() / du) as i64, du as i64]);
+    Acted {
+        actions: to_vec(&bounds.to_env(&tensor)),
+        squashed,
+        states_before: acted.states_before,
+    }
+}
+
 /// One deterministic episode on each of a worker's K envs, reset with `seeds` (K of them)
 /// in `scenario` ("" for the worker's own): their scores (`episode_score`: the success
-/// rate, or the return where the env reports no success). `act` picks the K actions,
-/// advancing `window` (the memory models).
+/// rate, or the return where the env reports no success). `act(env, observation,
+/// window)` picks one env's action (`act_each`), advancing its row of `window` (the
+/// memory models).
 pub async fn deterministic_episodes(
     client: &mut EnvClient,
     seeds: &[i64],
     scenario: &str,
-    mut window: Option<Window>,
-    mut act: impl FnMut(&Batch, Option<&mut Window>) -> Acted,
+    window: Option<Window>,
+    mut act: impl FnMut(usize, &Batch, Option<&mut Window>) -> Acted,
 ) -> Result<Vec<f64>> {
     let k = seeds.len();
+    let mut windows: Vec<Option<Window>> = (0..k)
+        .map(|i| window.as_ref().map(|w| w.repeat(i as i64, 1)))
+        .collect();
     let mut batch = client.reset(seeds, scenario).await?;
     let mut successes: Vec<Vec<f64>> = vec![vec![]; k];
     let mut returns = vec![0.0; k];
     let mut ended = vec![false; k];
     while !ended.iter().all(|&e| e) {
-        let acted = act(&batch, window.as_mut());
-        let next = client.step(&acted.actions).await?;
+        let actions = act_each(&batch, &mut windows, &mut act);
+        let next = client.step(&actions).await?;
         for i in 0..k {
             if ended[i] {
                 continue;
@@ -252,6 +297,63 @@ mod tests {
             &bounds,
         );
         assert!(acted.states_before.iter().any(|&s| s != 0.0));
+    }
+
+    #[test]
+    fn each_env_acts_as_it_would_alone() {
+        let mut config = Config::default();
+        config.model.kind = ModelKind::Vacm;
+        let nets = Networks::new(&config, &VALVE, tch::Device::Cpu);
+        let memory = nets.memory.as_ref().unwrap();
+        let bounds = ActionBounds::new(&[0.0; 6], &[2.0; 6]);
+        let deterministic = |_: usize, b: &Batch, w: Option<&mut Window>| {
+            act(&nets, b, w, Choice::Deterministic, &bounds)
+        };
+        // Three envs that see different observations.
+        let frame = VALVE.image_bytes();
+        let j = VALVE.vector as usize;
+        let mut three = batch(3);
+        for i in 0..3 {
+            three.images[i * frame..(i + 1) * frame].fill(40 + 70 * i as u8);
+            three.vector[i * j..(i + 1) * j].fill(0.3 * i as f32);
+        }
+        let window = Window::new(3, memory, tch::Device::Cpu);
+        let mut windows: Vec<_> = (0..3).map(|i| Some(window.repeat(i, 1))).collect();
+        let mut alone = Window::new(1, memory, tch::Device::Cpu);
+        let du = 6;
+        // Two steps, so the memory's second step reads the first.
+        for _ in 0..2 {
+            let together = act_each(&three, &mut windows, deterministic);
+            let single = deterministic(1, &three.one_env(1, 3), Some(&mut alone)).actions;
+            assert_eq!(together.len(), 3 * du);
+            assert_eq!(
+                together[du..2 * du],
+                single[..],
+                "env 1 acts as it would alone"
+            );
+            assert_ne!(
+                together[..du],
+                together[du..2 * du],
+                "the envs' rows are their own"
+            );
+        }
+    }
+
+    #[test]
+    fn perturbed_actions_stay_in_bounds_and_move_by_the_noise() {
+        let bounds = ActionBounds::new(&[0.0, -2.0], &[1.0, 2.0]);
+        let acted = Acted {
+            actions: vec![0.5, 0.0, 1.0, 2.0],
+            squashed: vec![0.0, 0.0, 1.0, 1.0],
+            states_before: vec![],
+        };
+        let moved = perturbed(acted, &[0.1, -0.2, 0.5, -0.5], &bounds);
+        assert_eq!(moved.squashed, vec![0.1, -0.2, 1.0, 0.5]);
+        // [-1, 1] onto [0, 1] and [-2, 2].
+        let expected = [0.55, -0.4, 1.0, 1.0];
+        for (a, e) in moved.actions.iter().zip(expected) {
+            assert!((a - e).abs() < 1e-6, "{a} against {e}");
+        }
     }
 
     #[test]

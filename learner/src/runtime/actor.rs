@@ -463,7 +463,7 @@ async fn evaluate(ctx: &ActorContext, client: &mut EnvClient, round: u64) -> Res
     let mut scores = Vec::with_capacity(batches * k);
     for _ in 0..batches {
         let (batch_seeds, window) = (seeds.take(k), ctx.window(k));
-        let played = action::deterministic_episodes(client, &batch_seeds, "", window, |b, w| {
+        let played = action::deterministic_episodes(client, &batch_seeds, "", window, |_, b, w| {
             ctx.act(b, w, Choice::Deterministic)
         });
         scores.extend(played.await?);
