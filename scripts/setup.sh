@@ -57,7 +57,23 @@ if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python"
   exit 0
 fi
 
-install_system_packages
+# The system packages (apt) and the Python ones (pip) download side by side; the learner's
+# build starts once libtorch is in, beside the rest of pip. Each background step's output
+# goes to a log that is shown if it fails.
+logs=$(mktemp -d)
+# A failed step leaves nothing running behind it.
+trap 'running=$(jobs -pr); [ -z "$running" ] || kill $running 2>/dev/null || true' EXIT
+install_system_packages >"$logs/apt" 2>&1 &
+apt_pid=$!
+finish() {
+  local pid=$1 what=$2 log=$3
+  if ! wait "$pid"; then
+    cat "$log" >&2
+    echo "setup: $what failed" >&2
+    exit 1
+  fi
+  grep -v '^debconf: delaying' "$log" || true
+}
 
 if [ ! -x "$venv/bin/python" ]; then
   "$python" -c 'import sys; assert sys.version_info[:2] == (3, 11), sys.version' ||
@@ -77,9 +93,13 @@ pip() {
 }
 # pip 24.1+ refuses robel 0.1.2's malformed metadata ("transforms3d>=0.3.0<0.4"); 24.0 takes it.
 pip install 'pip==24.0'
+# libtorch first: the build needs it, and it is most of the download.
+pip install -r "$root/learner/requirements-torch.lock"
+echo "setup: building the learner (beside the rest of the installs)"
+build_learner >"$logs/build" 2>&1 &
+build_pid=$!
 pip install -r "$root/envserver/requirements.lock"
 pip install -r "$root/analysis/requirements.lock"
-pip install -r "$root/learner/requirements-torch.lock"
 pip install --no-deps robel==0.1.2
 # Stable-Baselines3 for envserver.sb3 (optional for users; its tests run here). Without its
 # dependencies: they are all pinned above, torch among them.
@@ -89,7 +109,8 @@ pip install --no-deps stable-baselines3==2.9.2
 # name when commands run from the repository root.
 pip install --no-deps -e "$root/envserver" --config-settings editable_mode=compat
 pip install --no-deps -e "$root/analysis" --config-settings editable_mode=compat
+finish "$apt_pid" "installing the system packages" "$logs/apt"
+finish "$build_pid" "building the learner (cargo build --release)" "$logs/build"
+rm -rf "$logs"
 echo "$want" >"$stamp"
-echo "setup: building the learner"
-build_learner
 echo "setup: done"
