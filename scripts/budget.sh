@@ -8,7 +8,10 @@
 # row for each to docs/experiments/screening.csv (or $TABLE): setting `base` at SCREEN,
 # `budgetBk` at B; a run stopped short of B (its wall-time limit) gets no B row. A run with
 # `sac.policy_average` (EXTRA="--set sac.policy_average=0.0005") adds its average's scores
-# at both budgets (`base-averaged`, `budgetBk-averaged`).
+# at both budgets (`base-averaged`, `budgetBk-averaged`). Every policy is also scored as the
+# mean of NOISY_EPISODES (16) base episodes under `--action-noise 1e-4` (rows `...-noise1e-4`):
+# one deterministic episode of a learned policy moves by up to 0.09 under a noise that small
+# (docs/experiments.md, "one episode's score"), so the bars are judged on the mean.
 #   scripts/budget.sh 100 101                   # B = 120k, SCREEN = 70k
 #   STEPS=150000 LIMIT=36000 scripts/budget.sh 102
 #   SCORE_ONLY=1 scripts/budget.sh 104 105      # score runs that already ended
@@ -39,13 +42,18 @@ for seed in "$@"; do
   # their multiple: one batch of the worker's envs).
   snapshot=$(ls "$run/snapshots" | sort -n | awk -v s="$screen" '$1 >= s { print; exit }')
   [ -n "$snapshot" ] || { echo "$run: no snapshot at or past $screen env steps" >&2; exit 1; }
-  "$bin" eval --run "$run" --snapshot "$snapshot" --scenarios base --episodes 1 >/dev/null
-  "$bin" eval --run "$run" --policy last --scenarios base --episodes 1 >/dev/null
+  noisy=(--action-noise 1e-4 --episodes "${NOISY_EPISODES:-16}")
+  policies=("--snapshot $snapshot" "--policy last")
   # A run with sac.policy_average also scores its average at both budgets.
   if python3 -c 'import sys, tomllib; sys.exit(tomllib.load(open(sys.argv[1], "rb"))["sac"].get("policy_average", 0) <= 0)' "$run/config.toml"; then
-    "$bin" eval --run "$run" --snapshot "$snapshot" --averaged --scenarios base --episodes 1 >/dev/null
-    "$bin" eval --run "$run" --averaged --scenarios base --episodes 1 >/dev/null
+    policies+=("--snapshot $snapshot --averaged" "--averaged")
   fi
+  for policy in "${policies[@]}"; do
+    # shellcheck disable=SC2086
+    "$bin" eval --run "$run" $policy --scenarios base --episodes 1 >/dev/null
+    # shellcheck disable=SC2086
+    "$bin" eval --run "$run" $policy --scenarios base "${noisy[@]}" >/dev/null
+  done
   python3 - "$run" "$model" "$seed" "$snapshot" "$steps" >>"$table" <<'EOF'
 import json, os, sys
 run, model, seed, snapshot, budget = sys.argv[1:]
@@ -55,8 +63,9 @@ def score(name):
     return json.load(open(f"{run}/eval/{name}.json"))["scenarios"]["base"]["success_mean"]
 averaged = os.path.exists(f"{run}/eval/averaged.json")
 def row(setting, steps, name):
-    value = score(name)
-    print(f"{model},{seed},{setting},{steps},{value:.4f},{int(value >= 0.9)},{version}")
+    for suffix in ("", "-noise1e-4"):
+        value = score(name + suffix)
+        print(f"{model},{seed},{setting}{suffix},{steps},{value:.4f},{int(value >= 0.9)},{version}")
 row("base", snapshot, f"snapshot-{snapshot}")
 if averaged:
     row("base-averaged", snapshot, f"snapshot-{snapshot}-averaged")

@@ -153,7 +153,7 @@ def score_noise(paths: list[Path], out: Path, bars=DEFAULT_BARS, scenario: str =
         plt.Line2D([], [], color=colours[i], marker="o", ls="", label=f"noise {n:g}")
         for i, n in enumerate(noises)
     ]
-    ax.legend(handles=handles, loc="lower left", fontsize=8)
+    ax.legend(handles=handles, loc="center", fontsize=8)
     ax.set_title(
         "One policy, one deterministic episode, and the same under a tiny action noise", fontsize=10
     )
