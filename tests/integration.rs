@@ -36,6 +36,10 @@ fn scratch(name: &str) -> PathBuf {
 
 /// Settings that make the mock learnable in a couple of thousand steps.
 const FAST: &[&str] = &[
+    // One torch thread: tests run two at a time beside their workers, and more threads
+    // than cores only wait on each other.
+    "--set",
+    "run.torch_threads=1",
     "--set",
     "sac.warmup_steps=300",
     "--set",
