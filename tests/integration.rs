@@ -359,17 +359,13 @@ fn evaluates_on_held_out_seeds(model: &str, out: &Path) {
             .map(String::from)
             .collect()
     };
+    let on_four = base_csv("best");
     let halves = eval(&["--envs", "2", "--scenarios", "base"]);
     assert!(
         halves.status.success(),
         "{}",
         String::from_utf8_lossy(&halves.stderr)
     );
-    let on_four: Vec<String> = csv
-        .lines()
-        .filter(|l| l.starts_with("base,"))
-        .map(String::from)
-        .collect();
     assert_eq!(
         base_csv("best"),
         on_four,
