@@ -939,12 +939,27 @@ fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
         "{markdown}"
     );
     assert!(markdown.contains("SAC 2 (0, 1)"), "{markdown}");
+    // Base: every run's final policy on 16 noisy base episodes, not its one episode.
+    assert!(
+        markdown.contains("mean of 16 episodes at action noise 1e-4"),
+        "{markdown}"
+    );
     assert!(table.join("table1.csv").exists() && table.join("table1.png").exists());
     assert!(table.join("curves.png").exists() && table.join("curves.csv").exists());
     for run in ["sac-seed0", "sac-seed1", "vacm-seed0", "vacm-seed1"] {
         assert!(runs.join(run).join("eval/best.json").exists(), "{run}");
         // Kept: the small outputs, the policy's weights, not the checkpoint.
         assert!(kept.join(run).join("eval/best.json").exists(), "{run}");
+        let noisy: Value = serde_json::from_str(
+            &std::fs::read_to_string(kept.join(run).join("eval/last-noise1e-4.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(
+            noisy["scenarios"]["base"]["episodes"].as_u64(),
+            Some(16),
+            "{run}"
+        );
+        assert_eq!(noisy["action_noise"].as_f64(), Some(1e-4), "{run}");
         let weights = std::fs::metadata(kept.join(run).join("best/model.safetensors")).unwrap();
         assert!(weights.len() < 1_500_000, "{run}: {} bytes", weights.len());
         assert!(!kept.join(run).join("checkpoint").exists());
@@ -982,16 +997,28 @@ fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
-    // Again, one kept copy lost: nothing is trained anew (each run started once), and only
-    // the run without its copy is evaluated again.
+    // Again, one kept copy lost and one without its noisy base score (as runs kept before
+    // it existed): nothing is trained anew (each run started once), only the run without
+    // its copy is evaluated again, and the other kept copy is scored where it lies.
     std::fs::remove_dir_all(kept.join("vacm-seed1")).unwrap();
+    for ext in ["json", "csv"] {
+        std::fs::remove_file(kept.join(format!("sac-seed1/eval/last-noise1e-4.{ext}"))).unwrap();
+    }
     let second = reproduce();
     assert!(
-        second.contains("4 runs, 3 kept in") && second.contains("1 finished, 0 to train"),
+        second.contains("4 runs, 3 kept in")
+            && second.contains("(1 of them to score on noisy base)")
+            && second.contains("1 finished, 0 to train"),
         "{second}"
     );
     assert_eq!(second.matches("evaluated, kept in").count(), 1, "{second}");
+    assert_eq!(
+        second.matches("scored on noisy base").count(),
+        1,
+        "{second}"
+    );
     assert!(kept.join("vacm-seed1/eval/best.json").exists());
+    assert!(kept.join("sac-seed1/eval/last-noise1e-4.json").exists());
     let starts = std::fs::read_to_string(runs.join("vacm-seed1/runs.jsonl")).unwrap();
     assert_eq!(starts.lines().count(), 1);
     let _ = std::fs::remove_dir_all(root);

@@ -205,3 +205,36 @@ def test_the_footnote_names_the_machines_that_trained_and_evaluated(tmp_path):
     assert "Evaluated on: AMD EPYC, float32 (2 runs); not recorded (1 run)." in text
     machines = json.loads((tmp_path / "out" / "table1.json").read_text())["machines"]
     assert machines["trained"] == {"AMD EPYC, float32": 2, "Xeon, bfloat16": 1}
+
+
+def _noisy_base(run, mean, episodes=16, policy="best"):
+    base = {"success_mean": mean, "success_std": 0.01, "episodes": episodes}
+    (run / "eval" / f"{policy}-noise1e-4.json").write_text(
+        json.dumps({"scenarios": {"base": base}, "action_noise": 1e-4})
+    )
+
+
+def test_base_is_the_noisy_mean_only_where_every_run_has_it(runs, tmp_path):
+    for i, run in enumerate(runs):
+        _noisy_base(run, 0.90 + 0.01 * i)
+    rows = table1.table1(runs, tmp_path / "all", reps=REPS)
+    by = {(r["model"], r["scenario"]): r for r in rows}
+    # runs alternate sac, vacm: sac's are 0.90, 0.92, 0.94
+    assert by[("sac", "base")]["mean"] == pytest.approx(0.92)
+    assert by[("sac", "object_change")]["mean"] == pytest.approx(0.72)  # unchanged
+    data = json.loads((tmp_path / "all" / "table1.json").read_text())
+    assert data["base"]["episodes"] == 16
+    assert (
+        "mean of 16 episodes at action noise 1e-4" in (tmp_path / "all" / "table1.md").read_text()
+    )
+    # The drop from base is taken from the same base score.
+    drops = [p for p in data["paired"] if p["measure"] == "drop"]
+    assert drops
+    # One run without it: the table falls back to one episode for all, and says so.
+    (runs[0] / "eval" / "best-noise1e-4.json").unlink()
+    rows = table1.table1(runs, tmp_path / "some", reps=REPS)
+    by = {(r["model"], r["scenario"]): r for r in rows}
+    assert by[("sac", "base")]["mean"] == pytest.approx(0.98)
+    assert (
+        "one deterministic episode (n = 1 per run)" in (tmp_path / "some" / "table1.md").read_text()
+    )

@@ -4,7 +4,11 @@
 
 Each RUN is a training run folder with its ``config.toml`` (model, seed), ``summary.json``
 (env steps) and ``eval/POLICY.json`` (written by ``vacm eval``: the policy's mean success
-per scenario over held-out episodes). A run's score on a scenario is that mean; a model's
+per scenario over held-out episodes). A run's score on a scenario is that mean. Base is
+deterministic, one episode per run, and a learned policy's one episode is one draw from a
+spread of up to 0.11; so where every run also has ``eval/POLICY-noise1e-4.json`` (``vacm
+eval --scenarios base --episodes 16 --action-noise 1e-4``, which ``vacm reproduce`` writes),
+the base score is that evaluation's mean instead, and the table says which. A model's
 is the mean and standard deviation (ddof 1) of its runs' scores, as the paper prints them,
 with Welch's t-test of VACM against each baseline (``scipy.stats.ttest_ind``,
 ``equal_var=False``). Beside them, what few seeds call for (Agarwal et al. 2021, the
@@ -81,6 +85,8 @@ BOOTSTRAP_REPS = 2000
 # (it is the mean) and a bootstrap interval is the seeds' range, which reads as more.
 MIN_SEEDS_FOR_RLIABLE = 5
 BOOTSTRAP_SEED = 0  # the intervals are reproducible
+# The noisy base evaluation's name suffix (``vacm eval --action-noise 1e-4``).
+NOISY_BASE = "noise1e-4"
 
 
 @dataclass
@@ -99,6 +105,10 @@ class EvaluatedRun:
     # invocation) and evaluated it (its eval JSON; older ones did not record it: empty).
     trained_on: tuple[str, ...] = ()
     evaluated_on: tuple[str, ...] = ()
+    # The base score as the mean of several episodes under a tiny action noise, and how
+    # many episodes, where the run has that evaluation (``eval/POLICY-noise1e-4.json``).
+    base_noisy: float | None = None
+    base_noisy_episodes: int = 0
 
 
 def read_run(run: Path, policy: str = "best") -> EvaluatedRun:
@@ -131,6 +141,10 @@ def read_run(run: Path, policy: str = "best") -> EvaluatedRun:
         if precisions:
             flat["precision used"] = "+".join(precisions)
         trained_on = tuple(sorted({_machine(r) for r in records if "cpu" in r}))
+    noisy_path = run / "eval" / f"{policy}-{NOISY_BASE}.json"
+    noisy = (
+        json.loads(noisy_path.read_text())["scenarios"]["base"] if noisy_path.is_file() else None
+    )
     return EvaluatedRun(
         path=run,
         model=config["model"]["kind"],
@@ -142,7 +156,24 @@ def read_run(run: Path, policy: str = "best") -> EvaluatedRun:
         config=flat,
         trained_on=trained_on,
         evaluated_on=(_machine(evaluation),) if "cpu" in evaluation else (),
+        base_noisy=float(noisy["success_mean"]) if noisy else None,
+        base_noisy_episodes=int(noisy["episodes"]) if noisy else 0,
     )
+
+
+def with_noisy_base(runs: list[EvaluatedRun]) -> tuple[list[EvaluatedRun], dict]:
+    """The runs with their base score taken from the noisy base evaluation where every run
+    has one (a table never mixes the two measures), and what the base column is."""
+    if not runs or any(r.base_noisy is None for r in runs):
+        return runs, {"measure": "one deterministic episode", "episodes": 1}
+    swapped = [
+        EvaluatedRun(**{**vars(r), "success": {**r.success, "base": r.base_noisy}}) for r in runs
+    ]
+    episodes = min(r.base_noisy_episodes for r in runs)
+    return swapped, {
+        "measure": f"mean of {episodes} episodes at action noise 1e-4",
+        "episodes": episodes,
+    }
 
 
 def _machine(record: dict) -> str:
@@ -334,6 +365,7 @@ def summary(
     runs: list[EvaluatedRun],
     policy: str = "best",
     pairs: list[dict] | None = None,
+    base: dict | None = None,
 ) -> dict:
     """Table I as data (``table1.json``): per model its seeds and, per scenario, its row's
     numbers (NaN as null); then what the table rests on, for :func:`notes`, and the paired
@@ -359,6 +391,7 @@ def summary(
             for model in models
         },
         "policy": policy,
+        "base": base or {"measure": "one deterministic episode", "episodes": 1},
         "episodes": min(r.episodes for r in runs),
         "env_steps": {"min": steps[0], "max": steps[-1]} if steps else None,
         "code_versions": sorted({r.code_version for r in runs}),
@@ -387,6 +420,19 @@ def _machine_lines(counts: dict | None) -> list[str]:
     ]
 
 
+def _base_note(base: dict | None) -> str:
+    if base and base["episodes"] > 1:
+        return (
+            f"Base per run: the {base['measure']} (squashed units; each episode draws its own),"
+            " since one deterministic base episode of a learned policy is one draw from a"
+            " spread of up to 0.11."
+        )
+    return (
+        "Base per run: one deterministic episode (n = 1 per run), one draw from a spread of up"
+        " to 0.11 for a learned policy; not every run has its noisy base evaluation."
+    )
+
+
 def _has_scenario(table: dict, scenario: str) -> bool:
     return any(scenario in entry["scenarios"] for entry in table["models"].values())
 
@@ -406,6 +452,7 @@ def notes(table: dict) -> list[str]:
         + (f"; training env steps {steps['min']}-{steps['max']}" if steps else "")
         + f"; code version {', '.join(table['code_versions'])}.",
         POLICY_NOTES[table.get("policy", "best")],
+        _base_note(table.get("base")),
         *_machine_lines(table.get("machines")),
         *([UNSEEN_TEXTURES_NOTE] if _has_scenario(table, "unseen_textures") else []),
         "Configs differ in: "
@@ -513,10 +560,10 @@ def figure(rows: list[dict], out: Path) -> None:
 def table1(
     runs: list[Path], out: Path, policy: str = "best", reps: int = BOOTSTRAP_REPS
 ) -> list[dict]:
-    evaluated = [read_run(run, policy) for run in runs]
+    evaluated, base = with_noisy_base([read_run(run, policy) for run in runs])
     rows = statistics(scores(evaluated), reps)
     pairs = comparisons(evaluated)
-    data = summary(rows, evaluated, policy, pairs)
+    data = summary(rows, evaluated, policy, pairs, base)
     out.mkdir(parents=True, exist_ok=True)
     (out / "table1.md").write_text(markdown(rows, evaluated, policy, data))
     # Strict JSON (null, not NaN), so that any reader takes it.

@@ -7,11 +7,18 @@
 //! picks up where it stopped: finished runs are only evaluated again.
 //!
 //! An evaluated run's small outputs are kept in `--keep` (default `results/runs`, in the
-//! repository) as `MODEL-seedS`: `KEPT_FILES`, the evaluated policy's weights among them
+//! repository) as `MODEL-seedS`: `RunDir::KEPT` (and `KEPT_IF_PRESENT`), the evaluated policy's weights among them
 //! (about 1.4 MB for VACM). A (model, seed) kept there, from this machine or another, is
 //! done: it is neither trained nor evaluated again, so a reproduction accumulates across
 //! machines. Table I is computed from the kept copies, which `vacm eval` and
 //! `vacm saliency` read as they read a run.
+//!
+//! Base is the one scene without randomness, so a deterministic evaluation plays one
+//! episode there, and one episode of a learned policy is one draw from a spread of up to
+//! 0.11 under float rounding's size of noise (docs/experiments.md, "one episode's score").
+//! So every run's final policy is also scored on `NOISY_BASE_EPISODES` base episodes under
+//! `--action-noise BASE_ACTION_NOISE` (`eval/last-noise1e-4.*`), Table I's base column; a
+//! kept run without that evaluation gets it in its kept copy.
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -26,6 +33,12 @@ use crate::config::ModelKind;
 use crate::error::{LearnerError, Result};
 use crate::runtime::checkpoint::{self, Weights};
 use crate::runtime::run_dir::RunDir;
+
+/// Base episodes, and their action noise (squashed units), of the noisy base score.
+pub const NOISY_BASE_EPISODES: usize = 16;
+pub const BASE_ACTION_NOISE: &str = "1e-4";
+/// The noisy base score's results in `eval/` (`vacm eval`'s name for them).
+pub const NOISY_BASE_LABEL: &str = "last-noise1e-4";
 
 #[derive(Args, Debug)]
 pub struct ReproduceArgs {
@@ -80,6 +93,12 @@ pub fn keep_run(run: &Path, kept: &Path) -> Result<()> {
         std::fs::create_dir_all(to.parent().expect("a file in a folder"))?;
         std::fs::copy(from, to)?;
     }
+    for file in RunDir::KEPT_IF_PRESENT {
+        let from = run.join(file);
+        if from.is_file() {
+            std::fs::copy(from, staging.join(file))?;
+        }
+    }
     let _ = std::fs::remove_dir_all(kept);
     std::fs::rename(staging, kept)?;
     Ok(())
@@ -89,6 +108,32 @@ pub fn keep_run(run: &Path, kept: &Path) -> Result<()> {
 pub fn is_kept(kept: &Path) -> bool {
     let kept = RunDir::new(kept);
     kept.has_eval(Weights::Best.name()) && checkpoint::has_best(&kept)
+}
+
+/// Whether a kept run still needs its noisy base score: it has the last weights to score
+/// and no score yet (a run kept before last/ existed has nothing to score).
+pub fn needs_noisy_base(kept: &Path) -> bool {
+    let kept = RunDir::new(kept);
+    kept.has_eval(Weights::Last.name()) && !kept.has_eval(NOISY_BASE_LABEL)
+}
+
+/// `vacm eval`'s arguments for the noisy base score of a run's last weights.
+fn noisy_base_args(run: &Path) -> Vec<String> {
+    [
+        "eval",
+        "--run",
+        &run.display().to_string(),
+        "--policy",
+        Weights::Last.name(),
+        "--scenarios",
+        "base",
+        "--episodes",
+        &NOISY_BASE_EPISODES.to_string(),
+        "--action-noise",
+        BASE_ACTION_NOISE,
+    ]
+    .map(String::from)
+    .to_vec()
 }
 
 /// Parses `0-9` or `0,3,5`.
@@ -247,7 +292,17 @@ async fn train_evaluate_keep(
         ];
         vacm(&command, &log_of(weights)).await?;
     }
+    vacm(&noisy_base_args(run), &log.with_extension("noisy-base.log")).await?;
     keep_run(run, kept)
+}
+
+/// What a reproduction does for one (model, seed).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Job {
+    /// Train (unless finished before), evaluate and keep.
+    Run { train: bool },
+    /// Kept before the noisy base score existed: score its kept copy.
+    NoisyBase,
 }
 
 pub async fn run(args: ReproduceArgs) -> Result<()> {
@@ -267,41 +322,77 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
         .filter(|(m, s, _)| is_kept(&kept_dir(*m, *s)))
         .count();
     // Every (model, seed) without a kept copy: trained unless finished, then evaluated and
-    // kept at once, so an interrupted reproduction keeps every run it finished.
+    // kept at once, so an interrupted reproduction keeps every run it finished. Kept runs
+    // without their noisy base score get it first (minutes, not hours).
     let pending: VecDeque<_> = jobs
         .iter()
-        .filter(|(m, s, _)| !is_kept(&kept_dir(*m, *s)))
-        .map(|(m, s, run)| (*m, *s, run.clone(), run_state(run) != RunState::Finished))
+        .filter_map(|(m, s, run)| {
+            let kept = kept_dir(*m, *s);
+            let job = if !is_kept(&kept) {
+                Job::Run {
+                    train: run_state(run) != RunState::Finished,
+                }
+            } else if needs_noisy_base(&kept) {
+                Job::NoisyBase
+            } else {
+                return None;
+            };
+            Some((*m, *s, run.clone(), job))
+        })
         .collect();
-    let total = pending.iter().filter(|job| job.3).count();
+    let mut pending: VecDeque<_> = pending
+        .iter()
+        .filter(|job| job.3 == Job::NoisyBase)
+        .chain(pending.iter().filter(|job| job.3 != Job::NoisyBase))
+        .cloned()
+        .collect();
+    let total = pending
+        .iter()
+        .filter(|job| job.3 == Job::Run { train: true })
+        .count();
+    let rescored = pending.iter().filter(|job| job.3 == Job::NoisyBase).count();
     println!(
-        "reproduce: {} runs, {kept} kept in {}, {} finished, {total} to train, {} at a time",
+        "reproduce: {} runs, {kept} kept in {} ({rescored} of them to score on noisy base), \
+         {} finished, {total} to train, {} at a time",
         jobs.len(),
         args.keep.display(),
-        pending.len() - total,
+        pending.len() - total - rescored,
         args.parallel.max(1)
     );
     let args = std::sync::Arc::new(args);
     let started = Instant::now();
-    let mut pending = pending;
     let mut running = tokio::task::JoinSet::new();
     let mut trained = 0;
     // A failed run stops new ones from starting; those running go on to be kept.
     let mut failures: Vec<String> = vec![];
     while !running.is_empty() || (failures.is_empty() && !pending.is_empty()) {
         while failures.is_empty() && running.len() < args.parallel.max(1) {
-            let Some((model, seed, run, train)) = pending.pop_front() else {
+            let Some((model, seed, run, job)) = pending.pop_front() else {
                 break;
             };
             let args = args.clone();
             let kept = kept_dir(model, seed);
             running.spawn(async move {
-                let outcome = train_evaluate_keep(&args, model, seed, &run, train, &kept).await;
-                (model, seed, train, kept, outcome)
+                let outcome = match job {
+                    Job::Run { train } => {
+                        train_evaluate_keep(&args, model, seed, &run, train, &kept).await
+                    }
+                    Job::NoisyBase => {
+                        let log = args
+                            .runs
+                            .join(format!("{}-seed{seed}.noisy-base.log", model.name()));
+                        info!(
+                            model = model.name(),
+                            seed, "scoring the kept copy on noisy base"
+                        );
+                        vacm(&noisy_base_args(&kept), &log).await
+                    }
+                };
+                (model, seed, job, kept, outcome)
             });
         }
         if let Some(finished) = running.join_next().await {
-            let (model, seed, train, kept, outcome) =
+            let (model, seed, job, kept, outcome) =
                 finished.map_err(|source| LearnerError::Task {
                     task: "a training run",
                     source,
@@ -311,7 +402,15 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
                 failures.push(error.to_string());
                 continue;
             }
-            if train {
+            if job == Job::NoisyBase {
+                println!(
+                    "reproduce: {} seed {seed} scored on noisy base in {}",
+                    model.name(),
+                    kept.display()
+                );
+                continue;
+            }
+            if job == (Job::Run { train: true }) {
                 trained += 1;
                 let per_run = started.elapsed().as_secs_f64() / trained as f64;
                 let left = (total - trained) as f64 * per_run / args.parallel.max(1) as f64;
@@ -395,6 +494,14 @@ mod tests {
         assert!(!is_kept(&kept));
         keep_run(&run, &kept).unwrap();
         assert!(is_kept(&kept));
+        // Without its noisy base score, a kept run is due for one, and gets it kept.
+        assert!(needs_noisy_base(&kept));
+        for file in RunDir::KEPT_IF_PRESENT {
+            std::fs::write(run.join(file), file).unwrap();
+        }
+        keep_run(&run, &kept).unwrap();
+        assert!(!needs_noisy_base(&kept));
+        assert!(kept.join(format!("eval/{NOISY_BASE_LABEL}.csv")).is_file());
         assert_eq!(
             std::fs::read_to_string(kept.join("eval/best.csv")).unwrap(),
             "eval/best.csv"

@@ -63,6 +63,12 @@ impl RunDir {
         "last/model.safetensors",
     ];
 
+    /// Kept beside `KEPT` where a run has them: the final policy's base score as the mean of
+    /// several base episodes under a tiny action noise (`vacm reproduce` writes it; runs kept
+    /// before it existed lack it until a reproduction evaluates their kept copy).
+    pub const KEPT_IF_PRESENT: [&'static str; 2] =
+        ["eval/last-noise1e-4.json", "eval/last-noise1e-4.csv"];
+
     pub fn new(root: impl Into<PathBuf>) -> Self {
         Self { root: root.into() }
     }
