@@ -2,8 +2,9 @@
 ``table1`` (:mod:`vacm_analysis.table1`), ``report`` (:mod:`vacm_analysis.report`),
 ``diagnosis`` (:mod:`vacm_analysis.diagnosis`), ``calibration``
 (:mod:`vacm_analysis.calibration`), ``saliency-parts``
-(:mod:`vacm_analysis.saliency_parts`), ``milestones`` (:mod:`vacm_analysis.milestones`)
-and ``score-noise`` (:mod:`vacm_analysis.score_noise`).
+(:mod:`vacm_analysis.saliency_parts`), ``milestones`` (:mod:`vacm_analysis.milestones`),
+``score-noise`` (:mod:`vacm_analysis.score_noise`) and ``snapshot-scores``
+(:mod:`vacm_analysis.snapshot_scores`).
 
 Each module declares its own subcommand (``add_parser``); only this one gathers them, so
 that none of them imports another's command line.
@@ -21,6 +22,7 @@ from vacm_analysis import (
     report,
     saliency_parts,
     score_noise,
+    snapshot_scores,
     table1,
 )
 
@@ -40,6 +42,7 @@ def main(argv: list[str] | None = None) -> None:
     saliency_parts.add_parser(commands)
     milestones.add_parser(commands)
     score_noise.add_parser(commands)
+    snapshot_scores.add_parser(commands)
     args = parser.parse_args(argv)
     try:
         args.handler(args)
