@@ -117,7 +117,7 @@ def figure(rows: list[dict], out: Path, bars=DEFAULT_BARS) -> None:
         axis.set_title(run, fontsize=9)
         axis.set_ylabel("base success")
         axis.grid(alpha=0.3)
-        axis.legend(fontsize=7, loc="upper left")
+        axis.legend(fontsize=7, loc="best")
     axes[-1, 0].set_xlabel("env steps (k)")
     fig.tight_layout()
     fig.savefig(out)
