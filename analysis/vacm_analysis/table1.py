@@ -87,6 +87,7 @@ MIN_SEEDS_FOR_RLIABLE = 5
 BOOTSTRAP_SEED = 0  # the intervals are reproducible
 # The noisy base evaluation's name suffix (``vacm eval --action-noise 1e-4``).
 NOISY_BASE = "noise1e-4"
+ONE_EPISODE_BASE = {"measure": "one deterministic episode", "episodes": 1}
 
 
 @dataclass
@@ -165,7 +166,7 @@ def with_noisy_base(runs: list[EvaluatedRun]) -> tuple[list[EvaluatedRun], dict]
     """The runs with their base score taken from the noisy base evaluation where every run
     has one (a table never mixes the two measures), and what the base column is."""
     if not runs or any(r.base_noisy is None for r in runs):
-        return runs, {"measure": "one deterministic episode", "episodes": 1}
+        return runs, ONE_EPISODE_BASE
     swapped = [
         EvaluatedRun(**{**vars(r), "success": {**r.success, "base": r.base_noisy}}) for r in runs
     ]
@@ -391,7 +392,7 @@ def summary(
             for model in models
         },
         "policy": policy,
-        "base": base or {"measure": "one deterministic episode", "episodes": 1},
+        "base": base or ONE_EPISODE_BASE,
         "episodes": min(r.episodes for r in runs),
         "env_steps": {"min": steps[0], "max": steps[-1]} if steps else None,
         "code_versions": sorted({r.code_version for r in runs}),

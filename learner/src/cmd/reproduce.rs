@@ -324,7 +324,7 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
     // Every (model, seed) without a kept copy: trained unless finished, then evaluated and
     // kept at once, so an interrupted reproduction keeps every run it finished. Kept runs
     // without their noisy base score get it first (minutes, not hours).
-    let pending: VecDeque<_> = jobs
+    let mut pending: VecDeque<_> = jobs
         .iter()
         .filter_map(|(m, s, run)| {
             let kept = kept_dir(*m, *s);
@@ -340,12 +340,10 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
             Some((*m, *s, run.clone(), job))
         })
         .collect();
-    let mut pending: VecDeque<_> = pending
-        .iter()
-        .filter(|job| job.3 == Job::NoisyBase)
-        .chain(pending.iter().filter(|job| job.3 != Job::NoisyBase))
-        .cloned()
-        .collect();
+    // Stable: the rescoring first, the runs in their seed-by-seed order after it.
+    pending
+        .make_contiguous()
+        .sort_by_key(|job| job.3 != Job::NoisyBase);
     let total = pending
         .iter()
         .filter(|job| job.3 == Job::Run { train: true })
