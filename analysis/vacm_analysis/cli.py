@@ -3,8 +3,8 @@
 ``diagnosis`` (:mod:`vacm_analysis.diagnosis`), ``calibration``
 (:mod:`vacm_analysis.calibration`), ``saliency-parts``
 (:mod:`vacm_analysis.saliency_parts`), ``milestones`` (:mod:`vacm_analysis.milestones`),
-``score-noise`` (:mod:`vacm_analysis.score_noise`) and ``snapshot-scores``
-(:mod:`vacm_analysis.snapshot_scores`).
+``score-noise`` (:mod:`vacm_analysis.score_noise`), ``snapshot-scores``
+(:mod:`vacm_analysis.snapshot_scores`) and ``severity`` (:mod:`vacm_analysis.severity`).
 
 Each module declares its own subcommand (``add_parser``); only this one gathers them, so
 that none of them imports another's command line.
@@ -22,6 +22,7 @@ from vacm_analysis import (
     report,
     saliency_parts,
     score_noise,
+    severity,
     snapshot_scores,
     table1,
 )
@@ -43,6 +44,7 @@ def main(argv: list[str] | None = None) -> None:
     milestones.add_parser(commands)
     score_noise.add_parser(commands)
     snapshot_scores.add_parser(commands)
+    severity.add_parser(commands)
     args = parser.parse_args(argv)
     try:
         args.handler(args)

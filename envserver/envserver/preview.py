@@ -1,11 +1,13 @@
 """Fig. 5 of the paper as an image: the scenarios over an episode (fig. 5 has the first three).
 
     python -m envserver.preview --out preview.png [--seed 0] [--steps 0,8,16,...]
+    python -m envserver.preview --out members.png --ablations env_dynamics
 
 Rows: Base, Object change, Environmental dynamics; each shows the frames at native 32x32
 and upscaled (nearest neighbour), at the same steps of one seeded episode driven by the
 scripted gait, so the valve turns. The same seed gives the same valve motion in every row:
-only the look differs.
+only the look differs. With ``--ablations FAMILY``, one row per member of that family
+alone (:mod:`envserver.ablations`) instead.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 import envserver  # noqa: F401  (registers the env, picks the GL backend)
+from envserver.ablations import MEMBERS, member_options
 from envserver.policies import gait_action
 from envserver.registration import VALVE_SCREW_ID
 from envserver.visual_changes import SCENARIOS
@@ -34,8 +37,10 @@ TITLE_HEIGHT = 22
 BACKGROUND = 255
 
 
-def episode_frames(scenario: str, seed: int, steps: list[int], image_size: int) -> list:
-    env = gym.make(VALVE_SCREW_ID, scenario=scenario, action_mode="robel", image_size=image_size)
+def episode_frames(scenario: str, seed: int, steps: list[int], image_size: int, **options) -> list:
+    env = gym.make(
+        VALVE_SCREW_ID, scenario=scenario, action_mode="robel", image_size=image_size, **options
+    )
     try:
         observation, _ = env.reset(seed=seed)
         frames = {0: observation["image"]}
@@ -48,14 +53,15 @@ def episode_frames(scenario: str, seed: int, steps: list[int], image_size: int) 
 
 
 def compose(rows: dict[str, list[np.ndarray]], steps: list[int]) -> np.ndarray:
-    """Builds the RGB figure: per scenario, a title, the native strip, the upscaled strip."""
+    """Builds the RGB figure: per row (titled by its key), the native and upscaled strips."""
     size = next(iter(rows.values()))[0].shape[0]
     big = size * SCALE
     width = GAP + len(steps) * (big + GAP)
     blocks = []
     for scenario, frames in rows.items():
         title = np.full((TITLE_HEIGHT, width, 3), BACKGROUND, np.uint8)
-        cv2.putText(title, ROW_TITLES[scenario], (GAP, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, 0, 1)
+        text = ROW_TITLES.get(scenario, scenario)
+        cv2.putText(title, text, (GAP, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, 0, 1)
         native = np.full((size + GAP, width, 3), BACKGROUND, np.uint8)
         upscaled = np.full((big + GAP, width, 3), BACKGROUND, np.uint8)
         for column, frame in enumerate(frames):
@@ -81,6 +87,11 @@ def main(argv: list[str] | None = None) -> None:
         "--steps", default="0,10,20,30,40,50,60,70", help="comma-separated steps to show"
     )
     parser.add_argument("--image-size", type=int, default=32, help="observation size (pixels)")
+    parser.add_argument(
+        "--ablations",
+        choices=sorted(MEMBERS),
+        help="instead: one row per member of this family alone (envserver.ablations)",
+    )
     args = parser.parse_args(argv)
     try:
         steps = [int(s) for s in args.steps.split(",")]
@@ -88,7 +99,16 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--steps must be comma-separated integers, got {args.steps!r}")
     if not steps or min(steps) < 0 or max(steps) > 80:
         parser.error("--steps must lie within 0-80")
-    rows = {s: episode_frames(s, args.seed, steps, args.image_size) for s in SCENARIOS}
+    if args.ablations:
+        family = args.ablations
+        rows = {}
+        for member in MEMBERS[family]:
+            options = member_options(family, member)
+            kwargs = {} if options is None else {family: options}
+            title = f"{family}: {member}"
+            rows[title] = episode_frames(family, args.seed, steps, args.image_size, **kwargs)
+    else:
+        rows = {s: episode_frames(s, args.seed, steps, args.image_size) for s in SCENARIOS}
     figure = compose(rows, steps)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(args.out), cv2.cvtColor(figure, cv2.COLOR_RGB2BGR)):

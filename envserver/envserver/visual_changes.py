@@ -37,6 +37,8 @@ from envserver.render import HIDDEN_GROUP
 
 SCENARIOS = ("base", "object_change", "env_dynamics", "unseen_textures")
 MARKER_MODES = ("recolor", "remove", "cover")
+# "keep" leaves the marker as it is: not in the family, for ablations of its other members.
+VALID_MARKER_MODES = (*MARKER_MODES, "keep")
 TEXTURE_SIZE = 64  # texels per side of every generated texture
 TEXTURE_PATTERNS = ("checker", "stripes", "noise", "gradient", "dots")
 # Drawn only by the unseen-textures family: shapes the other banks never contain.
@@ -89,7 +91,9 @@ class ObjectChangeConfig:
     Attributes:
         marker_modes: what happens to the marker, one drawn uniformly per episode:
             ``"recolor"`` (a random colour), ``"remove"`` (not drawn), ``"cover"`` (a patch
-            laid over part or all of it).
+            laid over part or all of it), or ``"keep"`` (unchanged; not in the default
+            family, which always changes the marker, but lets an ablation draw the valve's
+            changes alone).
         cover_fraction: (low, high) share of the marker's length the patch covers.
         valve_recolor_prob: probability that the valve body is recoloured.
         valve_texture_prob: probability that the valve body gets a texture from the bank.
@@ -108,9 +112,9 @@ class ObjectChangeConfig:
 
     def __post_init__(self) -> None:
         modes = tuple(self.marker_modes)
-        if not modes or any(m not in MARKER_MODES for m in modes):
+        if not modes or any(m not in VALID_MARKER_MODES for m in modes):
             raise ValueError(
-                f"marker_modes must be a non-empty subset of {MARKER_MODES}, got {modes!r}"
+                f"marker_modes must be a non-empty subset of {VALID_MARKER_MODES}, got {modes!r}"
             )
         object.__setattr__(self, "marker_modes", modes)
         object.__setattr__(
@@ -466,7 +470,7 @@ class VisualChanges:
             params["marker_rgb"] = rgb.round(4).tolist()
         elif mode == "remove":
             self.renderer.site_group[self.marker_site] = HIDDEN_GROUP
-        else:
+        elif mode == "cover":
             fraction = rng.uniform(*cfg.cover_fraction)
             offset = rng.uniform(-0.3, 0.3) * MARKER_HALF_LENGTH
             rgb = rng.uniform(0, 1, size=3)
@@ -532,9 +536,12 @@ class VisualChanges:
             colour = _colour(rng, np.ones(3), cfg.light_color_jitter)
             m.light_diffuse[light] = base["light_diffuse"][light] * scale * colour
             m.light_specular[light] = base["light_specular"][light] * scale * colour
-            direction = base["light_dir"][light] + rng.normal(0, cfg.light_direction_jitter, 3)
-            direction[2] = -abs(direction[2]) - 0.1  # keep lighting the scene from above
-            m.light_dir[light] = direction / np.linalg.norm(direction)
+            if cfg.light_direction_jitter > 0:
+                # Unjittered lights keep their own direction, so that a config of identity
+                # ranges draws the base scene exactly (the ablations' control).
+                direction = base["light_dir"][light] + rng.normal(0, cfg.light_direction_jitter, 3)
+                direction[2] = -abs(direction[2]) - 0.1  # keep lighting the scene from above
+                m.light_dir[light] = direction / np.linalg.norm(direction)
             scales.append(round(float(scale), 4))
         head = rng.uniform(*cfg.light_intensity)
         m.vis.headlight.diffuse[:] = base["headlight_diffuse"] * head

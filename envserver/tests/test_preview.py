@@ -37,3 +37,24 @@ def test_compose_places_native_and_upscaled_frames():
     top = preview.TITLE_HEIGHT * 2
     left = preview.GAP + (32 * preview.SCALE - 32) // 2
     np.testing.assert_array_equal(figure[top : top + 32, left : left + 32], frame)
+
+
+def test_ablations_draw_a_row_per_member(tmp_path):
+    from envserver.ablations import MEMBERS
+
+    out = tmp_path / "members.png"
+    preview.main(["--out", str(out), "--steps", "0,40", "--ablations", "object_change"])
+    image = cv2.imread(str(out))
+    size = 32
+    block = preview.TITLE_HEIGHT + size + preview.GAP + size * preview.SCALE + preview.GAP
+    assert image.shape[0] == preview.TITLE_HEIGHT + len(MEMBERS["object_change"]) * block
+    # Row "none" is the base scene, row "marker removed" is not.
+    none = image[preview.TITLE_HEIGHT : preview.TITLE_HEIGHT + block].astype(int)
+    removed = image[preview.TITLE_HEIGHT + 2 * block : preview.TITLE_HEIGHT + 3 * block]
+    base = preview.episode_frames("base", 0, [0, 40], size)
+    top = preview.TITLE_HEIGHT * 2
+    left = preview.GAP + (size * preview.SCALE - size) // 2
+    np.testing.assert_array_equal(
+        cv2.imread(str(out))[top : top + size, left : left + size][..., ::-1], base[0]
+    )
+    assert np.abs(none[preview.TITLE_HEIGHT :] - removed[preview.TITLE_HEIGHT :]).mean() > 0

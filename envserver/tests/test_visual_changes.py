@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 from conftest import random_actions, rollout
 
+from envserver.ablations import MEMBERS, member_options
+from envserver.ablations import lines as ablation_lines
 from envserver.policies import gait_action
 from envserver.visual_changes import (
     SCENARIOS,
@@ -198,3 +200,32 @@ def test_different_seeds_give_different_frames(make_env, scenario):
     env = make_env(scenario=scenario)
     frames = [env.reset(seed=seed)[0]["image"] for seed in range(4)]
     assert len({f.tobytes() for f in frames}) == 4
+
+
+def test_identity_members_draw_the_base_scene(make_env):
+    """The ablations' control: each family with every member at its identity renders the
+    base frames exactly, and every single member turned on changes them."""
+    base = make_env()
+    actions = random_actions(base.action_space, 6, seed=3)
+    frames = rollout(base, actions, seed=4)[0]
+    for family, members in MEMBERS.items():
+        for member in members:
+            options = member_options(family, member)
+            env = make_env(scenario=family, **({} if options is None else {family: options}))
+            if member == "none":
+                np.testing.assert_array_equal(rollout(env, actions, seed=4)[0], frames)
+            else:
+                # The base scene's first frame is the same for every seed; the valve's two
+                # members fire with p = 0.5 and 0.3, so one of eight seeds must draw them.
+                changes = [
+                    np.abs(env.reset(seed=seed)[0]["image"].astype(int) - frames[0]).mean()
+                    for seed in range(8)
+                ]
+                assert max(changes) > 0.2, (family, member, changes)
+
+
+def test_ablation_lines_name_each_member_once():
+    names = [line.split()[0] for line in ablation_lines()]
+    assert len(names) == len(set(names)) == sum(len(m) for m in MEMBERS.values())
+    with pytest.raises(ValueError, match="unknown member"):
+        member_options("env_dynamics", "fog")
