@@ -12,7 +12,9 @@ draws the base scene frame for frame, so it must score the base score: the contr
 A member's drop is the run's base score minus its mean over the member's episodes. Per
 member over the runs: the mean drop, its range, and how many runs lose more than 0.05;
 per family, the sum of the single members' mean drops beside the whole family's (where
-the sum is the larger, the members overlap; where smaller, they compound).
+the sum is the larger, the members overlap; where smaller, they compound). Members that
+exclude each other in the family (the marker's modes: one per episode) each count in full in
+that sum, so for object change it overstates what independent members would add up to.
 
 Writes the figure (a panel per family: each member's drop, one dot a run, a bar the mean),
 the rows as CSV beside it and the summary as JSON.
@@ -92,7 +94,10 @@ def summarise(rows: list[dict]) -> dict:
         if not these:
             continue
         members = {}
-        for member in dict.fromkeys(r["member"] for r in these):
+        # The control first and the whole family last, the members between as given.
+        order = list(dict.fromkeys(r["member"] for r in these))
+        order.sort(key=lambda m: {"none": 0, "all": 2}.get(m, 1))
+        for member in order:
             drops = np.array([r["drop"] for r in these if r["member"] == member])
             members[member] = {
                 "runs": len(drops),
@@ -163,7 +168,7 @@ def severity(paths: list[Path], out: Path) -> dict:
     handles = [
         plt.Line2D([], [], color=colours[m], marker="o", ls="", label=m or "?") for m in models
     ]
-    axes[0, 0].legend(handles=handles, fontsize=8, loc="lower right")
+    axes[0, 0].legend(handles=handles, fontsize=8, loc="upper right")
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)
