@@ -15,6 +15,10 @@ use crate::config::RunConfig;
 use crate::error::{LearnerError, Result};
 use crate::runtime::run_dir::{RunDir, WorkerLogs};
 
+/// How long a spawned worker may take to print its port. Importing MuJoCo and torch takes
+/// ~10 s on an idle machine; a niced worker beside two training runs took over 120 s.
+const WORKER_START_TIMEOUT: Duration = Duration::from_secs(300);
+
 /// The Python interpreter that runs `python -m envserver`: `$VACM_PYTHON`, else the
 /// repository's `.venv`, else `python3` on the PATH.
 pub fn python() -> PathBuf {
@@ -153,7 +157,7 @@ async fn spawn(command: &WorkerCommand, index: usize, port: u16) -> Result<(Chil
     let stdout = child.stdout.take().expect("piped stdout");
     let mut line = String::new();
     let read = tokio::time::timeout(
-        Duration::from_secs(120),
+        WORKER_START_TIMEOUT,
         BufReader::new(stdout).read_line(&mut line),
     )
     .await;
@@ -163,10 +167,19 @@ async fn spawn(command: &WorkerCommand, index: usize, port: u16) -> Result<(Chil
     };
     match read {
         Ok(Ok(n)) if n > 0 => {}
-        _ => {
+        outcome => {
             let _ = child.kill().await;
+            // A worker that exits early and one that is merely slow (a loaded or niced
+            // machine imports MuJoCo slowly) need different fixes: say which it was.
+            let why = match outcome {
+                Err(_) => format!(
+                    "did not report its port within {} s (a busy machine starts workers slowly)",
+                    WORKER_START_TIMEOUT.as_secs()
+                ),
+                _ => "exited before reporting its port".to_string(),
+            };
             return Err(failed(format!(
-                "did not start; see {}",
+                "{why}; see {}",
                 command
                     .log_dir
                     .join(format!("worker-{index}.log"))
