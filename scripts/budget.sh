@@ -21,6 +21,7 @@
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
+source scripts/run_helpers.sh
 [ $# -ge 1 ] || { echo "usage: scripts/budget.sh SEED [SEED ...]" >&2; exit 2; }
 model=${MODEL:-sac}
 steps=${STEPS:-120000}
@@ -45,7 +46,7 @@ for seed in "$@"; do
   noisy=(--action-noise 1e-4 --episodes "${NOISY_EPISODES:-16}")
   policies=("--snapshot $snapshot" "--policy last")
   # A run with sac.policy_average also scores its average at both budgets.
-  if python3 -c 'import sys, tomllib; sys.exit(tomllib.load(open(sys.argv[1], "rb"))["sac"].get("policy_average", 0) <= 0)' "$run/config.toml"; then
+  if keeps_policy_average "$run"; then
     policies+=("--snapshot $snapshot --averaged" "--averaged")
   fi
   for policy in "${policies[@]}"; do

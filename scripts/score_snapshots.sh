@@ -13,6 +13,7 @@
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
+source scripts/run_helpers.sh
 source scripts/env.sh
 [ $# -ge 1 ] || { echo "usage: scripts/score_snapshots.sh RUN [RUN ...]" >&2; exit 2; }
 bin=${VACM_BIN:-target/release/vacm}
@@ -23,7 +24,7 @@ results=()
 for run in "$@"; do
   name=$(basename "$run")
   weights=("")
-  if .venv/bin/python -c 'import sys, tomllib; sys.exit(tomllib.load(open(sys.argv[1], "rb"))["sac"].get("policy_average", 0) <= 0)' "$run/config.toml"; then
+  if keeps_policy_average "$run"; then
     weights+=("--averaged")
   fi
   snapshots=$(ls "$run/snapshots" | sort -n)

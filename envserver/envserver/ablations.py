@@ -72,6 +72,12 @@ def member_options(family: str, member: str) -> dict[str, Any] | None:
     return None if on is None else {**IDENTITY[family], **on}
 
 
+def member_env_kwargs(family: str, member: str) -> dict[str, Any]:
+    """``gymnasium.make`` options (beside ``scenario=family``) that draw one member."""
+    options = member_options(family, member)
+    return {} if options is None else {family: options}
+
+
 def slug(member: str) -> str:
     """A file-name form of a member's name ("floor texture" -> "floor-texture")."""
     return member.replace(" ", "-")

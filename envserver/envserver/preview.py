@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 import envserver  # noqa: F401  (registers the env, picks the GL backend)
-from envserver.ablations import MEMBERS, member_options
+from envserver.ablations import MEMBERS, member_env_kwargs
 from envserver.policies import gait_action
 from envserver.registration import VALVE_SCREW_ID
 from envserver.visual_changes import SCENARIOS
@@ -103,8 +103,7 @@ def main(argv: list[str] | None = None) -> None:
         family = args.ablations
         rows = {}
         for member in MEMBERS[family]:
-            options = member_options(family, member)
-            kwargs = {} if options is None else {family: options}
+            kwargs = member_env_kwargs(family, member)
             title = f"{family}: {member}"
             rows[title] = episode_frames(family, args.seed, steps, args.image_size, **kwargs)
     else:

@@ -54,7 +54,5 @@ def test_ablations_draw_a_row_per_member(tmp_path):
     base = preview.episode_frames("base", 0, [0, 40], size)
     top = preview.TITLE_HEIGHT * 2
     left = preview.GAP + (size * preview.SCALE - size) // 2
-    np.testing.assert_array_equal(
-        cv2.imread(str(out))[top : top + size, left : left + size][..., ::-1], base[0]
-    )
+    np.testing.assert_array_equal(image[top : top + size, left : left + size][..., ::-1], base[0])
     assert np.abs(none[preview.TITLE_HEIGHT :] - removed[preview.TITLE_HEIGHT :]).mean() > 0

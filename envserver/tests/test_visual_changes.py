@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from conftest import random_actions, rollout
 
-from envserver.ablations import MEMBERS, member_options
+from envserver.ablations import MEMBERS, member_env_kwargs, member_options
 from envserver.ablations import lines as ablation_lines
 from envserver.policies import gait_action
 from envserver.visual_changes import (
@@ -210,8 +210,7 @@ def test_identity_members_draw_the_base_scene(make_env):
     frames = rollout(base, actions, seed=4)[0]
     for family, members in MEMBERS.items():
         for member in members:
-            options = member_options(family, member)
-            env = make_env(scenario=family, **({} if options is None else {family: options}))
+            env = make_env(scenario=family, **member_env_kwargs(family, member))
             if member == "none":
                 np.testing.assert_array_equal(rollout(env, actions, seed=4)[0], frames)
             else:
