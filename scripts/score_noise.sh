@@ -4,7 +4,7 @@
 # and on EPISODES episodes with each noise in SIGMAS (`vacm eval --action-noise`, squashed
 # action units; each episode its own draws), then tabulated and drawn
 # (`python -m vacm_analysis score-noise`).
-#   scripts/score_noise.sh results/runs/*            # POLICY=best, SIGMAS="1e-4 1e-3"
+#   scripts/score_noise.sh results/older-8x32-70k/runs/*            # POLICY=best, SIGMAS="1e-4 1e-3"
 #   POLICY=last EPISODES=32 OUT=docs/experiments/NAME scripts/score_noise.sh runs/a runs/b
 # Results: OUT/RUNNAME-noise0.{json,csv}, OUT/RUNNAME-noiseSIGMA.{json,csv} and the figure
 # OUT.png with OUT.csv and OUT.json beside it. The run folders are only read.

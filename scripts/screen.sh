@@ -4,7 +4,7 @@
 # both alike), each stopped by its budget and scored on its final policy (`vacm eval
 # --policy last`, one deterministic base episode). Appends one line per run to
 # docs/experiments/screening.csv (or $TABLE; the rule and its seeds: docs/experiments.md).
-#   scripts/screen.sh 102 "sac.alpha_floor=0.05" -af05   # model sac, 70k env steps (defaults)
+#   scripts/screen.sh 102 "sac.alpha_floor=0.05" -af05   # model sac, 120k env steps (the budget)
 #   MODEL=vacm STEPS=70000 scripts/screen.sh 200 "sac.reset_every=20000" -reset20k
 #   VACM_BIN=/path/to/a-copy scripts/screen.sh ...   # a build copied aside (a rebuild
 #                                                    # cannot change a running screen)
@@ -17,7 +17,7 @@ seed=${1:?usage: scripts/screen.sh SEED LEVER [SUFFIX]}
 lever=${2:?the lever, as one --set KEY=VALUE}
 suffix=${3:--${lever//[^a-z0-9]/}}
 model=${MODEL:-sac}
-steps=${STEPS:-70000}
+steps=${STEPS:-120000}
 bin=${VACM_BIN:-target/release/vacm}
 export VACM_BIN=$bin STEPS=$steps
 # Both runs at once: evidence.sh runs every MODEL:SEED of RUNS side by side, one

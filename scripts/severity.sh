@@ -3,7 +3,7 @@
 # scored on every member of envserver.ablations alone (the rest at identity), on the
 # family's held-out episodes, beside its base score, then tabulated and drawn
 # (`python -m vacm_analysis severity`).
-#   scripts/severity.sh results/runs/sac-seed0 results/runs/vacm-seed0
+#   scripts/severity.sh results/older-8x32-70k/runs/sac-seed0 results/older-8x32-70k/runs/vacm-seed0
 #   POLICY=last EPISODES=20 OUT=docs/experiments/NAME scripts/severity.sh RUN...
 # Results: OUT/RUNNAME/MEMBER.{json,csv} (MEMBER as `python -m envserver.ablations` names
 # it, e.g. env_dynamics-light-intensity), OUT/RUNNAME/base.json, and the figure OUT.png

@@ -4,7 +4,8 @@
 (:mod:`vacm_analysis.calibration`), ``saliency-parts``
 (:mod:`vacm_analysis.saliency_parts`), ``milestones`` (:mod:`vacm_analysis.milestones`),
 ``score-noise`` (:mod:`vacm_analysis.score_noise`), ``snapshot-scores``
-(:mod:`vacm_analysis.snapshot_scores`) and ``severity`` (:mod:`vacm_analysis.severity`).
+(:mod:`vacm_analysis.snapshot_scores`), ``severity`` (:mod:`vacm_analysis.severity`) and
+``budget-rules`` (:mod:`vacm_analysis.budget_rules`).
 
 Each module declares its own subcommand (``add_parser``); only this one gathers them, so
 that none of them imports another's command line.
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 
 from vacm_analysis import (
+    budget_rules,
     calibration,
     curves,
     diagnosis,
@@ -45,6 +47,7 @@ def main(argv: list[str] | None = None) -> None:
     score_noise.add_parser(commands)
     snapshot_scores.add_parser(commands)
     severity.add_parser(commands)
+    budget_rules.add_parser(commands)
     args = parser.parse_args(argv)
     try:
         args.handler(args)

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vacm_analysis.tables import write_csv
+
 
 def read_metrics(run: Path) -> dict[str, list[dict]]:
     records: dict[str, list[dict]] = {}
@@ -281,12 +283,11 @@ def model_curves(runs: list[Path], out: Path) -> list[dict]:
     out.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(out)
     plt.close(figure)
-    with open(out.with_suffix(".csv"), "w", newline="") as handle:
-        writer = csv.DictWriter(
-            handle, fieldnames=["model", "env_steps", "seeds", "mean", "min", "max", "wall_s"]
-        )
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(
+        out.with_suffix(".csv"),
+        rows,
+        ["model", "env_steps", "seeds", "mean", "min", "max", "wall_s"],
+    )
     return rows
 
 

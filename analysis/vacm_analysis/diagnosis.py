@@ -35,13 +35,14 @@ A run still being written may end in a half-written line; that line is skipped.
 
 from __future__ import annotations
 
-import csv
 import json
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from vacm_analysis.tables import write_csv
 
 # A run "learned" when its last deterministic evaluation reached the paper's 0.9.
 LEARNED = 0.9
@@ -137,13 +138,6 @@ def _thousands(axis) -> None:
     axis.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k"))
 
 
-def _write_csv(path: Path, fieldnames: list[str], rows: list[dict]) -> None:
-    with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=fieldnames, restval="")
-        writer.writeheader()
-        writer.writerows(rows)
-
-
 def episode_figure(episodes: list[Episode], out: Path) -> list[dict]:
     """Three rows per chosen diagnosis: where the valve goes, what the policy commands, and
     whether the critics' values match the returns the episode then gave (a critic far off
@@ -227,7 +221,7 @@ def episode_figure(episodes: list[Episode], out: Path) -> list[dict]:
     fields = ["source", "model", "seed", "label", "t", "valve_angle", "target_angle"]
     fields += [f"action{d}" for d in range(dims)]
     fields += ["q1", "q2", "q_min", "return_boot", "return_mc", "reward", "success"]
-    _write_csv(out.with_suffix(".csv"), fields, rows)
+    write_csv(out.with_suffix(".csv"), rows, fields)
     return rows
 
 
@@ -408,7 +402,7 @@ def training_figure(runs: list[Run], out: Path, window: int = 20, bin_steps: int
     figure.tight_layout()
     figure.savefig(out)
     plt.close(figure)
-    _write_csv(out.with_suffix(".csv"), ["run", "env_steps_bin", "metric", "value"], rows)
+    write_csv(out.with_suffix(".csv"), rows, ["run", "env_steps_bin", "metric", "value"])
     return rows
 
 
@@ -493,7 +487,7 @@ def snapshots_figure(
     figure.tight_layout()
     figure.savefig(out)
     plt.close(figure)
-    _write_csv(out.with_suffix(".csv"), ["source", "label", "env_steps", "metric", "value"], rows)
+    write_csv(out.with_suffix(".csv"), rows, ["source", "label", "env_steps", "metric", "value"])
     return rows
 
 

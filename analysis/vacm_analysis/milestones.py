@@ -20,13 +20,13 @@ the per-bar summary as JSON.
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
 import numpy as np
 
 from .curves import Curve, read_curve
+from .tables import write_csv
 
 DEFAULT_BARS = (0.7, 0.9, 0.95)
 
@@ -134,10 +134,7 @@ def milestones(
     figure.tight_layout()
     figure.savefig(out)
     plt.close(figure)
-    with open(out.with_suffix(".csv"), "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(out.with_suffix(".csv"), rows)
     result = summary(rows)
     out.with_suffix(".json").write_text(
         json.dumps({"cores_per_run": cores_per_run, "bars": result}, indent=1) + "\n"

@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vacm_analysis.tables import write_csv
+
 BOOTSTRAP_REPS = 10_000
 MODEL_ORDER = ("sac", "vision", "cognition", "vacm")
 
@@ -195,11 +197,10 @@ def _order(model: str, scenario: str) -> tuple:
 
 def write(names: tuple[str, ...], records: list[dict], rows: list[dict], out: Path) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out.with_suffix(".csv"), "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: f"{v:.4f}" if isinstance(v, float) else v for k, v in row.items()})
+    write_csv(
+        out.with_suffix(".csv"),
+        [{k: f"{v:.4f}" if isinstance(v, float) else v for k, v in row.items()} for row in rows],
+    )
     with open(out.with_name(out.stem + "-runs.csv"), "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["model", "run", "scenario", "episodes", "steps", "part", "mass", "area"])

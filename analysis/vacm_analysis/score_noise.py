@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vacm_analysis.tables import write_csv
+
 DEFAULT_BARS = (0.9, 0.95)
 
 
@@ -111,11 +113,7 @@ def score_noise(paths: list[Path], out: Path, bars=DEFAULT_BARS, scenario: str =
     rows = noise_rows(evals, bars)
     summary = summarise(rows, bars)
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.with_suffix(".csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(out.with_suffix(".csv"), rows)
     out.with_suffix(".json").write_text(
         json.dumps({"bars": list(bars), "noise": summary}, indent=2)
     )

@@ -22,11 +22,12 @@ the rows as CSV beside it and the summary as JSON.
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
 import numpy as np
+
+from vacm_analysis.tables import write_csv
 
 FAMILIES = ("env_dynamics", "object_change")
 FAMILY_TITLES = {"env_dynamics": "Environmental dynamics", "object_change": "Object change"}
@@ -133,11 +134,7 @@ def severity(paths: list[Path], out: Path) -> dict:
         raise ValueError("no member results among the files (only base.json)")
     summary = summarise(rows)
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.with_suffix(".csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(out.with_suffix(".csv"), rows)
     out.with_suffix(".json").write_text(json.dumps(summary, indent=2))
 
     families = [f for f in FAMILIES if f in summary]

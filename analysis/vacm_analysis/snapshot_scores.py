@@ -18,12 +18,13 @@ it and the summary as JSON.
 
 from __future__ import annotations
 
-import csv
 import json
 import re
 from pathlib import Path
 
 import numpy as np
+
+from vacm_analysis.tables import write_csv
 
 DEFAULT_BARS = (0.9, 0.95)
 POLICY = re.compile(r"^snapshot-(\d+)(-averaged)?$")
@@ -131,11 +132,7 @@ def snapshot_scores(paths: list[Path], out: Path, after: int = 0) -> dict:
     )
     if not rows:
         raise ValueError("no evaluations given")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.with_suffix(".csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(out.with_suffix(".csv"), rows)
     summary = {"after_env_steps": after, "runs": summarise(rows, after)}
     out.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
     figure(rows, out)

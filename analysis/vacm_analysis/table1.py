@@ -30,7 +30,6 @@ over seeds as ``curves.png`` and ``curves.csv`` (:func:`vacm_analysis.curves.mod
 
 from __future__ import annotations
 
-import csv
 import json
 import tomllib
 from dataclasses import dataclass
@@ -40,6 +39,7 @@ import numpy as np
 
 from vacm_analysis import paired
 from vacm_analysis.curves import model_curves
+from vacm_analysis.tables import write_csv
 
 MODELS = ("sac", "vision", "cognition", "vacm")
 MODEL_NAMES = {
@@ -569,18 +569,15 @@ def table1(
     (out / "table1.md").write_text(markdown(rows, evaluated, policy, data))
     # Strict JSON (null, not NaN), so that any reader takes it.
     (out / "table1.json").write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")
-    with open(out / "table1.csv", "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(out / "table1.csv", rows)
     if pairs:
-        with open(out / "paired.csv", "w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(pairs[0]))
-            writer.writeheader()
-            writer.writerows(
+        write_csv(
+            out / "paired.csv",
+            [
                 {k: " ".join(map(str, v)) if k == "seeds" else v for k, v in row.items()}
                 for row in pairs
-            )
+            ],
+        )
     figure(rows, out / "table1.png")
     with_metrics = [run for run in runs if (run / "metrics.jsonl").is_file()]
     if with_metrics:

@@ -159,33 +159,41 @@ pub enum RunState {
     Finished,
 }
 
+/// The env steps a run (or its kept copy) was configured for: `run.steps` of its
+/// `config.toml`.
+pub fn configured_steps(run: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(run.join(RunDir::CONFIG)).ok()?;
+    toml::from_str::<toml::Value>(&text)
+        .ok()?
+        .get("run")?
+        .get("steps")?
+        .as_integer()
+        .map(|s| s as u64)
+}
+
 pub fn run_state(run: &Path) -> RunState {
-    let steps = |file: &str, pointer: &str| -> Option<u64> {
-        let text = std::fs::read_to_string(run.join(file)).ok()?;
-        if file.ends_with(".json") {
-            serde_json::from_str::<serde_json::Value>(&text)
-                .ok()?
-                .pointer(pointer)?
-                .as_u64()
-        } else {
-            toml::from_str::<toml::Value>(&text)
-                .ok()?
-                .get("run")?
-                .get("steps")?
-                .as_integer()
-                .map(|s| s as u64)
-        }
-    };
     if !checkpoint::has_checkpoint(&RunDir::new(run)) {
         return RunState::New;
     }
-    match (
-        steps(RunDir::SUMMARY, "/env_steps"),
-        steps(RunDir::CONFIG, ""),
-    ) {
+    let done = std::fs::read_to_string(run.join(RunDir::SUMMARY))
+        .ok()
+        .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
+        .and_then(|summary| summary.pointer("/env_steps")?.as_u64());
+    match (done, configured_steps(run)) {
         (Some(done), Some(wanted)) if done >= wanted => RunState::Finished,
         _ => RunState::Unfinished,
     }
+}
+
+/// A kept copy counts as done, so one kept from a run of another budget would stand in a
+/// table that says `steps`: the kept folders (of those given) configured otherwise, each
+/// with its own steps.
+pub fn kept_at_other_steps(kept: &[PathBuf], steps: u64) -> Vec<(PathBuf, Option<u64>)> {
+    kept.iter()
+        .filter(|dir| is_kept(dir))
+        .map(|dir| (dir.clone(), configured_steps(dir)))
+        .filter(|(_, kept_steps)| *kept_steps != Some(steps))
+        .collect()
 }
 
 async fn vacm(args: &[String], log: &Path) -> Result<()> {
@@ -317,6 +325,27 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
     let keep = args.keep.clone();
     let kept_dir =
         move |model: ModelKind, seed: u64| keep.join(format!("{}-seed{seed}", model.name()));
+    if let Some(steps) = args.steps {
+        let dirs: Vec<PathBuf> = jobs.iter().map(|(m, s, _)| kept_dir(*m, *s)).collect();
+        let other = kept_at_other_steps(&dirs, steps);
+        if !other.is_empty() {
+            let named: Vec<String> = other
+                .iter()
+                .map(|(dir, kept_steps)| match kept_steps {
+                    Some(k) => format!("{} ({k})", dir.display()),
+                    None => format!("{} (no run.steps in its config)", dir.display()),
+                })
+                .collect();
+            return Err(LearnerError::Reproduce(format!(
+                "this reproduction asks for {steps} env steps, but {} kept run(s) in {} were \
+                 trained for another number, and a kept run is never trained again: {}. Move \
+                 them aside or keep this reproduction elsewhere (--keep DIR --out DIR)",
+                other.len(),
+                args.keep.display(),
+                named.join(", ")
+            )));
+        }
+    }
     let kept = jobs
         .iter()
         .filter(|(m, s, _)| is_kept(&kept_dir(*m, *s)))
@@ -513,6 +542,34 @@ mod tests {
         let err = keep_run(&run, &kept).unwrap_err().to_string();
         assert!(err.contains("eval/best.json"), "{err}");
         assert!(is_kept(&kept));
+        std::fs::remove_dir_all(root).unwrap();
+    }
+
+    #[test]
+    fn kept_runs_of_another_budget_are_named() {
+        let root = std::env::temp_dir().join(format!("vacm-keep-steps-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let keep_with = |name: &str, config: &str| {
+            let run = root.join("runs").join(name);
+            for file in RunDir::KEPT {
+                let path = run.join(file);
+                std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+                std::fs::write(path, file).unwrap();
+            }
+            std::fs::write(run.join(RunDir::CONFIG), config).unwrap();
+            let kept = root.join("kept").join(name);
+            keep_run(&run, &kept).unwrap();
+            kept
+        };
+        let short = keep_with("sac-seed0", "[run]\nsteps = 70000\n");
+        let right = keep_with("sac-seed1", "[run]\nsteps = 120000\n");
+        let unknown = keep_with("sac-seed2", "[model]\nkind = \"sac\"\n");
+        let absent = root.join("kept/sac-seed3"); // not kept: it will be trained
+        let dirs = [short.clone(), right, unknown.clone(), absent];
+        assert_eq!(
+            kept_at_other_steps(&dirs, 120_000),
+            [(short, Some(70_000)), (unknown, None)]
+        );
         std::fs::remove_dir_all(root).unwrap();
     }
 

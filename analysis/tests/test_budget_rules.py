@@ -1,0 +1,132 @@
+"""The budget's and the average's rules over a screening table."""
+
+import csv
+import json
+
+import matplotlib.image
+import pytest
+
+from vacm_analysis import budget_rules as br
+from vacm_analysis import cli
+from vacm_analysis.tables import wilson
+
+HEADER = "model,seed,setting,env_steps,final_base_success,passes,code_version\n"
+
+
+def rows_of(seed, version, screen, final, averaged=None, one_episode_offset=0.01):
+    """The rows budget.sh writes for one run: judged (noisy) and one-episode scores."""
+    lines = []
+    settings = [("base", 70004, screen), ("budget120k", 120004, final)]
+    if averaged:
+        settings += [
+            ("base-averaged", 70004, averaged[0]),
+            ("budget120k-averaged", 120004, averaged[1]),
+        ]
+    for setting, steps, value in settings:
+        for suffix, v in (("", value + one_episode_offset), ("-noise1e-4", value)):
+            lines.append(
+                f"sac,{seed},{setting}{suffix},{steps},{v:.4f},{int(v >= 0.9)},{version}\n"
+            )
+    return "".join(lines)
+
+
+def write_table(path, body):
+    path.write_text(HEADER + body)
+    return path
+
+
+def test_wilson_matches_the_published_intervals():
+    low, high = wilson(5, 10)
+    assert (round(low, 2), round(high, 2)) == (0.24, 0.76)
+    low, high = wilson(3, 4)
+    assert (round(low, 2), round(high, 2)) == (0.30, 0.95)
+    assert wilson(0, 4)[0] == 0.0 and wilson(4, 4)[1] == pytest.approx(1.0)
+    with pytest.raises(ValueError):
+        wilson(5, 4)
+
+
+def test_parse_seeds():
+    assert br.parse_seeds("100-102,105") == [100, 101, 102, 105]
+    with pytest.raises(ValueError, match="backwards"):
+        br.parse_seeds("105-100")
+
+
+def test_the_last_run_of_a_seed_counts_and_one_episode_rows_alone_do_not(tmp_path):
+    table = write_table(
+        tmp_path / "s.csv",
+        "sac,100,base,70004,0.9900,1,old\n"  # a 70k-only run: no judged rows, not a budget run
+        + rows_of(100, "v1", 0.50, 0.60)
+        + rows_of(100, "v2", 0.88, 0.96)
+        + rows_of(101, "v2", 0.80, 0.97).replace("sac,", "vacm,"),  # another model
+    )
+    runs = br.budget_runs(br.read_table(table), "sac", [100, 101], 120_000)
+    assert list(runs) == [100]
+    assert runs[100]["code_version"] == "v2"
+    assert runs[100]["screen_online"] == 0.88 and runs[100]["budget_online"] == 0.96
+    assert runs[100]["screen_online_one_episode"] == pytest.approx(0.89)
+    assert runs[100]["screen_averaged"] is None
+
+
+def test_budget_rule_adopts_on_two_gains_and_rejects_a_break(tmp_path):
+    seeds = [100, 101, 102]
+    gains = rows_of(100, "v", 0.88, 0.96) + rows_of(101, "v", 0.60, 0.95)
+    table = write_table(tmp_path / "a.csv", gains + rows_of(102, "v", 0.96, 0.97))
+    rule = br.budget_rule(br.budget_runs(br.read_table(table), "sac", seeds, 120_000), seeds)
+    assert (rule["gain"], rule["broken"], rule["verdict"]) == (2, [], "adopted")
+    assert rule["budget"]["confirm"]["k"] == 3 and rule["screen"]["pass"]["k"] == 1
+
+    # Seed 102 passed 0.9 at 70k and ends below it: a break, whatever the gain.
+    table = write_table(tmp_path / "b.csv", gains + rows_of(102, "v", 0.93, 0.85))
+    rule = br.budget_rule(br.budget_runs(br.read_table(table), "sac", seeds, 120_000), seeds)
+    assert (rule["broken"], rule["verdict"]) == ([102], "rejected")
+
+    # A seed not yet run leaves a met count undecided (it could still lose 0.95).
+    table = write_table(tmp_path / "c.csv", gains)
+    rule = br.budget_rule(br.budget_runs(br.read_table(table), "sac", seeds, 120_000), seeds)
+    assert (rule["missing"], rule["verdict"]) == ([102], "undecided")
+
+    # One gain on all seeds falls short.
+    table = write_table(
+        tmp_path / "d.csv",
+        rows_of(100, "v", 0.88, 0.96)
+        + rows_of(101, "v", 0.60, 0.70)
+        + rows_of(102, "v", 0.96, 0.97),
+    )
+    rule = br.budget_rule(br.budget_runs(br.read_table(table), "sac", seeds, 120_000), seeds)
+    assert (rule["gain"], rule["verdict"]) == (1, "rejected")
+
+
+def test_average_rule_compares_within_each_run(tmp_path):
+    seeds = [100, 101]
+    table = write_table(
+        tmp_path / "s.csv",
+        rows_of(100, "v", 0.88, 0.94, averaged=(0.89, 0.96))
+        + rows_of(101, "v", 0.60, 0.93, averaged=(0.62, 0.955)),
+    )
+    runs = br.budget_runs(br.read_table(table), "sac", seeds, 120_000)
+    at_budget = br.average_rule(runs, seeds, "budget")
+    assert (at_budget["gain"], at_budget["verdict"]) == (2, "adopted")
+    at_screen = br.average_rule(runs, seeds, "screen")
+    assert (at_screen["gain"], at_screen["verdict"]) == (0, "rejected")
+
+
+def test_command_writes_figure_rows_and_verdicts(tmp_path):
+    table = write_table(
+        tmp_path / "s.csv",
+        rows_of(100, "v", 0.88, 0.96, averaged=(0.89, 0.95)) + rows_of(101, "v", 0.60, 0.97),
+    )
+    out = tmp_path / "fig" / "rules.png"
+    cli.main(["budget-rules", str(table), "--seeds", "100-101", "--out", str(out)])
+    assert matplotlib.image.imread(out).shape[2] in (3, 4)
+    rows = list(csv.DictReader(out.with_suffix(".csv").open()))
+    assert [r["seed"] for r in rows] == ["100", "101"]
+    assert rows[1]["screen_averaged"] == ""  # no average kept: an empty cell
+    summary = json.loads(out.with_suffix(".json").read_text())
+    assert summary["budget_rule"]["verdict"] == "adopted"
+    assert summary["average_rule"]["budget"]["missing"] == [101]
+
+
+def test_a_table_without_budget_runs_is_named(tmp_path):
+    table = write_table(tmp_path / "s.csv", "sac,100,base,70004,0.9900,1,old\n")
+    with pytest.raises(ValueError, match="no sac run of seeds"):
+        br.budget_rules(table, tmp_path / "x.png", [100])

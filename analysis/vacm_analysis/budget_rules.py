@@ -1,0 +1,244 @@
+"""The budget's and the policy average's pre-registered rules, applied to the screening table.
+
+    python -m vacm_analysis budget-rules docs/experiments/screening.csv --seeds 100-105 \
+        --out docs/experiments/budget-rules.png
+
+Reads the rows ``scripts/budget.sh`` appends to the screening table: for each seed, one run
+scored at the screening budget (setting ``base``, its snapshot at 70k) and at the longer
+budget B (setting ``budgetBk``, its final policy), each also with the policy average
+(``-averaged``) where the run kept one. Scores are judged on the noisy mean (the
+``-noise1e-4`` rows: 16 base episodes at action noise 1e-4); the one deterministic episode
+is carried beside it. Where a seed has several such runs, the last one in the table counts
+(the table is appended in the order runs ended).
+
+The rules, as written down before the runs (docs/experiments.md):
+
+- **Budget:** B is adopted if its final policies reach 0.95 on at least two more of the
+  seeds than the same runs' screening-budget scores, and no seed that passed 0.9 at the
+  screening budget ends below 0.9 at B.
+- **Average:** the policy average becomes the scored final policy if, at the judged budget,
+  it reaches 0.95 on at least two more seeds than the online policy, and takes none that
+  passed 0.9 below 0.9.
+
+A rule over seeds that have not all run says ``undecided``, with the seeds it still needs.
+
+Writes the figure (each seed's score at both budgets, online and averaged), its rows as CSV
+and the verdicts, with each bar's rate and Wilson 95% interval, as JSON.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+from vacm_analysis.tables import wilson, write_csv
+
+PASS_BAR = 0.9
+CONFIRM_BAR = 0.95
+MARGIN = 2
+JUDGED = "-noise1e-4"
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``100-105`` or ``100,102,104`` (or both, comma-separated) as a list of seeds."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if "-" in part:
+            low, high = (int(x) for x in part.split("-", 1))
+            if high < low:
+                raise ValueError(f"seed range {part!r} runs backwards")
+            seeds.extend(range(low, high + 1))
+        elif part:
+            seeds.append(int(part))
+    if not seeds:
+        raise ValueError(f"no seeds in {text!r}")
+    return seeds
+
+
+def read_table(path: Path) -> list[dict]:
+    """The screening table's rows, in file order."""
+    path = Path(path)
+    with path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    needed = {"model", "seed", "setting", "env_steps", "final_base_success", "code_version"}
+    if rows and not needed <= set(rows[0]):
+        raise ValueError(f"{path}: expected columns {sorted(needed)}, found {sorted(rows[0])}")
+    return rows
+
+
+def budget_runs(rows: list[dict], model: str, seeds: list[int], budget: int) -> dict[int, dict]:
+    """Per seed, the last run with judged scores at both budgets: its online and averaged
+    scores (judged and one-episode) at the screening budget and at BUDGET env steps."""
+    label = f"budget{budget // 1000}k"
+    # A run is its (seed, code version) group; budget.sh writes a run's rows together.
+    groups: dict[tuple[int, str], dict[str, float]] = {}
+    steps: dict[tuple[int, str], int] = {}
+    order: list[tuple[int, str]] = []
+    for row in rows:
+        if row["model"] != model:
+            continue
+        key = (int(row["seed"]), row["code_version"])
+        if key not in groups:
+            groups[key] = {}
+            order.append(key)
+        groups[key][row["setting"]] = float(row["final_base_success"])
+        if row["setting"] == "base":
+            steps[key] = int(row["env_steps"])
+    runs: dict[int, dict] = {}
+    for key in order:
+        seed, version = key
+        scores = groups[key]
+        if seed not in seeds or f"base{JUDGED}" not in scores or f"{label}{JUDGED}" not in scores:
+            continue
+        run = {"seed": seed, "code_version": version, "screen_env_steps": steps.get(key)}
+        for budget_name, setting in (("screen", "base"), ("budget", label)):
+            for policy, suffix in (("online", ""), ("averaged", "-averaged")):
+                run[f"{budget_name}_{policy}"] = scores.get(f"{setting}{suffix}{JUDGED}")
+                run[f"{budget_name}_{policy}_one_episode"] = scores.get(f"{setting}{suffix}")
+        runs[seed] = run  # a later run of the seed replaces an earlier one
+    return runs
+
+
+def _count(values: list[float], bar: float) -> int:
+    return sum(v >= bar for v in values)
+
+
+def _rate(values: list[float], bar: float) -> dict:
+    k, n = _count(values, bar), len(values)
+    low, high = wilson(k, n) if n else (0.0, 1.0)
+    return {"bar": bar, "k": k, "n": n, "wilson95": [round(low, 3), round(high, 3)]}
+
+
+def _verdict(gain: int, broken: list[int], missing: list[int]) -> str:
+    if broken:
+        return "rejected"
+    if missing:
+        # A seed still to run can take the gain away (by losing 0.95 it had at the
+        # screening budget), so only a break decides before every seed has run.
+        return "undecided"
+    return "adopted" if gain >= MARGIN else "rejected"
+
+
+def budget_rule(runs: dict[int, dict], seeds: list[int]) -> dict:
+    """The budget's rule: B's final policies against the same runs' screening scores."""
+    done = [s for s in seeds if s in runs]
+    screen = [runs[s]["screen_online"] for s in done]
+    final = [runs[s]["budget_online"] for s in done]
+    gain = _count(final, CONFIRM_BAR) - _count(screen, CONFIRM_BAR)
+    broken = [s for s in done if runs[s]["screen_online"] >= PASS_BAR > runs[s]["budget_online"]]
+    missing = [s for s in seeds if s not in runs]
+    return {
+        "rule": f"B reaches {CONFIRM_BAR} on >= {MARGIN} more seeds than the screening budget; "
+        f"none that passed {PASS_BAR} there ends below {PASS_BAR}",
+        "gain": gain,
+        "broken": broken,
+        "missing": missing,
+        "verdict": _verdict(gain, broken, missing),
+        "screen": {"pass": _rate(screen, PASS_BAR), "confirm": _rate(screen, CONFIRM_BAR)},
+        "budget": {"pass": _rate(final, PASS_BAR), "confirm": _rate(final, CONFIRM_BAR)},
+    }
+
+
+def average_rule(runs: dict[int, dict], seeds: list[int], at: str = "budget") -> dict:
+    """The average's rule at one budget (``screen`` or ``budget``): averaged against online."""
+    done = [s for s in seeds if s in runs and runs[s][f"{at}_averaged"] is not None]
+    online = [runs[s][f"{at}_online"] for s in done]
+    averaged = [runs[s][f"{at}_averaged"] for s in done]
+    gain = _count(averaged, CONFIRM_BAR) - _count(online, CONFIRM_BAR)
+    broken = [s for s in done if runs[s][f"{at}_online"] >= PASS_BAR > runs[s][f"{at}_averaged"]]
+    missing = [s for s in seeds if s not in done]
+    return {
+        "rule": f"the average reaches {CONFIRM_BAR} on >= {MARGIN} more seeds than the online "
+        f"policy; none that passed {PASS_BAR} online ends below {PASS_BAR}",
+        "at": at,
+        "gain": gain,
+        "broken": broken,
+        "missing": missing,
+        "verdict": _verdict(gain, broken, missing),
+    }
+
+
+def budget_rules(
+    table: Path, out: Path, seeds: list[int], model: str = "sac", budget: int = 120_000
+) -> dict:
+    """Reads TABLE, writes OUT (PNG), OUT.csv (a row per seed) and OUT.json (the verdicts)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = budget_runs(read_table(table), model, seeds, budget)
+    if not runs:
+        raise ValueError(
+            f"{table}: no {model} run of seeds {seeds} has judged scores at both budgets "
+            f"(settings base{JUDGED} and budget{budget // 1000}k{JUDGED})"
+        )
+    summary = {
+        "model": model,
+        "seeds": seeds,
+        "budget_env_steps": budget,
+        "judged_on": f"mean of the {JUDGED[1:]} base episodes",
+        "budget_rule": budget_rule(runs, seeds),
+        "average_rule": {at: average_rule(runs, seeds, at) for at in ("screen", "budget")},
+    }
+    out = Path(out)
+    write_csv(out.with_suffix(".csv"), [runs[s] for s in seeds if s in runs])
+    out.with_suffix(".json").write_text(json.dumps(summary, indent=2))
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    colours = plt.get_cmap("tab10")
+    x = [0, 1]
+    for i, seed in enumerate(s for s in seeds if s in runs):
+        run = runs[seed]
+        colour = colours(i % 10)
+        ax.plot(x, [run["screen_online"], run["budget_online"]], "o-", color=colour, label=seed)
+        if run["screen_averaged"] is not None and run["budget_averaged"] is not None:
+            ax.plot(
+                [v + 0.04 for v in x],
+                [run["screen_averaged"], run["budget_averaged"]],
+                "s--",
+                color=colour,
+                alpha=0.6,
+                ms=4,
+            )
+    for bar in (PASS_BAR, CONFIRM_BAR):
+        ax.axhline(bar, color="grey", ls=":", lw=0.8)
+    screen_steps = max((r["screen_env_steps"] or 0) for r in runs.values())
+    ax.set_xticks(x, [f"{screen_steps // 1000}k (snapshot)", f"{budget // 1000}k (final)"])
+    ax.set_xlim(-0.3, 1.3)
+    ax.set_ylabel("base success, mean of 16 noisy episodes")
+    rule = summary["budget_rule"]
+    ax.set_title(
+        f"{model.upper()}: the {budget // 1000}k budget, seeds {seeds[0]}-{seeds[-1]} "
+        f"(gain {rule['gain']:+d} at {CONFIRM_BAR}: {rule['verdict']})",
+        fontsize=9,
+    )
+    ax.legend(title="seed (solid online,\ndashed averaged)", fontsize=7, title_fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return summary
+
+
+def add_parser(commands) -> None:
+    parser = commands.add_parser(
+        "budget-rules",
+        help="the budget's and the policy average's rules over the screening table",
+        description=__doc__.split("\n\n")[0],
+    )
+    parser.add_argument("table", type=Path, help="the screening table (CSV)")
+    parser.add_argument("--out", type=Path, required=True, help="the figure (PNG)")
+    parser.add_argument("--seeds", default="100-105", help="e.g. 100-105 or 100,102")
+    parser.add_argument("--model", default="sac")
+    parser.add_argument("--budget", type=int, default=120_000, help="B in env steps")
+
+    def handle(args) -> None:
+        summary = budget_rules(
+            args.table, args.out, parse_seeds(args.seeds), args.model, args.budget
+        )
+        print(json.dumps(summary, indent=2))
+        print(f"written to {args.out}")
+
+    parser.set_defaults(handler=handle)
