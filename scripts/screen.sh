@@ -2,14 +2,17 @@
 # One paired screening seed: today's defaults and the same seed with one lever, side by
 # side on this machine (each 1 worker x 4 envs, 1 torch thread, so a noisy machine slows
 # both alike), each stopped by its budget and scored on its final policy (`vacm eval
-# --policy last`, one deterministic base episode). Appends one line per run to
-# docs/experiments/screening.csv (or $TABLE; the rule and its seeds: docs/experiments.md).
+# --policy last`): one deterministic base episode, and the judged score, the mean of
+# NOISY_EPISODES (16) base episodes at `--action-noise 1e-4`. Appends both rows per run
+# (settings SETTING and SETTING-noise1e-4) to docs/experiments/screening.csv (or $TABLE;
+# the rule and its seeds: docs/experiments.md).
 #   scripts/screen.sh 102 "sac.alpha_floor=0.05" -af05   # model sac, 120k env steps (the budget)
 #   MODEL=vacm STEPS=70000 scripts/screen.sh 200 "sac.reset_every=20000" -reset20k
 #   VACM_BIN=/path/to/a-copy scripts/screen.sh ...   # a build copied aside (a rebuild
 #                                                    # cannot change a running screen)
-# Runs land in runs/evidence-MODEL-seedSEED-base and runs/evidence-MODEL-seedSEED-SUFFIX (as
-# scripts/evidence.sh names them); a run that stopped early resumes from its checkpoint.
+# Runs land in runs/evidence-MODEL-seedSEED-defaults and runs/evidence-MODEL-seedSEED-SUFFIX
+# (as scripts/evidence.sh names them; not -base, which scripts/budget.sh's runs of other
+# settings use); a run that stopped early resumes from its checkpoint.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
@@ -22,7 +25,7 @@ bin=${VACM_BIN:-target/release/vacm}
 export VACM_BIN=$bin STEPS=$steps
 # Both runs at once: evidence.sh runs every MODEL:SEED of RUNS side by side, one
 # SUFFIX each, so start the two invocations together.
-RUNS="$model:$seed" SUFFIX=-base scripts/evidence.sh 36000 &
+RUNS="$model:$seed" SUFFIX=-defaults scripts/evidence.sh 36000 &
 defaults=$!
 RUNS="$model:$seed" SUFFIX="$suffix" EXTRA="--set $lever" scripts/evidence.sh 36000 &
 with_lever=$!
@@ -30,18 +33,25 @@ trap 'kill -INT "$defaults" "$with_lever" 2>/dev/null; wait' INT TERM
 wait "$defaults" "$with_lever"
 table=${TABLE:-docs/experiments/screening.csv}
 [ -f "$table" ] || echo "model,seed,setting,env_steps,final_base_success,passes,code_version" >"$table"
-for setting in base "${suffix#-}"; do
+for setting in defaults "${suffix#-}"; do
   run=runs/evidence-$model  # as evidence.sh names it: seed 0 has no -seedN
   [ "$seed" = 0 ] || run+="-seed$seed"
   run+="-$setting"
   "$bin" eval --run "$run" --policy last --scenarios base --episodes 1 >/dev/null
-  python3 - "$run" "$model" "$seed" "$setting" >>"$table" <<'EOF'
+  "$bin" eval --run "$run" --policy last --scenarios base --action-noise 1e-4 \
+    --episodes "${NOISY_EPISODES:-16}" >/dev/null
+  # The table's name for today's defaults is "base", whatever the folder is called.
+  label=$setting
+  [ "$label" != defaults ] || label=base
+  python3 - "$run" "$model" "$seed" "$label" >>"$table" <<'EOF'
 import json, sys
 run, model, seed, setting = sys.argv[1:]
 summary = json.load(open(f"{run}/summary.json"))
-score = json.load(open(f"{run}/eval/last.json"))["scenarios"]["base"]["success_mean"]
 version = summary["best_eval"]["code_version"] if summary.get("best_eval") else ""
-print(f"{model},{seed},{setting},{summary['env_steps']},{score:.4f},{int(score >= 0.9)},{version}")
+for name, suffix in (("last", ""), ("last-noise1e-4", "-noise1e-4")):
+    score = json.load(open(f"{run}/eval/{name}.json"))["scenarios"]["base"]["success_mean"]
+    print(f"{model},{seed},{setting}{suffix},{summary['env_steps']},{score:.4f},"
+          f"{int(score >= 0.9)},{version}")
 EOF
 done
-tail -n 2 "$table"
+tail -n 4 "$table"

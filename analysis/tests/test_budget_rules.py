@@ -66,6 +66,15 @@ def test_the_last_run_of_a_seed_counts_and_one_episode_rows_alone_do_not(tmp_pat
     assert runs[100]["screen_online_one_episode"] == pytest.approx(0.89)
     assert runs[100]["screen_averaged"] is None
 
+    # Two runs of one seed at one commit are two blocks: the later one counts, whole.
+    table = write_table(
+        tmp_path / "t.csv",
+        rows_of(100, "v", 0.50, 0.60, averaged=(0.5, 0.6)) + rows_of(100, "v", 0.88, 0.96),
+    )
+    runs = br.budget_runs(br.read_table(table), "sac", [100], 120_000)
+    assert (runs[100]["screen_online"], runs[100]["budget_online"]) == (0.88, 0.96)
+    assert runs[100]["budget_averaged"] is None
+
 
 def test_budget_rule_adopts_on_two_gains_and_rejects_a_break(tmp_path):
     seeds = [100, 101, 102]

@@ -8,8 +8,9 @@ scored at the screening budget (setting ``base``, its snapshot at 70k) and at th
 budget B (setting ``budgetBk``, its final policy), each also with the policy average
 (``-averaged``) where the run kept one. Scores are judged on the noisy mean (the
 ``-noise1e-4`` rows: 16 base episodes at action noise 1e-4); the one deterministic episode
-is carried beside it. Where a seed has several such runs, the last one in the table counts
-(the table is appended in the order runs ended).
+is carried beside it. A run is one block of consecutive rows of one seed and code version;
+where a seed has several such runs, the last one in the table counts (the table is
+appended in the order runs ended).
 
 The rules, as written down before the runs (docs/experiments.md):
 
@@ -72,27 +73,23 @@ def budget_runs(rows: list[dict], model: str, seeds: list[int], budget: int) -> 
     """Per seed, the last run with judged scores at both budgets: its online and averaged
     scores (judged and one-episode) at the screening budget and at BUDGET env steps."""
     label = f"budget{budget // 1000}k"
-    # A run is its (seed, code version) group; budget.sh writes a run's rows together.
-    groups: dict[tuple[int, str], dict[str, float]] = {}
-    steps: dict[tuple[int, str], int] = {}
-    order: list[tuple[int, str]] = []
+    # A run is one block of consecutive rows of one (model, seed, code version): budget.sh
+    # writes a run's rows together, so a new block starts where the key changes or a
+    # setting repeats (two runs of one seed at one commit stay apart).
+    groups: list[tuple[int, str, dict[str, float], dict[str, int]]] = []
     for row in rows:
         if row["model"] != model:
             continue
-        key = (int(row["seed"]), row["code_version"])
-        if key not in groups:
-            groups[key] = {}
-            order.append(key)
-        groups[key][row["setting"]] = float(row["final_base_success"])
-        if row["setting"] == "base":
-            steps[key] = int(row["env_steps"])
+        seed, version, setting = int(row["seed"]), row["code_version"], row["setting"]
+        if not groups or groups[-1][:2] != (seed, version) or setting in groups[-1][2]:
+            groups.append((seed, version, {}, {}))
+        groups[-1][2][setting] = float(row["final_base_success"])
+        groups[-1][3][setting] = int(row["env_steps"])
     runs: dict[int, dict] = {}
-    for key in order:
-        seed, version = key
-        scores = groups[key]
+    for seed, version, scores, steps in groups:
         if seed not in seeds or f"base{JUDGED}" not in scores or f"{label}{JUDGED}" not in scores:
             continue
-        run = {"seed": seed, "code_version": version, "screen_env_steps": steps.get(key)}
+        run = {"seed": seed, "code_version": version, "screen_env_steps": steps.get("base")}
         for budget_name, setting in (("screen", "base"), ("budget", label)):
             for policy, suffix in (("online", ""), ("averaged", "-averaged")):
                 run[f"{budget_name}_{policy}"] = scores.get(f"{setting}{suffix}{JUDGED}")

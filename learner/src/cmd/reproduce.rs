@@ -185,14 +185,22 @@ pub fn run_state(run: &Path) -> RunState {
     }
 }
 
-/// A kept copy counts as done, so one kept from a run of another budget would stand in a
-/// table that says `steps`: the kept folders (of those given) configured otherwise, each
-/// with its own steps.
-pub fn kept_at_other_steps(kept: &[PathBuf], steps: u64) -> Vec<(PathBuf, Option<u64>)> {
-    kept.iter()
-        .filter(|dir| is_kept(dir))
+/// A kept copy counts as done, and a started run is finished or resumed by its own
+/// config, so either, configured for another budget, would stand in a table that says
+/// `steps`: the kept folders (of `kept`) and the started runs (of `runs`) configured
+/// otherwise, each with its own steps.
+pub fn at_other_steps(
+    kept: &[PathBuf],
+    runs: &[PathBuf],
+    steps: u64,
+) -> Vec<(PathBuf, Option<u64>)> {
+    let kept = kept.iter().filter(|dir| is_kept(dir));
+    let started = runs
+        .iter()
+        .filter(|dir| checkpoint::has_checkpoint(&RunDir::new(dir)));
+    kept.chain(started)
         .map(|dir| (dir.clone(), configured_steps(dir)))
-        .filter(|(_, kept_steps)| *kept_steps != Some(steps))
+        .filter(|(_, their_steps)| *their_steps != Some(steps))
         .collect()
 }
 
@@ -326,8 +334,9 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
     let kept_dir =
         move |model: ModelKind, seed: u64| keep.join(format!("{}-seed{seed}", model.name()));
     if let Some(steps) = args.steps {
-        let dirs: Vec<PathBuf> = jobs.iter().map(|(m, s, _)| kept_dir(*m, *s)).collect();
-        let other = kept_at_other_steps(&dirs, steps);
+        let kept: Vec<PathBuf> = jobs.iter().map(|(m, s, _)| kept_dir(*m, *s)).collect();
+        let runs: Vec<PathBuf> = jobs.iter().map(|(_, _, run)| run.clone()).collect();
+        let other = at_other_steps(&kept, &runs, steps);
         if !other.is_empty() {
             let named: Vec<String> = other
                 .iter()
@@ -337,11 +346,11 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
                 })
                 .collect();
             return Err(LearnerError::Reproduce(format!(
-                "this reproduction asks for {steps} env steps, but {} kept run(s) in {} were \
-                 trained for another number, and a kept run is never trained again: {}. Move \
-                 them aside or keep this reproduction elsewhere (--keep DIR --out DIR)",
+                "this reproduction asks for {steps} env steps, but {} kept or started run(s) \
+                 were configured for another number (a kept run is never trained again, a \
+                 started one ends at its own budget): {}. Move them aside, or give this \
+                 reproduction its own folders (--keep DIR --runs DIR --out DIR)",
                 other.len(),
-                args.keep.display(),
                 named.join(", ")
             )));
         }
@@ -546,7 +555,7 @@ mod tests {
     }
 
     #[test]
-    fn kept_runs_of_another_budget_are_named() {
+    fn kept_and_started_runs_of_another_budget_are_named() {
         let root = std::env::temp_dir().join(format!("vacm-keep-steps-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         let keep_with = |name: &str, config: &str| {
@@ -565,11 +574,22 @@ mod tests {
         let right = keep_with("sac-seed1", "[run]\nsteps = 120000\n");
         let unknown = keep_with("sac-seed2", "[model]\nkind = \"sac\"\n");
         let absent = root.join("kept/sac-seed3"); // not kept: it will be trained
-        let dirs = [short.clone(), right, unknown.clone(), absent];
+        let kept = [short.clone(), right, unknown.clone(), absent];
+        // A started run (a checkpoint) of another budget is named; one not started is not.
+        let started = root.join("runs/sac-seed0");
+        std::fs::create_dir_all(started.join("checkpoint")).unwrap();
+        std::fs::write(started.join("checkpoint/state.json"), "{}").unwrap();
+        let fresh = root.join("runs/sac-seed3");
+        let runs = [started.clone(), fresh];
         assert_eq!(
-            kept_at_other_steps(&dirs, 120_000),
-            [(short, Some(70_000)), (unknown, None)]
+            at_other_steps(&kept, &runs, 120_000),
+            [
+                (short, Some(70_000)),
+                (unknown, None),
+                (started, Some(70_000))
+            ]
         );
+        assert!(at_other_steps(&kept[1..2], &[], 120_000).is_empty());
         std::fs::remove_dir_all(root).unwrap();
     }
 
