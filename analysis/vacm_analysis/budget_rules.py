@@ -118,21 +118,35 @@ def _verdict(gain: int, broken: list[int], missing: list[int]) -> str:
     return "adopted" if gain >= MARGIN else "rejected"
 
 
-def budget_rule(runs: dict[int, dict], seeds: list[int]) -> dict:
-    """The budget's rule: B's final policies against the same runs' screening scores."""
-    done = [s for s in seeds if s in runs]
-    screen = [runs[s]["screen_online"] for s in done]
-    final = [runs[s]["budget_online"] for s in done]
-    gain = _count(final, CONFIRM_BAR) - _count(screen, CONFIRM_BAR)
-    broken = [s for s in done if runs[s]["screen_online"] >= PASS_BAR > runs[s]["budget_online"]]
-    missing = [s for s in seeds if s not in runs]
+def _compare(runs: dict[int, dict], seeds: list[int], before: str, after: str) -> dict:
+    """Both rules' shape: the seeds where AFTER reaches 0.95 against those where BEFORE does
+    (each a key of a seed's run), the seeds that BEFORE passed at 0.9 and AFTER does not,
+    and the seeds with no score for either."""
+    done = [
+        s for s in seeds if s in runs and runs[s][before] is not None and runs[s][after] is not None
+    ]
+    first = [runs[s][before] for s in done]
+    second = [runs[s][after] for s in done]
+    gain = _count(second, CONFIRM_BAR) - _count(first, CONFIRM_BAR)
+    broken = [s for s in done if runs[s][before] >= PASS_BAR > runs[s][after]]
+    missing = [s for s in seeds if s not in done]
     return {
-        "rule": f"B reaches {CONFIRM_BAR} on >= {MARGIN} more seeds than the screening budget; "
-        f"none that passed {PASS_BAR} there ends below {PASS_BAR}",
         "gain": gain,
         "broken": broken,
         "missing": missing,
         "verdict": _verdict(gain, broken, missing),
+        "scores": (first, second),
+    }
+
+
+def budget_rule(runs: dict[int, dict], seeds: list[int]) -> dict:
+    """The budget's rule: B's final policies against the same runs' screening scores."""
+    compared = _compare(runs, seeds, "screen_online", "budget_online")
+    screen, final = compared.pop("scores")
+    return {
+        "rule": f"B reaches {CONFIRM_BAR} on >= {MARGIN} more seeds than the screening budget; "
+        f"none that passed {PASS_BAR} there ends below {PASS_BAR}",
+        **compared,
         "screen": {"pass": _rate(screen, PASS_BAR), "confirm": _rate(screen, CONFIRM_BAR)},
         "budget": {"pass": _rate(final, PASS_BAR), "confirm": _rate(final, CONFIRM_BAR)},
     }
@@ -140,20 +154,13 @@ def budget_rule(runs: dict[int, dict], seeds: list[int]) -> dict:
 
 def average_rule(runs: dict[int, dict], seeds: list[int], at: str = "budget") -> dict:
     """The average's rule at one budget (``screen`` or ``budget``): averaged against online."""
-    done = [s for s in seeds if s in runs and runs[s][f"{at}_averaged"] is not None]
-    online = [runs[s][f"{at}_online"] for s in done]
-    averaged = [runs[s][f"{at}_averaged"] for s in done]
-    gain = _count(averaged, CONFIRM_BAR) - _count(online, CONFIRM_BAR)
-    broken = [s for s in done if runs[s][f"{at}_online"] >= PASS_BAR > runs[s][f"{at}_averaged"]]
-    missing = [s for s in seeds if s not in done]
+    compared = _compare(runs, seeds, f"{at}_online", f"{at}_averaged")
+    compared.pop("scores")
     return {
         "rule": f"the average reaches {CONFIRM_BAR} on >= {MARGIN} more seeds than the online "
         f"policy; none that passed {PASS_BAR} online ends below {PASS_BAR}",
         "at": at,
-        "gain": gain,
-        "broken": broken,
-        "missing": missing,
-        "verdict": _verdict(gain, broken, missing),
+        **compared,
     }
 
 

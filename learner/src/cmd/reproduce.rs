@@ -515,16 +515,21 @@ mod tests {
         assert!(parse_seeds("a-b").is_err() && parse_seeds("3-1").is_err());
     }
 
-    #[test]
-    fn keeping_a_run_copies_its_small_outputs_whole() {
-        let root = std::env::temp_dir().join(format!("vacm-keep-{}", std::process::id()));
-        let (run, kept) = (root.join("run"), root.join("kept/vacm-seed0"));
-        let _ = std::fs::remove_dir_all(&root);
+    /// A run folder holding every `RunDir::KEPT` file, each containing its own name.
+    fn write_kept_files(run: &Path) {
         for file in RunDir::KEPT {
             let path = run.join(file);
             std::fs::create_dir_all(path.parent().unwrap()).unwrap();
             std::fs::write(path, file).unwrap();
         }
+    }
+
+    #[test]
+    fn keeping_a_run_copies_its_small_outputs_whole() {
+        let root = std::env::temp_dir().join(format!("vacm-keep-{}", std::process::id()));
+        let (run, kept) = (root.join("run"), root.join("kept/vacm-seed0"));
+        let _ = std::fs::remove_dir_all(&root);
+        write_kept_files(&run);
         std::fs::create_dir_all(run.join("checkpoint")).unwrap();
         std::fs::write(run.join("checkpoint/model.safetensors"), "big").unwrap();
         assert!(!is_kept(&kept));
@@ -560,11 +565,7 @@ mod tests {
         let _ = std::fs::remove_dir_all(&root);
         let keep_with = |name: &str, config: &str| {
             let run = root.join("runs").join(name);
-            for file in RunDir::KEPT {
-                let path = run.join(file);
-                std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-                std::fs::write(path, file).unwrap();
-            }
+            write_kept_files(&run);
             std::fs::write(run.join(RunDir::CONFIG), config).unwrap();
             let kept = root.join("kept").join(name);
             keep_run(&run, &kept).unwrap();
