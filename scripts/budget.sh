@@ -6,7 +6,9 @@
 # its final policy at B (`vacm eval --policy last`), both one deterministic base episode.
 # Nothing in training reads the budget, so the two are one run's two budgets. Appends a
 # row for each to docs/experiments/screening.csv (or $TABLE): setting `base` at SCREEN,
-# `budgetBk` at B; a run stopped short of B (its wall-time limit) gets no B row. A run with
+# `budgetBk` at B; a run stopped short of B (its wall-time limit) gets no B row. A lever
+# gets its own LABEL (LABEL=pink EXTRA="--set sac.noise_color=1"): its runs land in
+# runs/evidence-sac-seedSEED-LABEL and its rows are `LABEL` and `LABEL-budgetBk`. A run with
 # `sac.policy_average` (EXTRA="--set sac.policy_average=0.0005") adds its average's scores
 # at both budgets (`base-averaged`, `budgetBk-averaged`). Every policy is also scored as the
 # mean of NOISY_EPISODES (16) base episodes under `--action-noise 1e-4` (rows `...-noise1e-4`):
@@ -16,8 +18,10 @@
 #   STEPS=150000 LIMIT=36000 scripts/budget.sh 102
 #   SCORE_ONLY=1 scripts/budget.sh 104 105      # score runs that already ended
 #   VACM_BIN=/path/to/a-copy scripts/budget.sh ...   # a build copied aside
+#   TABLE=docs/experiments/confirmation.csv scripts/budget.sh 200 201   # the confirmation
 # Runs land in runs/evidence-sac-seedSEED-base (as scripts/evidence.sh names them); a run
-# stopped early resumes from its checkpoint when run again.
+# stopped early resumes from its checkpoint when run again, and scoring it again appends
+# its rows again (the analysis counts a run's last block of rows).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
@@ -27,10 +31,12 @@ model=${MODEL:-sac}
 steps=${STEPS:-120000}
 screen=${SCREEN:-70000}
 bin=${VACM_BIN:-target/release/vacm}
+label=${LABEL:-base}
+[[ $label =~ ^[a-z0-9]+$ ]] || { echo "LABEL must be lower-case letters and digits: $label" >&2; exit 2; }
 if [ -z "${SCORE_ONLY:-}" ]; then
   runs=()
   for seed in "$@"; do runs+=("$model:$seed"); done
-  VACM_BIN=$bin STEPS=$steps RUNS="${runs[*]}" SUFFIX=-base \
+  VACM_BIN=$bin STEPS=$steps RUNS="${runs[*]}" SUFFIX=-$label \
     EXTRA="--set run.precision=float32 ${EXTRA:-}" scripts/evidence.sh "${LIMIT:-36000}"
 fi
 table=${TABLE:-docs/experiments/screening.csv}
@@ -38,7 +44,7 @@ table=${TABLE:-docs/experiments/screening.csv}
 for seed in "$@"; do
   run=runs/evidence-$model
   [ "$seed" = 0 ] || run+="-seed$seed"
-  run+=-base
+  run+=-$label
   # The first checkpoint copy at or past SCREEN (checkpoints land a few env steps past
   # their multiple: one batch of the worker's envs).
   snapshot=$(ls "$run/snapshots" | sort -n | awk -v s="$screen" '$1 >= s { print; exit }')
@@ -55,9 +61,9 @@ for seed in "$@"; do
     # shellcheck disable=SC2086
     "$bin" eval --run "$run" $policy --scenarios base "${noisy[@]}" >/dev/null
   done
-  python3 - "$run" "$model" "$seed" "$snapshot" "$steps" >>"$table" <<'EOF'
+  python3 - "$run" "$model" "$seed" "$snapshot" "$steps" "$label" >>"$table" <<'EOF'
 import json, os, sys
-run, model, seed, snapshot, budget = sys.argv[1:]
+run, model, seed, snapshot, budget, label = sys.argv[1:]
 summary = json.load(open(f"{run}/summary.json"))
 version = summary["best_eval"]["code_version"] if summary.get("best_eval") else ""
 def score(name):
@@ -67,14 +73,16 @@ def row(setting, steps, name):
     for suffix in ("", "-noise1e-4"):
         value = score(name + suffix)
         print(f"{model},{seed},{setting}{suffix},{steps},{value:.4f},{int(value >= 0.9)},{version}")
-row("base", snapshot, f"snapshot-{snapshot}")
+row(label, snapshot, f"snapshot-{snapshot}")
 if averaged:
-    row("base-averaged", snapshot, f"snapshot-{snapshot}-averaged")
+    row(f"{label}-averaged", snapshot, f"snapshot-{snapshot}-averaged")
 if summary["env_steps"] >= int(budget):
-    label = f"budget{int(budget) // 1000}k"
-    row(label, summary["env_steps"], "last")
+    final = f"budget{int(budget) // 1000}k"
+    if label != "base":
+        final = f"{label}-{final}"
+    row(final, summary["env_steps"], "last")
     if averaged:
-        row(f"{label}-averaged", summary["env_steps"], "averaged")
+        row(f"{final}-averaged", summary["env_steps"], "averaged")
 else:
     print(f"{run}: stopped at {summary['env_steps']} env steps, short of {budget}: no budget row",
           file=sys.stderr)

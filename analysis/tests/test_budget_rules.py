@@ -139,3 +139,45 @@ def test_a_table_without_budget_runs_is_named(tmp_path):
     table = write_table(tmp_path / "s.csv", "sac,100,base,70004,0.9900,1,old\n")
     with pytest.raises(ValueError, match="no sac run of seeds"):
         br.budget_rules(table, tmp_path / "x.png", [100])
+
+
+def lever_rows(label, seed, version, screen, final):
+    """The rows budget.sh writes for a run with LABEL=label."""
+    rows = rows_of(seed, version, screen, final)
+    return rows.replace(",budget120k", f",{label}-budget120k").replace(",base", f",{label}")
+
+
+def test_a_lever_is_judged_against_the_defaults_final_policies(tmp_path):
+    seeds = [100, 101, 102]
+    # Defaults: 0.96, 0.89, 0.93 at 120k; the pink runs, written after them at another
+    # code version and interleaved: 0.97, 0.96, 0.955.
+    body = (
+        rows_of(100, "v1", 0.88, 0.96)
+        + lever_rows("pink", 100, "v2", 0.90, 0.97)
+        + rows_of(101, "v1", 0.60, 0.89)
+        + rows_of(102, "v1", 0.85, 0.93)
+        + lever_rows("pink", 101, "v2", 0.70, 0.96)
+    )
+    table = write_table(tmp_path / "s.csv", body)
+    out = tmp_path / "rules.png"
+    summary = br.budget_rules(table, out, seeds, lever="pink")
+    rule = summary["lever_rule"]
+    assert rule["missing"] == [102] and rule["verdict"] == "undecided"
+    # The defaults' own rows are not mixed with the lever's.
+    assert summary["budget_rule"]["missing"] == []
+    table = write_table(tmp_path / "s.csv", body + lever_rows("pink", 102, "v2", 0.9, 0.955))
+    rule = br.budget_rules(table, out, seeds, lever="pink")["lever_rule"]
+    assert (rule["gain"], rule["broken"], rule["verdict"]) == (2, [], "adopted")
+    assert rule["lever"]["confirm"]["k"] == 3 and rule["defaults"]["confirm"]["k"] == 1
+    rows = list(csv.DictReader(out.with_suffix(".csv").open()))
+    assert [r["pink_budget_online"] for r in rows] == ["0.97", "0.96", "0.955"]
+    # A lever that takes a defaults' pass below 0.9 is rejected at once.
+    broken = body.replace(
+        ",pink-budget120k-noise1e-4,120004,0.9700", ",pink-budget120k-noise1e-4,120004,0.8500"
+    )
+    rule = br.budget_rules(write_table(tmp_path / "s.csv", broken), out, seeds, lever="pink")[
+        "lever_rule"
+    ]
+    assert rule["broken"] == [100] and rule["verdict"] == "rejected"
+    with pytest.raises(ValueError, match="not base"):
+        br.budget_rules(table, out, seeds, lever="base")

@@ -39,6 +39,26 @@ def test_curves_write_image_and_data(tmp_path):
     assert float(evaluation_a["wall_s"]) == 500.0
 
 
+def test_a_resumed_runs_wall_time_leaves_out_its_pause(tmp_path):
+    run = tmp_path / "resumed"
+    run.mkdir()
+    # First invocation: records at 1000-1100 s; stopped, resumed a day later (started at
+    # 90000 s, first record 5 s after), on another CPU.
+    records = [
+        {"kind": "episode", "env_steps": 80 * i, "success": 0.5, "time": 1000.0 + 50 * i}
+        for i in range(3)
+    ]
+    records.append({"kind": "eval", "env_steps": 300, "success_mean": 0.9, "time": 90005.0})
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    invocations = [{"started": 999, "cpu": "AMD EPYC"}, {"started": 90000, "cpu": "Intel Xeon"}]
+    (run / "runs.jsonl").write_text("".join(json.dumps(i) + "\n" for i in invocations))
+    curve = plots.run_curve(run)
+    assert [round(h * 3600, 6) for _, h, _ in curve.train] == [0.0, 50.0, 100.0]
+    # 100 s of the first invocation, then 5 s of the second.
+    assert round(curve.evals[0][1] * 3600, 6) == 105.0
+    assert curve.machines == ["AMD EPYC", "Intel Xeon"]
+
+
 def test_curves_mark_the_kept_best_policy(tmp_path):
     run = fake_run(tmp_path / "a", [0.5] * 10)
     (run / "best").mkdir()

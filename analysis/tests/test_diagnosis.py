@@ -4,6 +4,7 @@ import csv
 import json
 
 import matplotlib.image
+import numpy as np
 import pytest
 
 from vacm_analysis import cli
@@ -120,7 +121,7 @@ def test_diagnosis_writes_three_figures_with_their_data(tmp_path, capsys):
         ["diagnosis", "--episodes", str(episodes), "--runs", str(learned), str(stalled)]
         + ["--out", str(prefix), "--window", "3"]
     )
-    for name in ("episode", "training", "snapshots"):
+    for name in ("episode", "training", "snapshots", "gait"):
         image = matplotlib.image.imread(tmp_path / "out" / f"d-{name}.png")
         assert image.shape[0] > 100 and image.shape[1] > 100
         assert (tmp_path / "out" / f"d-{name}.csv").is_file()
@@ -153,10 +154,33 @@ def test_diagnosis_writes_three_figures_with_their_data(tmp_path, capsys):
     dormant = value(snapshots, env_steps=10000, metric="dormant[0.025]:actor.hidden0")
     assert dormant == pytest.approx(0.3)
 
+    gaits = read_csv(tmp_path / "out" / "d-gait.csv")
+    assert [g["label"] for g in gaits] == ["5000", "10000"]
+    assert float(gaits[1]["turning_share"]) == 1.0 and float(gaits[1]["success"]) == 0.6
+
     printed = capsys.readouterr().out
     (line,) = [x for x in printed.splitlines() if x.strip().startswith("10000")]
-    # label, success, saturated, Q - return, R², mean dormant over layers (0.2, 0.3, 0.4).
-    assert line.split() == ["10000", "0.600", "66.7%", "+0.75", "0.500", "30.0%"]
+    # label, success, saturated, Q - return, R², mean dormant over layers (0.2, 0.3, 0.4),
+    # then the gait: the valve advances 0.1 rad on each of the 4 steps, ending at 0.4
+    # against the target's 0.25.
+    assert line.split() == ["10000", "0.600", "66.7%", "+0.75", "0.500", "30.0%"] + [
+        "100.0%",
+        "0.100",
+        "0.40/0.25",
+    ]
+
+
+def test_the_gait_counts_the_steps_that_turn_the_valve():
+    entry = fake_entry("x", 1, 0.5)
+    for t, angle in enumerate([0.0, 0.1, 0.1, 0.11, 0.3]):  # pauses on steps 2 and 3
+        entry["steps"][t]["valve_angle"] = angle
+    turns = diag.gait(entry)
+    assert turns["turning_share"] == 0.5
+    assert turns["advance_per_turn"] == pytest.approx((0.1 + 0.19) / 2)
+    assert (turns["valve_end"], turns["target_end"]) == (0.3, 0.25)
+    for step in entry["steps"]:
+        step.pop("valve_angle")
+    assert np.isnan(diag.gait(entry)["turning_share"])  # an env without angles
 
 
 def test_runs_are_learned_or_stalled_by_their_last_evaluation(tmp_path):
@@ -181,12 +205,17 @@ def test_only_the_figures_the_inputs_allow(tmp_path):
     run = fake_run(tmp_path / "run", 0.5)
     cli.main(["diagnosis", "--runs", str(run), "--out", str(tmp_path / "x")])
     assert sorted(p.name for p in tmp_path.glob("x-*")) == ["x-training.csv", "x-training.png"]
-    # A single diagnosis draws the episode, no snapshots.
+    # A single diagnosis draws the episode and its gait, no snapshots.
     document = json.loads(fake_diagnose(tmp_path / "one.json").read_text())
     document["diagnoses"] = document["diagnoses"][:1]
     (tmp_path / "one.json").write_text(json.dumps(document))
     cli.main(["diagnosis", "--episodes", str(tmp_path / "one.json"), "--out", str(tmp_path / "y")])
-    assert sorted(p.name for p in tmp_path.glob("y-*")) == ["y-episode.csv", "y-episode.png"]
+    assert sorted(p.name for p in tmp_path.glob("y-*")) == [
+        "y-episode.csv",
+        "y-episode.png",
+        "y-gait.csv",
+        "y-gait.png",
+    ]
 
 
 def test_diagnosis_rejects_missing_inputs(tmp_path):

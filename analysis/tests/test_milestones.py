@@ -43,7 +43,22 @@ def test_summary_counts_the_runs_that_never_got_there_and_times_the_rest(tmp_pat
     with open(out.with_suffix(".csv")) as handle:
         rows = list(csv.DictReader(handle))
     assert [r["run"] for r in rows] == ["a", "b", "c"] and rows[2]["first_env_steps"] == ""
+    assert result["0.9"]["machines"] == []  # the curves above record none
     assert json.loads(out.with_suffix(".json").read_text())["bars"] == result
+
+
+def test_the_machines_a_run_ran_on_are_named(tmp_path):
+    runs = [
+        Curve("a", evals=[(10000, 1.0, 0.95)], machines=["AMD EPYC", "Intel Xeon"]),
+        Curve("b", evals=[(10000, 1.0, 0.5)], machines=["AMD EPYC"]),
+    ]
+    result = ms.milestones(runs, tmp_path / "m.png", bars=(0.9,))
+    assert result["0.9"]["machines"] == ["AMD EPYC", "Intel Xeon"]
+    with open(tmp_path / "m.csv") as handle:
+        assert [r["machines"] for r in csv.DictReader(handle)] == [
+            "AMD EPYC; Intel Xeon",
+            "AMD EPYC",
+        ]
 
 
 def test_a_run_without_evaluations_and_a_bad_bar_are_refused(tmp_path):

@@ -20,6 +20,9 @@ The rules, as written down before the runs (docs/experiments.md):
 - **Average:** the policy average becomes the scored final policy if, at the judged budget,
   it reaches 0.95 on at least two more seeds than the online policy, and takes none that
   passed 0.9 below 0.9.
+- **A lever** (``--lever LABEL``, runs of ``LABEL=... scripts/budget.sh``) is adopted if its
+  final policies at B reach 0.95 on at least two more seeds than the defaults' final
+  policies at B, and none that the defaults pass at 0.9 ends below 0.9.
 
 A rule over seeds that have not all run says ``undecided``, with the seeds it still needs.
 
@@ -69,16 +72,34 @@ def read_table(path: Path) -> list[dict]:
     return rows
 
 
-def budget_runs(rows: list[dict], model: str, seeds: list[int], budget: int) -> dict[int, dict]:
-    """Per seed, the last run with judged scores at both budgets: its online and averaged
-    scores (judged and one-episode) at the screening budget and at BUDGET env steps."""
-    label = f"budget{budget // 1000}k"
+def setting_names(label: str, budget: int) -> tuple[str, str]:
+    """The settings ``scripts/budget.sh`` writes for runs labelled LABEL: at the screening
+    budget and at BUDGET env steps (``base`` and ``budget120k``; a lever's ``pink`` and
+    ``pink-budget120k``)."""
+    final = f"budget{budget // 1000}k"
+    return label, final if label == "base" else f"{label}-{final}"
+
+
+def budget_runs(
+    rows: list[dict], model: str, seeds: list[int], budget: int, label: str = "base"
+) -> dict[int, dict]:
+    """Per seed, the last run labelled LABEL with judged scores at both budgets: its online
+    and averaged scores (judged and one-episode) at the screening budget and at BUDGET env
+    steps."""
+    screen_setting, final_setting = setting_names(label, budget)
     # A run is one block of consecutive rows of one (model, seed, code version): budget.sh
     # writes a run's rows together, so a new block starts where the key changes or a
     # setting repeats (two runs of one seed at one commit stay apart).
+    # Only this label's rows: a lever's run beside a defaults' run stays its own run.
+    ours = {
+        f"{name}{policy}{judged}"
+        for name in (screen_setting, final_setting)
+        for policy in ("", "-averaged")
+        for judged in ("", JUDGED)
+    }
     groups: list[tuple[int, str, dict[str, float], dict[str, int]]] = []
     for row in rows:
-        if row["model"] != model:
+        if row["model"] != model or row["setting"] not in ours:
             continue
         seed, version, setting = int(row["seed"]), row["code_version"], row["setting"]
         if not groups or groups[-1][:2] != (seed, version) or setting in groups[-1][2]:
@@ -87,10 +108,14 @@ def budget_runs(rows: list[dict], model: str, seeds: list[int], budget: int) -> 
         groups[-1][3][setting] = int(row["env_steps"])
     runs: dict[int, dict] = {}
     for seed, version, scores, steps in groups:
-        if seed not in seeds or f"base{JUDGED}" not in scores or f"{label}{JUDGED}" not in scores:
+        if (
+            seed not in seeds
+            or f"{screen_setting}{JUDGED}" not in scores
+            or f"{final_setting}{JUDGED}" not in scores
+        ):
             continue
-        run = {"seed": seed, "code_version": version, "screen_env_steps": steps.get("base")}
-        for budget_name, setting in (("screen", "base"), ("budget", label)):
+        run = {"seed": seed, "code_version": version, "screen_env_steps": steps.get(screen_setting)}
+        for budget_name, setting in (("screen", screen_setting), ("budget", final_setting)):
             for policy, suffix in (("online", ""), ("averaged", "-averaged")):
                 run[f"{budget_name}_{policy}"] = scores.get(f"{setting}{suffix}{JUDGED}")
                 run[f"{budget_name}_{policy}_one_episode"] = scores.get(f"{setting}{suffix}")
@@ -102,7 +127,7 @@ def _count(values: list[float], bar: float) -> int:
     return sum(v >= bar for v in values)
 
 
-def _rate(values: list[float], bar: float) -> dict:
+def rate(values: list[float], bar: float) -> dict:
     k, n = _count(values, bar), len(values)
     low, high = wilson(k, n) if n else (0.0, 1.0)
     return {"bar": bar, "k": k, "n": n, "wilson95": [round(low, 3), round(high, 3)]}
@@ -147,8 +172,8 @@ def budget_rule(runs: dict[int, dict], seeds: list[int]) -> dict:
         "rule": f"B reaches {CONFIRM_BAR} on >= {MARGIN} more seeds than the screening budget; "
         f"none that passed {PASS_BAR} there ends below {PASS_BAR}",
         **compared,
-        "screen": {"pass": _rate(screen, PASS_BAR), "confirm": _rate(screen, CONFIRM_BAR)},
-        "budget": {"pass": _rate(final, PASS_BAR), "confirm": _rate(final, CONFIRM_BAR)},
+        "screen": {"pass": rate(screen, PASS_BAR), "confirm": rate(screen, CONFIRM_BAR)},
+        "budget": {"pass": rate(final, PASS_BAR), "confirm": rate(final, CONFIRM_BAR)},
     }
 
 
@@ -164,10 +189,36 @@ def average_rule(runs: dict[int, dict], seeds: list[int], at: str = "budget") ->
     }
 
 
+def lever_rule(runs: dict[int, dict], lever_runs: dict[int, dict], seeds: list[int]) -> dict:
+    """A lever's rule: its runs' final policies at B against the defaults' (RUNS), seed by
+    seed; the two sets of runs need not have run side by side (both end at B env steps)."""
+    paired = {
+        s: {"defaults": runs[s]["budget_online"], "lever": lever_runs[s]["budget_online"]}
+        for s in seeds
+        if s in runs and s in lever_runs
+    }
+    compared = _compare(paired, seeds, "defaults", "lever")
+    defaults, lever = compared.pop("scores")
+    return {
+        "rule": f"the lever's final policies reach {CONFIRM_BAR} on >= {MARGIN} more seeds than "
+        f"the defaults'; none that the defaults pass at {PASS_BAR} ends below {PASS_BAR}",
+        **compared,
+        "defaults": {"pass": rate(defaults, PASS_BAR), "confirm": rate(defaults, CONFIRM_BAR)},
+        "lever": {"pass": rate(lever, PASS_BAR), "confirm": rate(lever, CONFIRM_BAR)},
+    }
+
+
 def budget_rules(
-    table: Path, out: Path, seeds: list[int], model: str = "sac", budget: int = 120_000
+    table: Path,
+    out: Path,
+    seeds: list[int],
+    model: str = "sac",
+    budget: int = 120_000,
+    lever: str | None = None,
 ) -> dict:
-    """Reads TABLE, writes OUT (PNG), OUT.csv (a row per seed) and OUT.json (the verdicts)."""
+    """Reads TABLE, writes OUT (PNG), OUT.csv (a row per seed) and OUT.json (the verdicts);
+    with LEVER (a ``scripts/budget.sh`` LABEL), also the lever's rule, its runs drawn at
+    the right of the figure."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -187,8 +238,19 @@ def budget_rules(
         "budget_rule": budget_rule(runs, seeds),
         "average_rule": {at: average_rule(runs, seeds, at) for at in ("screen", "budget")},
     }
+    lever_runs: dict[int, dict] = {}
+    if lever is not None:
+        if lever == "base":
+            raise ValueError("--lever names a lever's label, not base (the defaults)")
+        lever_runs = budget_runs(read_table(table), model, seeds, budget, lever)
+        summary["lever"] = lever
+        summary["lever_rule"] = lever_rule(runs, lever_runs, seeds)
     out = Path(out)
-    write_csv(out.with_suffix(".csv"), [runs[s] for s in seeds if s in runs])
+    rows = [runs[s] for s in seeds if s in runs]
+    for row in rows:
+        if lever is not None:
+            row[f"{lever}_budget_online"] = lever_runs.get(row["seed"], {}).get("budget_online")
+    write_csv(out.with_suffix(".csv"), rows)
     out.with_suffix(".json").write_text(json.dumps(summary, indent=2))
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
@@ -207,11 +269,21 @@ def budget_rules(
                 alpha=0.6,
                 ms=4,
             )
+        if seed in lever_runs:
+            ax.plot(
+                [1, 2],
+                [run["budget_online"], lever_runs[seed]["budget_online"]],
+                "o:",
+                color=colour,
+            )
     for bar in (PASS_BAR, CONFIRM_BAR):
         ax.axhline(bar, color="grey", ls=":", lw=0.8)
     screen_steps = max((r["screen_env_steps"] or 0) for r in runs.values())
-    ax.set_xticks(x, [f"{screen_steps // 1000}k (snapshot)", f"{budget // 1000}k (final)"])
-    ax.set_xlim(-0.3, 1.3)
+    ticks = [f"{screen_steps // 1000}k (snapshot)", f"{budget // 1000}k (final)"]
+    if lever is not None:
+        ticks.append(f"{lever}, {budget // 1000}k (final)")
+    ax.set_xticks(range(len(ticks)), ticks)
+    ax.set_xlim(-0.3, len(ticks) - 0.7)
     ax.set_ylabel("base success, mean of 16 noisy episodes")
     rule = summary["budget_rule"]
     ax.set_title(
@@ -237,10 +309,13 @@ def add_parser(commands) -> None:
     parser.add_argument("--seeds", default="100-105", help="e.g. 100-105 or 100,102")
     parser.add_argument("--model", default="sac")
     parser.add_argument("--budget", type=int, default=120_000, help="B in env steps")
+    parser.add_argument(
+        "--lever", metavar="LABEL", help="also a lever's rule: its runs' scripts/budget.sh LABEL"
+    )
 
     def handle(args) -> None:
         summary = budget_rules(
-            args.table, args.out, parse_seeds(args.seeds), args.model, args.budget
+            args.table, args.out, parse_seeds(args.seeds), args.model, args.budget, args.lever
         )
         print(json.dumps(summary, indent=2))
         print(f"written to {args.out}")

@@ -4,8 +4,9 @@
 (:mod:`vacm_analysis.calibration`), ``saliency-parts``
 (:mod:`vacm_analysis.saliency_parts`), ``milestones`` (:mod:`vacm_analysis.milestones`),
 ``score-noise`` (:mod:`vacm_analysis.score_noise`), ``snapshot-scores``
-(:mod:`vacm_analysis.snapshot_scores`), ``severity`` (:mod:`vacm_analysis.severity`) and
-``budget-rules`` (:mod:`vacm_analysis.budget_rules`).
+(:mod:`vacm_analysis.snapshot_scores`), ``severity`` (:mod:`vacm_analysis.severity`),
+``budget-rules`` (:mod:`vacm_analysis.budget_rules`) and ``confirmation``
+(:mod:`vacm_analysis.confirmation`).
 
 Each module declares its own subcommand (``add_parser``); only this one gathers them, so
 that none of them imports another's command line.
@@ -18,6 +19,7 @@ import argparse
 from vacm_analysis import (
     budget_rules,
     calibration,
+    confirmation,
     curves,
     diagnosis,
     milestones,
@@ -48,6 +50,7 @@ def main(argv: list[str] | None = None) -> None:
     snapshot_scores.add_parser(commands)
     severity.add_parser(commands)
     budget_rules.add_parser(commands)
+    confirmation.add_parser(commands)
     args = parser.parse_args(argv)
     try:
         args.handler(args)

@@ -57,31 +57,68 @@ def smooth(values: np.ndarray, window: int) -> np.ndarray:
 @dataclass
 class Curve:
     """One run's plotted data: training episodes, deterministic evaluations and the kept
-    best policy, wall time in hours from the run's first record."""
+    best policy, wall time in hours of the run's active time from its first record."""
 
     label: str
     train: list[tuple[int, float, float]] = field(default_factory=list)  # steps, hours, success
     evals: list[tuple[int, float, float]] = field(default_factory=list)
     best: tuple[int, float | None, float] | None = None
+    machines: list[str] = field(default_factory=list)  # CPUs of the run's invocations
+
+
+def read_invocations(run: Path) -> list[dict]:
+    """The run's invocations (`runs.jsonl`, one line each: ``started``, ``cpu``, ...), in
+    order; empty for a run folder older than that file."""
+    path = run / "runs.jsonl"
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def active_clock(times: list[float], starts: list[float]):
+    """Maps a record's time to the seconds the run had been running by then: each
+    invocation's time since it started, after the whole of the invocations before it, so
+    the hours or days between a stopped run and its resumption do not count.
+
+    ``starts`` are the invocations' start times (the first is replaced by the first
+    record's time, so a run of one invocation counts from its first record); an
+    invocation's length runs to its last record."""
+    first = min(times)
+    begins = [first] + sorted(s for s in starts[1:] if s > first)
+    ends = [
+        max((t for t in times if begin <= t < nxt), default=begin)
+        for begin, nxt in zip(begins, begins[1:] + [float("inf")], strict=True)
+    ]
+    offsets = np.concatenate([[0.0], np.cumsum([e - b for b, e in zip(begins, ends, strict=True)])])
+
+    def seconds(time: float) -> float:
+        i = int(np.searchsorted(begins, time, side="right")) - 1
+        return float(offsets[i] + time - begins[i])
+
+    return seconds
 
 
 def run_curve(run: Path) -> Curve:
-    """A run folder's curve, from its ``metrics.jsonl`` and ``best/best.json``."""
+    """A run folder's curve, from its ``metrics.jsonl``, ``runs.jsonl`` and
+    ``best/best.json``. Wall time is the run's active time (``active_clock``)."""
     metrics = read_metrics(run)
-    start = min(r["time"] for kind in metrics.values() for r in kind)
+    invocations = read_invocations(run)
+    times = [r["time"] for kind in metrics.values() for r in kind]
+    clock = active_clock(times, [float(i["started"]) for i in invocations])
+
+    def hours(record: dict) -> float:
+        return clock(record["time"]) / 3600
+
     curve = Curve(run.name)
-    curve.train = [
-        (e["env_steps"], (e["time"] - start) / 3600, e["success"])
-        for e in metrics.get("episode", [])
-    ]
+    curve.machines = list(dict.fromkeys(i["cpu"] for i in invocations if i.get("cpu")))
+    curve.train = [(e["env_steps"], hours(e), e["success"]) for e in metrics.get("episode", [])]
     evals = metrics.get("eval", [])
-    curve.evals = [(e["env_steps"], (e["time"] - start) / 3600, e["success_mean"]) for e in evals]
+    curve.evals = [(e["env_steps"], hours(e), e["success_mean"]) for e in evals]
     best = read_best(run)
     if best is not None:
         # Where the first evaluation at least that good was recorded, for the time panel.
         match = next((e for e in evals if e["env_steps"] == best["env_steps"]), None)
-        hours = None if match is None else (match["time"] - start) / 3600
-        curve.best = (best["env_steps"], hours, best["success"])
+        curve.best = (best["env_steps"], None if match is None else hours(match), best["success"])
     return curve
 
 
@@ -119,8 +156,8 @@ def read_curve(source: str | Path) -> Curve:
 
 
 def curves(runs: list[Path | str | Curve], out: Path, window: int = 20) -> None:
-    """Two panels: success against env steps, and against wall time in hours (from the
-    run's first record; a resumed run's pause shows as a gap)."""
+    """Two panels: success against env steps, and against wall time in hours (the run's
+    active time from its first record: a resumed run's pause does not count)."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -27,8 +27,13 @@ Writes, each as a PNG with its plotted data as CSV beside it (same stem):
   tau-dormant share (``--tau``, the nearest the JSON measured) against env steps.
   CSV, long: ``source``, ``label``, ``env_steps``, ``metric``, ``value``.
 
+- ``PREFIX-gait.png`` (with ``--episodes``): each diagnosis's success against the share
+  of its steps that turned the valve (``gait``). CSV: a row per diagnosis.
+
 It also prints one line per diagnosis: label, success, saturated share, Q minus return,
-auxiliary R², mean dormant share over layers.
+auxiliary R², mean dormant share over layers, and the gait (``gait``): the share of steps
+that turned the valve, the mean advance on those steps (rad), and the valve's and the
+target's final angles.
 
 A run still being written may end in a half-written line; that line is skipped.
 """
@@ -491,6 +496,66 @@ def snapshots_figure(
     return rows
 
 
+# A step turns the valve when it advances by more than this (rad): a tenth of the target's
+# pace (4 rad over 80 steps), well above a held valve's jitter.
+TURNING_STEP = 0.02
+
+
+def gait(entry: dict) -> dict:
+    """How the episode turned the valve: the share of steps on which it advanced by more
+    than ``TURNING_STEP``, the mean advance on those steps, and where valve and target
+    ended. A plateaued policy can advance as far per turning step as a learned one and
+    turn on fewer steps (it pauses to regrasp); NaN where the env reports no angles."""
+    valve = np.array([_info(s, "valve_angle") for s in entry.get("steps", [])])
+    target = np.array([_info(s, "target_angle") for s in entry.get("steps", [])])
+    if valve.size < 2 or np.isnan(valve).any():
+        nan = float("nan")
+        return {"turning_share": nan, "advance_per_turn": nan, "valve_end": nan, "target_end": nan}
+    advance = np.diff(valve)
+    turning = advance > TURNING_STEP
+    return {
+        "turning_share": float(turning.mean()),
+        "advance_per_turn": float(advance[turning].mean()) if turning.any() else 0.0,
+        "valve_end": float(valve[-1]),
+        "target_end": float(target[-1]),
+    }
+
+
+def gait_figure(documents: list[tuple[str, dict]], out: Path) -> list[dict]:
+    """Each diagnosis's success against the share of its steps that turned the valve,
+    labelled by JSON; CSV: a row per diagnosis with its ``gait``."""
+    plt = _pyplot()
+    rows = [
+        {
+            "source": name,
+            "label": entry["label"],
+            "env_steps": entry.get("env_steps"),
+            "success": number(entry.get("success")),
+            **gait(entry),
+        }
+        for name, document in documents
+        for entry in document.get("diagnoses", [])
+    ]
+    figure, axes = plt.subplots(figsize=(6.4, 4.4), dpi=120)
+    axes.scatter([r["turning_share"] for r in rows], [r["success"] for r in rows], s=18)
+    for row in rows:
+        axes.annotate(
+            row["source"],
+            (row["turning_share"], row["success"]),
+            fontsize=6,
+            xytext=(3, 2),
+            textcoords="offset points",
+        )
+    axes.set_xlabel(f"share of steps that turned the valve (advance > {TURNING_STEP} rad)")
+    axes.set_ylabel("episode success")
+    axes.grid(alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(out)
+    plt.close(figure)
+    write_csv(out.with_suffix(".csv"), rows)
+    return rows
+
+
 def summary(documents: list[tuple[str, dict]], tau: float = 0.025) -> str:
     """One line per diagnosis, per JSON."""
     lines = []
@@ -503,16 +568,20 @@ def summary(documents: list[tuple[str, dict]], tau: float = 0.025) -> str:
         )
         lines.append(
             f"  {'label':>10} {'success':>8} {'saturated':>9} {'Q-return':>9} "
-            f"{'aux R²':>8} {f'dormant@{measured:g}':>13}"
+            f"{'aux R²':>8} {f'dormant@{measured:g}':>13} {'turning':>8} {'per turn':>8} "
+            f"{'valve/target':>12}"
         )
         for entry in document.get("diagnoses", []):
             success, saturated, gap, r2 = (
                 number(entry.get(k))
                 for k in ("success", "saturated_share", "q_minus_return", "auxiliary_r2")
             )
+            turns = gait(entry)
+            ends = f"{turns['valve_end']:.2f}/{turns['target_end']:.2f}"
             lines.append(
                 f"  {entry['label']:>10} {success:>8.3f} {saturated:>9.1%} {gap:>+9.2f} "
-                f"{r2:>8.3f} {mean_dormant(entry, index):>13.1%}"
+                f"{r2:>8.3f} {mean_dormant(entry, index):>13.1%} "
+                f"{turns['turning_share']:>8.1%} {turns['advance_per_turn']:>8.3f} {ends:>12}"
             )
     return "\n".join(lines)
 
@@ -566,6 +635,9 @@ def diagnosis(
         snapshots_figure(with_steps, path, tau)
         written.append(path)
     if documents:
+        path = Path(f"{prefix}-gait.png")
+        gait_figure(documents, path)
+        written.append(path)
         print(summary(documents, tau))
     for path in written:
         print(f"wrote {path} and {path.with_suffix('.csv')}")
@@ -589,7 +661,7 @@ def add_parser(commands) -> None:
         type=Path,
         required=True,
         metavar="PREFIX",
-        help="writes PREFIX-episode, PREFIX-training, PREFIX-snapshots (.png and .csv)",
+        help="writes PREFIX-episode, -training, -snapshots, -gait (.png and .csv)",
     )
     parser.add_argument(
         "--window", type=int, default=20, metavar="RECORDS", help="rolling median's width"

@@ -4,7 +4,8 @@
     python -m vacm_analysis milestones ... --bars 0.7,0.9,0.95 --cores-per-run 1
 
 For each run and bar: the first evaluation at or above the bar (env steps, wall seconds
-from the run's first record and core-minutes at ``--cores-per-run``), and the share of the
+of the run's active time, which leaves out the pauses of a resumed run, and core-minutes
+at ``--cores-per-run``, with the CPUs the run ran on), and the share of the
 run's later evaluations that stayed at or above it (does a run that got there hold it?).
 For each bar over the runs: how many reached it, and the median and the worst env steps and
 core-minutes of those that did. On the valve task 0.7 marks leaving the 0.52 plateau
@@ -50,6 +51,8 @@ def run_milestones(curve: Curve, bars=DEFAULT_BARS, cores_per_run: float = 1.0) 
             "held_after": None,
             "end_env_steps": end_steps,
             "end_success": end_success,
+            # Core-minutes compare only on one machine kind; a resumed run may have had two.
+            "machines": "; ".join(curve.machines),
         }
         if first is not None:
             steps, hours, _ = evals[first]
@@ -75,6 +78,7 @@ def summary(rows: list[dict]) -> dict[str, dict]:
         minutes = [r["first_core_minutes"] for r in reached if r["first_core_minutes"] is not None]
         out[f"{bar:g}"] = {
             "runs": len(of_bar),
+            "machines": sorted({m for r in of_bar for m in r["machines"].split("; ") if m}),
             "reached": len(reached),
             "median_env_steps": float(np.median(steps)) if steps else None,
             "worst_env_steps": max(steps) if steps else None,
@@ -176,6 +180,8 @@ def add_parser(commands) -> None:
                 f"; core-minutes median {shown(figures['median_core_minutes'])}, worst "
                 f"{shown(figures['worst_core_minutes'])}"
             )
+        machines = sorted({m for figures in result.values() for m in figures["machines"]})
+        print(f"on: {'; '.join(machines) or 'machines not recorded'}")
         print(f"written to {args.out}")
 
     parser.set_defaults(handler=handle)

@@ -139,6 +139,15 @@ pub struct SacConfig {
     /// Exploration noise that is correlated in time: each env's Gaussian draw is an AR(1)
     /// process with this coefficient (0: white noise, SAC's own; not in the paper).
     pub noise_correlation: f64,
+    /// Coloured exploration noise in place of the AR(1) above: each env's episode is one
+    /// draw of Gaussian noise with power spectrum 1/f^beta, this beta, over `noise_horizon`
+    /// steps (0: off; 1: pink noise, Eberhard et al. 2023, "Pink Noise Is All You Need";
+    /// 2: smoother still). Every time scale up to the episode's, where the AR(1) remembers
+    /// a few steps. A lever against the plateaus (`runtime/noise.rs`); not in the paper.
+    pub noise_color: f64,
+    /// Steps of one coloured-noise sequence: the env's episode (the valve's is 80 steps);
+    /// a longer episode goes on with a fresh sequence.
+    pub noise_horizon: usize,
     /// Gradient-norm clip for every network.
     pub grad_clip: f64,
     /// DrQ's random shift of the sampled frames, in pixels each way, edges replicated
@@ -203,6 +212,8 @@ impl Default for SacConfig {
             asymmetric_critic: true,
             auxiliary_weight: 1.0,
             noise_correlation: 0.8,
+            noise_color: 0.0,
+            noise_horizon: 80,
             grad_clip: 10.0,
             random_shift: 2,
             target_representation: false,
@@ -369,6 +380,12 @@ impl Config {
         if !(0.0..1.0).contains(&self.sac.noise_correlation) {
             return bad("sac.noise_correlation must lie in [0, 1)".into());
         }
+        if !(0.0..=4.0).contains(&self.sac.noise_color) {
+            return bad("sac.noise_color must lie in [0, 4] (0: off, 1: pink)".into());
+        }
+        if self.sac.noise_color > 0.0 && self.sac.noise_horizon < 2 {
+            return bad("sac.noise_horizon must be at least 2 steps".into());
+        }
         if !(self.run.wall_time_limit_s >= 0.0 && self.run.wall_time_limit_s.is_finite()) {
             return bad("run.wall_time_limit_s must be a finite number >= 0".into());
         }
@@ -433,6 +450,23 @@ mod tests {
         assert!(err.to_string().contains("batchsize"), "{err}");
         let err = Config::from_toml("[sac]\nbatch = 100\nsequence = 32\n").unwrap_err();
         assert!(err.to_string().contains("multiple"), "{err}");
+    }
+
+    #[test]
+    fn coloured_noise_settings_are_checked() {
+        let mut c = Config::default();
+        c.sac.noise_color = 1.0;
+        c.validate().unwrap();
+        c.sac.noise_horizon = 1;
+        let err = c.validate().unwrap_err();
+        assert!(err.to_string().contains("noise_horizon"), "{err}");
+        c.sac.noise_horizon = 80;
+        c.sac.noise_color = f64::NAN;
+        let err = c.validate().unwrap_err();
+        assert!(err.to_string().contains("noise_color"), "{err}");
+        // A config written before the option existed reads as white-or-AR(1) noise.
+        let old = Config::from_toml("[sac]\nnoise_correlation = 0.8\n").unwrap();
+        assert_eq!((old.sac.noise_color, old.sac.noise_horizon), (0.0, 80));
     }
 
     #[test]

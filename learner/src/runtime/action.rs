@@ -1,4 +1,4 @@
-//! Batched inference for K envs: the acting copy's actions, the exploration noise, and
+//! Batched inference for K envs: the acting copy's actions (with the noise of `noise`) and
 //! deterministic episodes (in-run evaluation and `vacm eval`).
 
 use tch::{Kind, Tensor};
@@ -9,7 +9,7 @@ use crate::algo::networks::Networks;
 use crate::config::ModelConfig;
 use crate::envclient::{Batch, EnvClient};
 use crate::error::Result;
-use crate::rng::{normals, uniforms, Rng};
+use crate::rng::{uniforms, Rng};
 
 /// How the policy picks actions.
 pub enum Choice<'a> {
@@ -216,44 +216,12 @@ fn to_vec(t: &Tensor) -> Vec<f32> {
         .expect("f32 tensor")
 }
 
-/// Exploration noise per env: AR(1) Gaussian, each entry standard normal, with lag-one
-/// correlation `rho` (0: white noise).
-pub struct Noise {
-    rho: f32,
-    pub values: Vec<f32>,
-    action_dim: usize,
-}
-
-impl Noise {
-    pub fn new(envs: usize, action_dim: usize, rho: f32, rng: &mut Rng) -> Self {
-        Self {
-            rho,
-            values: normals(rng, envs * action_dim),
-            action_dim,
-        }
-    }
-
-    pub fn advance(&mut self, rng: &mut Rng) {
-        let fresh = normals(rng, self.values.len());
-        let keep = (1.0 - self.rho * self.rho).sqrt();
-        for (v, n) in self.values.iter_mut().zip(fresh) {
-            *v = self.rho * *v + keep * n;
-        }
-    }
-
-    /// A fresh draw for env `env` (a new episode).
-    pub fn reset(&mut self, env: usize, rng: &mut Rng) {
-        let fresh = normals(rng, self.action_dim);
-        self.values[env * self.action_dim..(env + 1) * self.action_dim].copy_from_slice(&fresh);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::algo::networks::VALVE;
     use crate::config::{Config, ModelKind};
-    use crate::rng::{stream, Purpose};
+    use crate::rng::{normals, stream, Purpose};
 
     fn batch(k: usize) -> Batch {
         Batch {
@@ -354,27 +322,5 @@ mod tests {
         for (a, e) in moved.actions.iter().zip(expected) {
             assert!((a - e).abs() < 1e-6, "{a} against {e}");
         }
-    }
-
-    #[test]
-    fn noise_is_standard_normal_with_the_configured_correlation() {
-        let mut rng = stream(2, Purpose::Acting, 0);
-        let mut noise = Noise::new(1, 1, 0.8, &mut rng);
-        let mut series = vec![];
-        for _ in 0..20_000 {
-            noise.advance(&mut rng);
-            series.push(noise.values[0] as f64);
-        }
-        let n = series.len() as f64;
-        let mean = series.iter().sum::<f64>() / n;
-        let var = series.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
-        let lag: f64 = series
-            .windows(2)
-            .map(|p| (p[0] - mean) * (p[1] - mean))
-            .sum::<f64>()
-            / (n - 1.0)
-            / var;
-        assert!(mean.abs() < 0.1 && (var - 1.0).abs() < 0.1, "{mean} {var}");
-        assert!((lag - 0.8).abs() < 0.03, "lag-one correlation {lag}");
     }
 }

@@ -19,11 +19,12 @@ use crate::config::Config;
 use crate::envclient::{Batch, EnvClient};
 use crate::error::{LearnerError, Result};
 use crate::rng::{stream, EnvSeeds, Purpose, Rng};
-use crate::runtime::action::{self, Acted, ActionBounds, Choice, Noise};
+use crate::runtime::action::{self, Acted, ActionBounds, Choice};
 use crate::runtime::collector::{EpisodeCollector, FinishedEpisode, Frame, Transition};
 use crate::runtime::coordination::Coordination;
 use crate::runtime::env_shape::{privileged_of, reset_privileged_of};
 use crate::runtime::local_worker::LocalWorker;
+use crate::runtime::noise::{Noise, NoiseKind};
 
 pub enum ActorMessage {
     Episode {
@@ -299,7 +300,7 @@ impl TrainingEnvs {
             noise: Noise::new(
                 k,
                 ctx.common.dims.action as usize,
-                ctx.common.config.sac.noise_correlation as f32,
+                NoiseKind::of(&ctx.common.config.sac),
                 rng,
             ),
             reset_privileged,

@@ -1,0 +1,196 @@
+"""The confirmation's verdict: the adopted defaults and budget on seeds no decision saw.
+
+    python -m vacm_analysis confirmation docs/experiments/confirmation.csv \
+        --out docs/experiments/confirmation.png
+    python -m vacm_analysis confirmation TABLE --plan sac:200-207,vacm:200-207 --out F.png
+
+Reads the rows ``scripts/budget.sh`` appends (its ``TABLE``) for the planned runs, by
+default SAC and VACM on seeds 200-207 and the Vision and Cognition Models on 200-203, and
+judges each run's final policy at the budget (setting ``budgetBk``) on the mean of its 16
+noisy base episodes (``-noise1e-4``), the one deterministic episode carried beside it.
+
+The target, as written down before the runs (docs/experiments.md): **every** planned run
+reaches base success 0.95 with its final policy, within the budget, with no reruns. So one
+finished run below 0.95 decides it (``not met``); until every run has finished and none
+has failed, it is ``under way``, with the runs still to come. The same verdict on the one
+deterministic episode (the target's first wording) stands beside it. Per model it also gives the
+share of runs at 0.95 and at 0.9, each with its Wilson 95% interval, which is what a rate
+over these seeds says about the defaults whatever the verdict.
+
+Writes the figure (one column a model, one dot a run: judged score filled, the one episode
+hollow), a CSV row per finished run and the verdict as JSON.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from vacm_analysis.budget_rules import (
+    CONFIRM_BAR,
+    JUDGED,
+    PASS_BAR,
+    budget_runs,
+    parse_seeds,
+    rate,
+    read_table,
+)
+from vacm_analysis.tables import write_csv
+
+DEFAULT_PLAN = "sac:200-207,vacm:200-207,vision:200-203,cognition:200-203"
+MODELS = ("sac", "vision", "cognition", "vacm")
+
+
+def parse_plan(text: str) -> dict[str, list[int]]:
+    """``sac:200-207,vacm:200,202`` as {model: seeds}: a part without ``MODEL:`` adds its
+    seeds to the model before it."""
+    plan: dict[str, list[int]] = {}
+    model = None
+    pieces: dict[str, list[str]] = {}
+    for part in text.split(","):
+        part = part.strip()
+        if ":" in part:
+            model, part = part.split(":", 1)
+            if model not in MODELS:
+                raise ValueError(f"unknown model {model!r} in the plan (models: {MODELS})")
+            if model in pieces:
+                raise ValueError(f"model {model!r} appears twice in the plan")
+            pieces[model] = []
+        if model is None:
+            raise ValueError(f"plan {text!r} must start with MODEL:SEEDS")
+        if part:
+            pieces[model].append(part)
+    for model, parts in pieces.items():
+        plan[model] = parse_seeds(",".join(parts))
+    return plan
+
+
+def confirm(rows: list[dict], plan: dict[str, list[int]], budget: int) -> dict:
+    """The verdict over PLAN's runs in ROWS (the table's rows) at BUDGET env steps."""
+    finished: list[dict] = []
+    still_to_run: dict[str, list[int]] = {}
+    per_model: dict[str, dict] = {}
+    for model, seeds in plan.items():
+        runs = budget_runs(rows, model, seeds, budget)
+        judged = []
+        for seed in seeds:
+            run = runs.get(seed)
+            if run is None or run["budget_online"] is None:
+                still_to_run.setdefault(model, []).append(seed)
+                continue
+            finished.append(
+                {
+                    "model": model,
+                    "seed": seed,
+                    "code_version": run["code_version"],
+                    "final": run["budget_online"],
+                    "final_one_episode": run["budget_online_one_episode"],
+                    "screen_snapshot": run["screen_online"],
+                    "reaches_0.95": run["budget_online"] >= CONFIRM_BAR,
+                }
+            )
+            judged.append(run["budget_online"])
+        per_model[model] = {
+            "planned": len(seeds),
+            "finished": len(judged),
+            "confirm": rate(judged, CONFIRM_BAR),
+            "pass": rate(judged, PASS_BAR),
+        }
+    failed = [(r["model"], r["seed"]) for r in finished if not r["reaches_0.95"]]
+    # The issue's literal reading, one deterministic episode, beside the judged one.
+    failed_one_episode = [
+        (r["model"], r["seed"])
+        for r in finished
+        if r["final_one_episode"] is None or r["final_one_episode"] < CONFIRM_BAR
+    ]
+
+    def verdict(failures: list) -> str:
+        if failures:
+            return "not met"
+        return "under way" if still_to_run else "met"
+
+    return {
+        "target": f"every planned run's final policy at {budget // 1000}k reaches {CONFIRM_BAR}"
+        f" (judged on the mean of the {JUDGED[1:]} base episodes), no reruns",
+        "verdict": verdict(failed),
+        "failed": failed,
+        "verdict_one_episode": verdict(failed_one_episode),
+        "failed_one_episode": failed_one_episode,
+        "still_to_run": still_to_run,
+        "per_model": per_model,
+        "runs": finished,
+    }
+
+
+def confirmation(table: Path, out: Path, plan: dict[str, list[int]], budget: int) -> dict:
+    """Reads TABLE, writes OUT (PNG), OUT.csv (a row per finished run) and OUT.json."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    result = confirm(read_table(table), plan, budget)
+    out = Path(out)
+    columns = ["model", "seed", "code_version", "final", "final_one_episode", "screen_snapshot"]
+    write_csv(out.with_suffix(".csv"), result["runs"], columns + ["reaches_0.95"])
+    out.with_suffix(".json").write_text(json.dumps(result, indent=2) + "\n")
+
+    models = list(plan)
+    fig, ax = plt.subplots(figsize=(1.6 * len(models) + 2.4, 4.0))
+    for x, model in enumerate(models):
+        runs = [r for r in result["runs"] if r["model"] == model]
+        for i, run in enumerate(runs):
+            dx = (i - (len(runs) - 1) / 2) * 0.06
+            colour = "tab:green" if run["reaches_0.95"] else "tab:red"
+            ax.plot(x + dx, run["final"], "o", color=colour)
+            if run["final_one_episode"] is not None:
+                ax.plot(x + dx, run["final_one_episode"], "o", mfc="none", color=colour, ms=9)
+        counts = result["per_model"][model]
+        ax.annotate(
+            f"{counts['confirm']['k']}/{counts['finished']} of {counts['planned']}",
+            (x, 1.005),
+            ha="center",
+            fontsize=8,
+        )
+    for bar in (PASS_BAR, CONFIRM_BAR):
+        ax.axhline(bar, color="grey", ls=":", lw=0.8)
+    ax.set_xticks(range(len(models)), models)
+    ax.set_xlim(-0.6, len(models) - 0.4)
+    ax.set_ylabel(f"base success of the final policy at {budget // 1000}k")
+    ax.set_title(
+        f"Confirmation: {result['verdict']} (filled: mean of 16 noisy episodes; "
+        "hollow: one episode)",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return result
+
+
+def add_parser(commands) -> None:
+    parser = commands.add_parser(
+        "confirmation",
+        help="the confirmation's verdict over the planned runs",
+        description=__doc__.split("\n\n")[0],
+    )
+    parser.add_argument("table", type=Path, help="the table scripts/budget.sh appends to (CSV)")
+    parser.add_argument("--out", type=Path, required=True, help="the figure (PNG)")
+    parser.add_argument("--plan", default=DEFAULT_PLAN, help="MODEL:SEEDS,... (seeds as 200-207)")
+    parser.add_argument("--budget", type=int, default=120_000, help="the budget in env steps")
+
+    def handle(args) -> None:
+        result = confirmation(args.table, args.out, parse_plan(args.plan), args.budget)
+        for model, counts in result["per_model"].items():
+            confirm_rate, pass_rate = counts["confirm"], counts["pass"]
+            print(
+                f"{model}: {counts['finished']} of {counts['planned']} runs finished; "
+                f">= {CONFIRM_BAR}: {confirm_rate['k']} (Wilson {confirm_rate['wilson95']}), "
+                f">= {PASS_BAR}: {pass_rate['k']} (Wilson {pass_rate['wilson95']})"
+            )
+        print(
+            f"verdict: {result['verdict']} (on one deterministic episode: "
+            f"{result['verdict_one_episode']}); written to {args.out}"
+        )
+
+    parser.set_defaults(handler=handle)
