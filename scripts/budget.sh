@@ -19,9 +19,11 @@
 #   SCORE_ONLY=1 scripts/budget.sh 104 105      # score runs that already ended
 #   VACM_BIN=/path/to/a-copy scripts/budget.sh ...   # a build copied aside
 #   TABLE=docs/experiments/confirmation.csv scripts/budget.sh 200 201   # the confirmation
-# Runs land in runs/evidence-sac-seedSEED-base (as scripts/evidence.sh names them); a run
+# Runs land in runs/evidence-sac-seedSEED-LABEL (as scripts/evidence.sh names them; a
+# LABEL must not be one of scripts/screen.sh's suffixes, whose folders those are too); a run
 # stopped early resumes from its checkpoint when run again, and scoring it again appends
-# its rows again (the analysis counts a run's last block of rows).
+# its rows again, the same run (budget-rules counts a seed's last run, confirmation its
+# first).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
@@ -33,6 +35,11 @@ screen=${SCREEN:-70000}
 bin=${VACM_BIN:-target/release/vacm}
 label=${LABEL:-base}
 [[ $label =~ ^[a-z0-9]+$ ]] || { echo "LABEL must be lower-case letters and digits: $label" >&2; exit 2; }
+# screen.sh's defaults run and the final-policy settings have these names.
+if [ "$label" = defaults ] || [[ $label =~ ^budget[0-9]+k$ ]]; then
+  echo "LABEL $label is taken (screen.sh's runs, or a budget's setting)" >&2
+  exit 2
+fi
 if [ -z "${SCORE_ONLY:-}" ]; then
   runs=()
   for seed in "$@"; do runs+=("$model:$seed"); done

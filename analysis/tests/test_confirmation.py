@@ -90,3 +90,22 @@ def test_the_command_prints_the_rates(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "sac: 1 of 2 runs finished" in printed and "verdict: under way" in printed
     assert "on one deterministic episode: under way" in printed
+
+
+def test_a_seeds_first_run_counts_and_a_rerun_is_named():
+    plan = {"sac": [200]}
+    failed = run_rows("sac", 200, 0.91, version="v1")
+    # Scored twice (a resumed run's rows again): the same run, no rerun.
+    result = cf.confirm(table_rows(failed + failed), plan, 120_000)
+    assert result["verdict"] == "not met" and result["reruns_ignored"] == []
+    # Run again at another code version, passing: the first run still decides.
+    rerun = run_rows("sac", 200, 0.99, version="v2")
+    result = cf.confirm(table_rows(failed + rerun), plan, 120_000)
+    assert result["verdict"] == "not met" and result["reruns_ignored"] == [("sac", 200)]
+    assert result["runs"][0]["final"] == 0.91
+
+
+def test_the_plan_refuses_a_seed_twice_and_strips_names():
+    assert cf.parse_plan(" vacm : 200-201") == {"vacm": [200, 201]}
+    with pytest.raises(ValueError, match="twice"):
+        cf.parse_plan("sac:200,200")

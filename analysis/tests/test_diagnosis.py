@@ -165,6 +165,7 @@ def test_diagnosis_writes_three_figures_with_their_data(tmp_path, capsys):
     # against the target's 0.25.
     assert line.split() == ["10000", "0.600", "66.7%", "+0.75", "0.500", "30.0%"] + [
         "100.0%",
+        "1.00/1.00",
         "0.100",
         "0.40/0.25",
     ]
@@ -176,6 +177,9 @@ def test_the_gait_counts_the_steps_that_turn_the_valve():
         entry["steps"][t]["valve_angle"] = angle
     turns = diag.gait(entry)
     assert turns["turning_share"] == 0.5
+    # Advances 0.1, 0, 0.01, 0.19: the first half (two of them) turns once, the second once.
+    assert (turns["turning_first_half"], turns["turning_second_half"]) == (0.5, 0.5)
+    assert turns["valve_middle"] == 0.1
     assert turns["advance_per_turn"] == pytest.approx((0.1 + 0.19) / 2)
     assert (turns["valve_end"], turns["target_end"]) == (0.3, 0.25)
     for step in entry["steps"]:

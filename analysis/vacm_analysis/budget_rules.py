@@ -86,6 +86,15 @@ def budget_runs(
     """Per seed, the last run labelled LABEL with judged scores at both budgets: its online
     and averaged scores (judged and one-episode) at the screening budget and at BUDGET env
     steps."""
+    history = budget_run_history(rows, model, seeds, budget, label)
+    return {seed: runs[-1] for seed, runs in history.items()}
+
+
+def budget_run_history(
+    rows: list[dict], model: str, seeds: list[int], budget: int, label: str = "base"
+) -> dict[int, list[dict]]:
+    """Per seed, every run labelled LABEL with judged scores at both budgets, in table
+    order (a run scored twice appears twice, with the same code version and env steps)."""
     screen_setting, final_setting = setting_names(label, budget)
     # A run is one block of consecutive rows of one (model, seed, code version): budget.sh
     # writes a run's rows together, so a new block starts where the key changes or a
@@ -106,7 +115,7 @@ def budget_runs(
             groups.append((seed, version, {}, {}))
         groups[-1][2][setting] = float(row["final_base_success"])
         groups[-1][3][setting] = int(row["env_steps"])
-    runs: dict[int, dict] = {}
+    runs: dict[int, list[dict]] = {}
     for seed, version, scores, steps in groups:
         if (
             seed not in seeds
@@ -114,12 +123,17 @@ def budget_runs(
             or f"{final_setting}{JUDGED}" not in scores
         ):
             continue
-        run = {"seed": seed, "code_version": version, "screen_env_steps": steps.get(screen_setting)}
+        run = {
+            "seed": seed,
+            "code_version": version,
+            "screen_env_steps": steps.get(screen_setting),
+            "budget_env_steps": steps.get(final_setting),
+        }
         for budget_name, setting in (("screen", screen_setting), ("budget", final_setting)):
             for policy, suffix in (("online", ""), ("averaged", "-averaged")):
                 run[f"{budget_name}_{policy}"] = scores.get(f"{setting}{suffix}{JUDGED}")
                 run[f"{budget_name}_{policy}_one_episode"] = scores.get(f"{setting}{suffix}")
-        runs[seed] = run  # a later run of the seed replaces an earlier one
+        runs.setdefault(seed, []).append(run)
     return runs
 
 
@@ -224,7 +238,8 @@ def budget_rules(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = budget_runs(read_table(table), model, seeds, budget)
+    rows = read_table(table)
+    runs = budget_runs(rows, model, seeds, budget)
     if not runs:
         raise ValueError(
             f"{table}: no {model} run of seeds {seeds} has judged scores at both budgets "
@@ -242,15 +257,15 @@ def budget_rules(
     if lever is not None:
         if lever == "base":
             raise ValueError("--lever names a lever's label, not base (the defaults)")
-        lever_runs = budget_runs(read_table(table), model, seeds, budget, lever)
+        lever_runs = budget_runs(rows, model, seeds, budget, lever)
         summary["lever"] = lever
         summary["lever_rule"] = lever_rule(runs, lever_runs, seeds)
     out = Path(out)
-    rows = [runs[s] for s in seeds if s in runs]
-    for row in rows:
+    per_seed = [runs[s] for s in seeds if s in runs]
+    for row in per_seed:
         if lever is not None:
             row[f"{lever}_budget_online"] = lever_runs.get(row["seed"], {}).get("budget_online")
-    write_csv(out.with_suffix(".csv"), rows)
+    write_csv(out.with_suffix(".csv"), per_seed)
     out.with_suffix(".json").write_text(json.dumps(summary, indent=2))
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
@@ -286,11 +301,14 @@ def budget_rules(
     ax.set_xlim(-0.3, len(ticks) - 0.7)
     ax.set_ylabel("base success, mean of 16 noisy episodes")
     rule = summary["budget_rule"]
-    ax.set_title(
+    title = (
         f"{model.upper()}: the {budget // 1000}k budget, seeds {seeds[0]}-{seeds[-1]} "
-        f"(gain {rule['gain']:+d} at {CONFIRM_BAR}: {rule['verdict']})",
-        fontsize=9,
+        f"(gain {rule['gain']:+d} at {CONFIRM_BAR}: {rule['verdict']})"
     )
+    if lever is not None:
+        verdict = summary["lever_rule"]
+        title += f"\n{lever}: gain {verdict['gain']:+d} at {CONFIRM_BAR}: {verdict['verdict']}"
+    ax.set_title(title, fontsize=9)
     ax.legend(title="seed (solid online,\ndashed averaged)", fontsize=7, title_fontsize=7)
     fig.tight_layout()
     fig.savefig(out, dpi=120)

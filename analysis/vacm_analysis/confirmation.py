@@ -11,7 +11,8 @@ noisy base episodes (``-noise1e-4``), the one deterministic episode carried besi
 
 The target, as written down before the runs (docs/experiments.md): **every** planned run
 reaches base success 0.95 with its final policy, within the budget, with no reruns. So one
-finished run below 0.95 decides it (``not met``); until every run has finished and none
+finished run below 0.95 decides it (``not met``); a seed's first finished run counts, and
+a later run of it is named (``reruns_ignored``), not used; until every run has finished and none
 has failed, it is ``under way``, with the runs still to come. The same verdict on the one
 deterministic episode (the target's first wording) stands beside it. Per model it also gives the
 share of runs at 0.95 and at 0.9, each with its Wilson 95% interval, which is what a rate
@@ -28,9 +29,8 @@ from pathlib import Path
 
 from vacm_analysis.budget_rules import (
     CONFIRM_BAR,
-    JUDGED,
     PASS_BAR,
-    budget_runs,
+    budget_run_history,
     parse_seeds,
     rate,
     read_table,
@@ -50,7 +50,7 @@ def parse_plan(text: str) -> dict[str, list[int]]:
     for part in text.split(","):
         part = part.strip()
         if ":" in part:
-            model, part = part.split(":", 1)
+            model, part = (x.strip() for x in part.split(":", 1))
             if model not in MODELS:
                 raise ValueError(f"unknown model {model!r} in the plan (models: {MODELS})")
             if model in pieces:
@@ -61,7 +61,10 @@ def parse_plan(text: str) -> dict[str, list[int]]:
         if part:
             pieces[model].append(part)
     for model, parts in pieces.items():
-        plan[model] = parse_seeds(",".join(parts))
+        seeds = parse_seeds(",".join(parts))
+        if len(set(seeds)) != len(seeds):
+            raise ValueError(f"model {model!r} lists a seed twice in the plan")
+        plan[model] = seeds
     return plan
 
 
@@ -69,15 +72,21 @@ def confirm(rows: list[dict], plan: dict[str, list[int]], budget: int) -> dict:
     """The verdict over PLAN's runs in ROWS (the table's rows) at BUDGET env steps."""
     finished: list[dict] = []
     still_to_run: dict[str, list[int]] = {}
+    reruns: list[tuple[str, int]] = []
     per_model: dict[str, dict] = {}
     for model, seeds in plan.items():
-        runs = budget_runs(rows, model, seeds, budget)
+        history = budget_run_history(rows, model, seeds, budget)
         judged = []
         for seed in seeds:
-            run = runs.get(seed)
-            if run is None or run["budget_online"] is None:
+            runs = history.get(seed, [])
+            if not runs:
                 still_to_run.setdefault(model, []).append(seed)
                 continue
+            # No reruns: the first run of a seed counts. A run scored again repeats its
+            # code version and env steps; another run of the seed is named, not used.
+            run = runs[0]
+            if len({(r["code_version"], r["budget_env_steps"]) for r in runs}) > 1:
+                reruns.append((model, seed))
             finished.append(
                 {
                     "model": model,
@@ -111,11 +120,12 @@ def confirm(rows: list[dict], plan: dict[str, list[int]], budget: int) -> dict:
 
     return {
         "target": f"every planned run's final policy at {budget // 1000}k reaches {CONFIRM_BAR}"
-        f" (judged on the mean of the {JUDGED[1:]} base episodes), no reruns",
+        " (judged on the mean of 16 base episodes at action noise 1e-4), no reruns",
         "verdict": verdict(failed),
         "failed": failed,
         "verdict_one_episode": verdict(failed_one_episode),
         "failed_one_episode": failed_one_episode,
+        "reruns_ignored": reruns,
         "still_to_run": still_to_run,
         "per_model": per_model,
         "runs": finished,
@@ -148,7 +158,8 @@ def confirmation(table: Path, out: Path, plan: dict[str, list[int]], budget: int
         counts = result["per_model"][model]
         ax.annotate(
             f"{counts['confirm']['k']}/{counts['finished']} of {counts['planned']}",
-            (x, 1.005),
+            (x, 1.01),
+            xycoords=ax.get_xaxis_transform(),  # above the axes, whatever the scores' range
             ha="center",
             fontsize=8,
         )

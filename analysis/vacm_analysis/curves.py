@@ -104,7 +104,7 @@ def run_curve(run: Path) -> Curve:
     metrics = read_metrics(run)
     invocations = read_invocations(run)
     times = [r["time"] for kind in metrics.values() for r in kind]
-    clock = active_clock(times, [float(i["started"]) for i in invocations])
+    clock = active_clock(times, [float(i["started"]) for i in invocations if "started" in i])
 
     def hours(record: dict) -> float:
         return clock(record["time"]) / 3600

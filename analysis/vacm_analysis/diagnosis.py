@@ -28,12 +28,13 @@ Writes, each as a PNG with its plotted data as CSV beside it (same stem):
   CSV, long: ``source``, ``label``, ``env_steps``, ``metric``, ``value``.
 
 - ``PREFIX-gait.png`` (with ``--episodes``): each diagnosis's success against the share
-  of its steps that turned the valve (``gait``). CSV: a row per diagnosis.
+  of steps that turned the valve, in the episode's first half and in its second
+  (``gait``). CSV: a row per diagnosis.
 
 It also prints one line per diagnosis: label, success, saturated share, Q minus return,
 auxiliary R², mean dormant share over layers, and the gait (``gait``): the share of steps
-that turned the valve, the mean advance on those steps (rad), and the valve's and the
-target's final angles.
+that turned the valve, in the first and the second half, the mean advance on those steps
+(rad), and the valve's and the target's final angles.
 
 A run still being written may end in a half-written line; that line is skipped.
 """
@@ -496,34 +497,42 @@ def snapshots_figure(
     return rows
 
 
-# A step turns the valve when it advances by more than this (rad): a tenth of the target's
-# pace (4 rad over 80 steps), well above a held valve's jitter.
+# A step turns the valve when it advances by more than this (rad): two fifths of the
+# target's pace (0.05 rad a step on the valve task).
 TURNING_STEP = 0.02
 
 
 def gait(entry: dict) -> dict:
     """How the episode turned the valve: the share of steps on which it advanced by more
-    than ``TURNING_STEP``, the mean advance on those steps, and where valve and target
-    ended. A plateaued policy can advance as far per turning step as a learned one and
-    turn on fewer steps (it pauses to regrasp); NaN where the env reports no angles."""
+    than ``TURNING_STEP``, over the whole episode and over each half, the mean advance on
+    those steps, and the valve's angle at the middle and at the end beside the target's.
+    The angles are read after each step, so the shares count steps 2 to T (T - 1
+    advances; the first half is the first (T - 1) // 2). A plateaued policy on the valve
+    task turns as often as a learned one in the first half and stops in the second. NaN
+    where the env reports no angles."""
     valve = np.array([_info(s, "valve_angle") for s in entry.get("steps", [])])
     target = np.array([_info(s, "target_angle") for s in entry.get("steps", [])])
-    if valve.size < 2 or np.isnan(valve).any():
-        nan = float("nan")
-        return {"turning_share": nan, "advance_per_turn": nan, "valve_end": nan, "target_end": nan}
+    keys = ("turning_share", "turning_first_half", "turning_second_half", "advance_per_turn")
+    if valve.size < 3 or np.isnan(valve).any():
+        return dict.fromkeys(keys + ("valve_middle", "valve_end", "target_end"), float("nan"))
     advance = np.diff(valve)
     turning = advance > TURNING_STEP
+    middle = len(advance) // 2
     return {
         "turning_share": float(turning.mean()),
+        "turning_first_half": float(turning[:middle].mean()),
+        "turning_second_half": float(turning[middle:].mean()),
         "advance_per_turn": float(advance[turning].mean()) if turning.any() else 0.0,
+        "valve_middle": float(valve[middle]),
         "valve_end": float(valve[-1]),
         "target_end": float(target[-1]),
     }
 
 
 def gait_figure(documents: list[tuple[str, dict]], out: Path) -> list[dict]:
-    """Each diagnosis's success against the share of its steps that turned the valve,
-    labelled by JSON; CSV: a row per diagnosis with its ``gait``."""
+    """Each diagnosis's success against the share of steps that turned the valve, in the
+    episode's first half and in its second, one colour a JSON; CSV: a row per diagnosis
+    with its ``gait``."""
     plt = _pyplot()
     rows = [
         {
@@ -536,19 +545,26 @@ def gait_figure(documents: list[tuple[str, dict]], out: Path) -> list[dict]:
         for name, document in documents
         for entry in document.get("diagnoses", [])
     ]
-    figure, axes = plt.subplots(figsize=(6.4, 4.4), dpi=120)
-    axes.scatter([r["turning_share"] for r in rows], [r["success"] for r in rows], s=18)
-    for row in rows:
-        axes.annotate(
-            row["source"],
-            (row["turning_share"], row["success"]),
-            fontsize=6,
-            xytext=(3, 2),
-            textcoords="offset points",
-        )
-    axes.set_xlabel(f"share of steps that turned the valve (advance > {TURNING_STEP} rad)")
-    axes.set_ylabel("episode success")
-    axes.grid(alpha=0.3)
+    figure, panels = plt.subplots(1, 2, figsize=(11, 4.4), dpi=120, sharey=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    sources = list(dict.fromkeys(r["source"] for r in rows))
+    for panel, half in zip(panels, ("first", "second"), strict=True):
+        for i, source in enumerate(sources):
+            mine = [r for r in rows if r["source"] == source]
+            panel.scatter(
+                [r[f"turning_{half}_half"] for r in mine],
+                [r["success"] for r in mine],
+                s=18,
+                color=colours[i % len(colours)],
+                marker="os^D"[(i // len(colours)) % 4],
+                label=source,
+            )
+        panel.set_xlabel(f"share of the {half} half's steps that turned the valve")
+        panel.set_xlim(-0.03, 1.03)
+        panel.grid(alpha=0.3)
+    panels[0].set_ylabel("episode success")
+    panels[1].legend(fontsize=6, loc="lower right")
+    figure.suptitle(f"A step turns the valve when it advances > {TURNING_STEP} rad", fontsize=9)
     figure.tight_layout()
     figure.savefig(out)
     plt.close(figure)
@@ -568,8 +584,8 @@ def summary(documents: list[tuple[str, dict]], tau: float = 0.025) -> str:
         )
         lines.append(
             f"  {'label':>10} {'success':>8} {'saturated':>9} {'Q-return':>9} "
-            f"{'aux R²':>8} {f'dormant@{measured:g}':>13} {'turning':>8} {'per turn':>8} "
-            f"{'valve/target':>12}"
+            f"{'aux R²':>8} {f'dormant@{measured:g}':>13} {'turning':>8} {'halves':>9} "
+            f"{'per turn':>8} {'valve/target':>12}"
         )
         for entry in document.get("diagnoses", []):
             success, saturated, gap, r2 = (
@@ -578,10 +594,12 @@ def summary(documents: list[tuple[str, dict]], tau: float = 0.025) -> str:
             )
             turns = gait(entry)
             ends = f"{turns['valve_end']:.2f}/{turns['target_end']:.2f}"
+            halves = f"{turns['turning_first_half']:.2f}/{turns['turning_second_half']:.2f}"
             lines.append(
                 f"  {entry['label']:>10} {success:>8.3f} {saturated:>9.1%} {gap:>+9.2f} "
                 f"{r2:>8.3f} {mean_dormant(entry, index):>13.1%} "
-                f"{turns['turning_share']:>8.1%} {turns['advance_per_turn']:>8.3f} {ends:>12}"
+                f"{turns['turning_share']:>8.1%} {halves:>9} {turns['advance_per_turn']:>8.3f} "
+                f"{ends:>12}"
             )
     return "\n".join(lines)
 

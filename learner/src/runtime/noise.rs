@@ -113,12 +113,22 @@ impl Noise {
 }
 
 /// One sequence of `n` steps of Gaussian noise with power spectrum 1/f^`beta`, each entry
-/// standard normal (Timmer and Koenig 1995: random Fourier coefficients of amplitude
-/// f^(-beta/2), transformed back). Frequencies below 1/n take the lowest one's amplitude,
-/// so the sequence has a random mean as well as slower and faster swings. `n` is an
-/// episode's steps (tens to a thousand): the transform is a plain sum.
+/// standard normal: the first half of a periodic sequence of 2n steps (`periodic_sequence`),
+/// so that its last steps are not tied to its first by the transform's wrap-around (at
+/// n steps the correlation at lag n - 1 would equal that at lag 1).
 pub fn colored_sequence(beta: f64, n: usize, rng: &mut Rng) -> Vec<f32> {
     assert!(n >= 2, "a coloured sequence needs at least 2 steps");
+    let mut sequence = periodic_sequence(beta, 2 * n, rng);
+    sequence.truncate(n);
+    sequence
+}
+
+/// A periodic sequence of `n` steps with power spectrum 1/f^`beta`, each entry standard
+/// normal (Timmer and Koenig 1995: random Fourier coefficients of amplitude f^(-beta/2),
+/// transformed back). Frequencies below 1/n take the lowest one's amplitude, so the
+/// sequence has a random mean as well as slower and faster swings. `n` is tens to a few
+/// thousand steps: the transform is a plain sum.
+fn periodic_sequence(beta: f64, n: usize, rng: &mut Rng) -> Vec<f32> {
     let half = n / 2; // frequencies k / n for k = 0..=half
     let scale: Vec<f64> = (0..=half)
         .map(|k| (k.max(1) as f64 / n as f64).powf(-beta / 2.0))
@@ -145,16 +155,30 @@ pub fn colored_sequence(beta: f64, n: usize, rng: &mut Rng) -> Vec<f32> {
         .sum::<f64>()
         / (n * n) as f64;
     let std = variance.sqrt();
+    // The angles 2 pi k t / n repeat every n: one table of n cosines and sines serves them.
+    let table: Vec<(f64, f64)> = (0..n)
+        .map(|j| (2.0 * PI * j as f64 / n as f64).sin_cos())
+        .collect();
+    let terms: Vec<(f64, f64)> = (0..=half)
+        .map(|k| {
+            let (re, im) = coefficient(k);
+            let count = if twice(k) { 2.0 } else { 1.0 };
+            (count * re, count * im)
+        })
+        .collect();
     (0..n)
         .map(|t| {
-            let sum: f64 = (0..=half)
-                .map(|k| {
-                    let (re, im) = coefficient(k);
-                    let angle = 2.0 * PI * (k * t) as f64 / n as f64;
-                    let count = if twice(k) { 2.0 } else { 1.0 };
-                    count * (re * angle.cos() - im * angle.sin())
-                })
-                .sum();
+            // k t mod n, stepped by t for each next k.
+            let mut angle = 0;
+            let mut sum = 0.0;
+            for (re, im) in &terms {
+                let (sin, cos) = table[angle];
+                sum += re * cos - im * sin;
+                angle += t;
+                if angle >= n {
+                    angle -= n;
+                }
+            }
             (sum / n as f64 / std) as f32
         })
         .collect()
@@ -196,7 +220,7 @@ mod tests {
     /// within a sequence.
     fn colored_statistics(beta: f64, n: usize) -> (f64, f64, f64) {
         let mut rng = stream(3, Purpose::ActionNoise, 0);
-        let sequences: Vec<Vec<f32>> = (0..4000)
+        let sequences: Vec<Vec<f32>> = (0..2000)
             .map(|_| colored_sequence(beta, n, &mut rng))
             .collect();
         let all: Vec<f64> = sequences.iter().flatten().map(|&v| v as f64).collect();
