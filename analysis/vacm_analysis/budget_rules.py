@@ -147,6 +147,11 @@ def rate(values: list[float], bar: float) -> dict:
     return {"bar": bar, "k": k, "n": n, "wilson95": [round(low, 3), round(high, 3)]}
 
 
+def rates(values: list[float]) -> dict:
+    """VALUES' rates at the pass bar (0.9) and the confirmation's (0.95)."""
+    return {"pass": rate(values, PASS_BAR), "confirm": rate(values, CONFIRM_BAR)}
+
+
 def _verdict(gain: int, broken: list[int], missing: list[int]) -> str:
     if broken:
         return "rejected"
@@ -186,8 +191,8 @@ def budget_rule(runs: dict[int, dict], seeds: list[int]) -> dict:
         "rule": f"B reaches {CONFIRM_BAR} on >= {MARGIN} more seeds than the screening budget; "
         f"none that passed {PASS_BAR} there ends below {PASS_BAR}",
         **compared,
-        "screen": {"pass": rate(screen, PASS_BAR), "confirm": rate(screen, CONFIRM_BAR)},
-        "budget": {"pass": rate(final, PASS_BAR), "confirm": rate(final, CONFIRM_BAR)},
+        "screen": rates(screen),
+        "budget": rates(final),
     }
 
 
@@ -217,8 +222,8 @@ def lever_rule(runs: dict[int, dict], lever_runs: dict[int, dict], seeds: list[i
         "rule": f"the lever's final policies reach {CONFIRM_BAR} on >= {MARGIN} more seeds than "
         f"the defaults'; none that the defaults pass at {PASS_BAR} ends below {PASS_BAR}",
         **compared,
-        "defaults": {"pass": rate(defaults, PASS_BAR), "confirm": rate(defaults, CONFIRM_BAR)},
-        "lever": {"pass": rate(lever, PASS_BAR), "confirm": rate(lever, CONFIRM_BAR)},
+        "defaults": rates(defaults),
+        "lever": rates(lever),
     }
 
 

@@ -32,7 +32,7 @@ from vacm_analysis.budget_rules import (
     PASS_BAR,
     budget_run_history,
     parse_seeds,
-    rate,
+    rates,
     read_table,
 )
 from vacm_analysis.tables import write_csv
@@ -102,8 +102,7 @@ def confirm(rows: list[dict], plan: dict[str, list[int]], budget: int) -> dict:
         per_model[model] = {
             "planned": len(seeds),
             "finished": len(judged),
-            "confirm": rate(judged, CONFIRM_BAR),
-            "pass": rate(judged, PASS_BAR),
+            **rates(judged),
         }
     failed = [(r["model"], r["seed"]) for r in finished if not r["reaches_0.95"]]
     # The literal reading, one deterministic episode, beside the judged one.
