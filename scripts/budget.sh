@@ -8,7 +8,10 @@
 # row for each to docs/experiments/screening.csv (or $TABLE): setting `base` at SCREEN,
 # `budgetBk` at B; a run stopped short of B (its wall-time limit) gets no B row. A lever
 # gets its own LABEL (LABEL=pink EXTRA="--set sac.noise_color=1"): its runs land in
-# runs/evidence-sac-seedSEED-LABEL and its rows are `LABEL` and `LABEL-budgetBk`. A run with
+# runs/evidence-sac-seedSEED-LABEL and its rows are `LABEL` and `LABEL-budgetBk`. A lever
+# that changes only training's env (LABEL=randstart EXTRA="--env-option valve_start=random")
+# is still scored on the task's own env: SCORE_EXTRA (SCORE_EXTRA="--env-option
+# valve_start=fixed") goes to every `vacm eval`, whose options win over the run's. A run with
 # `sac.policy_average` (EXTRA="--set sac.policy_average=0.0005") adds its average's scores
 # at both budgets (`base-averaged`, `budgetBk-averaged`). Every policy is also scored as the
 # mean of NOISY_EPISODES (16) base episodes under `--action-noise 1e-4` (rows `...-noise1e-4`):
@@ -64,9 +67,9 @@ for seed in "$@"; do
   fi
   for policy in "${policies[@]}"; do
     # shellcheck disable=SC2086
-    "$bin" eval --run "$run" $policy --scenarios base --episodes 1 >/dev/null
+    "$bin" eval --run "$run" $policy --scenarios base --episodes 1 ${SCORE_EXTRA:-} >/dev/null
     # shellcheck disable=SC2086
-    "$bin" eval --run "$run" $policy --scenarios base "${noisy[@]}" >/dev/null
+    "$bin" eval --run "$run" $policy --scenarios base "${noisy[@]}" ${SCORE_EXTRA:-} >/dev/null
   done
   python3 - "$run" "$model" "$seed" "$snapshot" "$steps" "$label" >>"$table" <<'EOF'
 import json, os, sys

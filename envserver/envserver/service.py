@@ -110,6 +110,10 @@ class EnvService(pb_grpc.EnvServiceServicer):
         self.envs = self._on_env_thread(
             lambda: [make_env(env_id, self.env_kwargs) for _ in range(num_envs)]
         )
+        # Each env's reset options from its last reset: an autoreset (and the reset after a
+        # failure) uses them again, so an option asked for at a reset holds for every episode
+        # until the next reset (the contract's autoreset rule).
+        self.reset_options: list[dict[str, Any] | None] = [None] * num_envs
         first = self.envs[0]
         self.observation = observation_entries(first.observation_space)
         if not isinstance(first.action_space, gym.spaces.Box):
@@ -308,6 +312,7 @@ class EnvService(pb_grpc.EnvServiceServicer):
                 ) from None
             observations.append(observation)
             infos.append(info)
+            self.reset_options[index] = options
         zeros = np.zeros(count, np.float32)
         no = np.zeros(count, np.bool_)
         return self._result(observations, zeros, no, no, infos, [], [])
@@ -352,7 +357,7 @@ class EnvService(pb_grpc.EnvServiceServicer):
                 observation, reward, term, trunc, info = env.step(action)
                 if term or trunc:
                     final_observation = observation
-                    observation, reset_info = env.reset()
+                    observation, reset_info = env.reset(options=self.reset_options[index])
                     finals.append((index, final_observation, reset_info))
             except Exception as error:  # an env's failure must not take the worker down
                 log.warning("env %d raised %r; resetting it", index, error)
@@ -366,13 +371,14 @@ class EnvService(pb_grpc.EnvServiceServicer):
 
     def _recover(self, index: int):
         """Resets a failed env; remakes it if even the reset fails."""
+        options = self.reset_options[index]
         try:
-            return self.envs[index].reset()
+            return self.envs[index].reset(options=options)
         except Exception as error:
             log.error("env %d failed to reset (%r); making a new one", index, error)
             with_errors_closed(self.envs[index])
             self.envs[index] = make_env(self.env_id, self.env_kwargs)
-            return self.envs[index].reset()
+            return self.envs[index].reset(options=options)
 
     def _result(self, observations, rewards, terminated, truncated, infos, finals, failures):
         result = pb.StepResult(

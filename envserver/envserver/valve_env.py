@@ -48,6 +48,11 @@ NUM_CLAW_JOINTS = 9
 JOINTS_PER_FINGER = 3
 VALVE_JOINT = "valve_OBJRx"
 TARGET_BODY = "target"
+# Where a reset puts the valve (and the target with it): "fixed" at 0 rad, as the paper
+# and ROBEL's DClawScrewFixed do, or "random", uniform in [-pi, pi) rad from the env's
+# generator, as ROBEL's DClawScrewRandom does (a training distribution; the task is
+# scored from the fixed start).
+VALVE_STARTS = ("fixed", "random")
 CAMERA = "object_target"
 # Reward, eq. (5): r = -5|d| + 10 I(|d| < 0.25) + 50 I(|d| < 0.1).
 DISTANCE_COST = 5.0
@@ -181,14 +186,25 @@ def check_steppable(steps: int | None, episode_steps: int) -> None:
         raise RuntimeError(f"the episode ended after {episode_steps} steps: call reset() first")
 
 
-def reset_scenario(options: dict[str, Any] | None, current: str) -> str:
+def reset_scenario(
+    options: dict[str, Any] | None, current: str, also_valid: tuple[str, ...] = ()
+) -> str:
     """The scenario a reset asks for (``options={"scenario": ...}``), else ``current``;
-    ValueError naming an unknown scenario or any other option."""
-    options = dict(options or {})
+    ValueError naming an unknown scenario or any option other than ``scenario`` and
+    ``also_valid`` (the env's own, read by its caller)."""
+    options = {key: value for key, value in dict(options or {}).items() if key not in also_valid}
     scenario = options.pop("scenario", None)
     if options:
-        raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['scenario']")
+        valid = ["scenario", *also_valid]
+        raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: {valid}")
     return current if scenario is None else check_scenario(scenario)
+
+
+def check_valve_start(start: str) -> str:
+    """``start`` if it is one of ``VALVE_STARTS``, else ValueError naming it."""
+    if start not in VALVE_STARTS:
+        raise ValueError(f"unknown valve_start {start!r}; expected one of {VALVE_STARTS}")
+    return start
 
 
 def paper_joint_targets(action: np.ndarray) -> np.ndarray:
@@ -263,7 +279,10 @@ class ValveScrewEnv(gym.Env):
     ## Starting state
 
     Claw at ``[0, -pi/3, pi/3]`` per finger, at rest; valve at 0; target at 0. Deterministic:
-    the seed only drives the visual changes.
+    the seed only drives the visual changes. With ``valve_start="random"`` valve and target
+    start at one angle drawn uniformly from [-pi, pi) by the seeded generator, as ROBEL's
+    ``DClawScrewRandom`` does; ``reset(options={"valve_start": ...})`` overrides it for that
+    reset only.
 
     ## Episode end
 
@@ -297,6 +316,7 @@ class ValveScrewEnv(gym.Env):
       :class:`~envserver.visual_changes.EnvDynamicsConfig`,
       :class:`~envserver.visual_changes.UnseenTexturesConfig`) for harder or other variants.
     - ``action_mode``: ``"paper"`` | ``"robel"``.
+    - ``valve_start``: ``"fixed"`` (the paper's) | ``"random"`` (see Starting state).
     - ``image_size``: an int, or ``(height, width)``; ``camera``: any camera of the model.
     - ``render_quality``: ``"fast"`` (default) | ``"design"`` | ``"full"`` (see
       :mod:`envserver.render`).
@@ -317,6 +337,7 @@ class ValveScrewEnv(gym.Env):
         self,
         scenario: str = "base",
         action_mode: str = "paper",
+        valve_start: str = "fixed",
         image_size: int | tuple[int, int] = 32,
         camera: str = CAMERA,
         render_quality: str = "fast",
@@ -334,6 +355,7 @@ class ValveScrewEnv(gym.Env):
         if action_mode not in ACTION_MODES:
             raise ValueError(f"unknown action_mode {action_mode!r}; expected one of {ACTION_MODES}")
         self.action_mode = action_mode
+        self.valve_start = check_valve_start(valve_start)
         if isinstance(image_size, int | np.integer):
             height = width = int(image_size)
         else:
@@ -440,15 +462,19 @@ class ValveScrewEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        self.scenario = reset_scenario(options, self.scenario)
+        self.scenario = reset_scenario(options, self.scenario, also_valid=("valve_start",))
+        start = check_valve_start(dict(options or {}).get("valve_start", self.valve_start))
         mujoco, data = self._mujoco, self.data
         mujoco.mj_resetData(self.model, data)
+        self._visual_params = self.visuals.begin_episode(self.scenario, self.np_random)
+        # Drawn after the visual changes, so a seed's first frames differ from the fixed
+        # start's only by the angle.
+        angle = 0.0 if start == "fixed" else float(self.np_random.uniform(-np.pi, np.pi))
         data.qpos[:NUM_CLAW_JOINTS] = RESET_POSE
-        data.qpos[self._valve_qpos] = 0.0
-        self._set_target(0.0)
+        data.qpos[self._valve_qpos] = angle
+        self._set_target(angle)
         mujoco.mj_forward(self.model, data)
         self._steps = 0
-        self._visual_params = self.visuals.begin_episode(self.scenario, self.np_random)
         return self._observe(), self._info()
 
     def step(self, action):

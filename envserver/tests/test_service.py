@@ -118,6 +118,41 @@ def test_valve_service_equals_in_process(worker, num_envs):
     assert ended == 2 * num_envs  # crossed two autoresets
 
 
+def test_an_autoreset_keeps_the_last_resets_options(worker):
+    """Reset options hold through the autoresets until the next reset: each episode after
+    a random-start reset starts at an angle of its own, after a plain reset at 0 again."""
+    address, _ = worker(VALVE_SCREW_ID, 2, episode_steps=2)
+    random = json.dumps({"valve_start": "random"})
+    still = step_request(np.zeros((2, 6), np.float32))
+    responses = run_session(
+        address,
+        [
+            {
+                "reset": pb.ResetRequest(
+                    envs=[pb.EnvReset(seed=s, options_json=random) for s in (1, 2)]
+                )
+            },
+            still,
+            still,
+            reset_request([1, 2]),
+            still,
+            still,
+        ],
+    )
+
+    def next_starts(result):
+        assert len(result.final_observations) == 2
+        angles = []
+        for final in result.final_observations:
+            infos = {entry.name: float(from_tensor(entry.tensor)) for entry in final.reset_info}
+            angles.append(infos["valve_angle"])
+        return angles
+
+    after_random = next_starts(responses[2].result)
+    assert all(abs(angle) > 1e-3 for angle in after_random)
+    assert next_starts(responses[5].result) == [0.0, 0.0]
+
+
 def test_mock_service_equals_in_process(worker):
     address, _ = worker(MOCK_ID, 4, episode_steps=30)
     assert compare_with_in_process(address, MOCK_ID, 4, steps=100, seed=1, episode_steps=30) == 12

@@ -315,11 +315,58 @@ def test_bad_reset_options(make_env):
     env = make_env()
     with pytest.raises(ValueError, match="unknown scenario 'night'"):
         env.reset(seed=0, options={"scenario": "night"})
-    with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['speed'\]"):
+    with pytest.raises(
+        ValueError,
+        match=r"unknown reset option\(s\) \['speed'\]; valid: \['scenario', 'valve_start'\]",
+    ):
         env.reset(seed=0, options={"speed": 2})
     _, info = env.reset(seed=0, options={"scenario": "object_change"})
     assert info["scenario"] == "object_change"
     assert info["visual"]["marker_mode"] in ("recolor", "remove", "cover")
+
+
+def test_random_valve_start_holds_for_its_reset_only(make_env):
+    """valve_start="random" puts valve and target at one seeded angle in [-pi, pi), so the
+    error starts at 0 as from the fixed start; the next plain reset starts fixed again."""
+    env = make_env()
+    angles = []
+    for seed in (0, 1, 0):
+        _, info = env.reset(seed=seed, options={"valve_start": "random"})
+        assert -np.pi <= info["valve_angle"] < np.pi
+        assert info["target_angle"] == pytest.approx(info["valve_angle"])
+        assert info["target_error"] == pytest.approx(0.0, abs=1e-9)
+        angles.append(info["valve_angle"])
+    assert angles[0] == angles[2] != angles[1]
+    assert abs(angles[0]) > 1e-3
+    _, info = env.reset(seed=0)
+    assert info["valve_angle"] == 0.0 and info["target_angle"] == 0.0
+    # The target runs on from where it started, at the usual pace.
+    env.reset(seed=1, options={"valve_start": "random"})
+    _, _, _, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
+    assert info["target_angle"] == pytest.approx(angles[1] + 0.05)
+    with pytest.raises(ValueError, match="unknown valve_start 'spin'"):
+        env.reset(seed=0, options={"valve_start": "spin"})
+
+
+def test_valve_start_option_sets_every_resets_start(make_env):
+    """valve_start="random" at make time starts every episode at an angle of its own; a
+    reset's own option still wins."""
+    env = make_env(valve_start="random")
+    starts = {env.reset(seed=seed)[1]["valve_angle"] for seed in range(4)}
+    assert len(starts) == 4 and 0.0 not in starts
+    _, info = env.reset(seed=0, options={"valve_start": "fixed"})
+    assert info["valve_angle"] == 0.0
+    with pytest.raises(ValueError, match="unknown valve_start 'spin'"):
+        make_env(valve_start="spin")
+
+
+def test_random_valve_start_keeps_the_visual_changes(make_env):
+    """The angle is drawn after the episode's visual changes: a seed draws the same ones
+    from either start."""
+    env = make_env(scenario="object_change")
+    _, fixed = env.reset(seed=3)
+    _, random = env.reset(seed=3, options={"valve_start": "random"})
+    assert fixed["visual"] == random["visual"]
 
 
 @pytest.mark.parametrize("action_mode", ["paper", "robel"])
