@@ -60,8 +60,17 @@ cargo test --release --locked --no-run >"$build_log" 2>&1 &
 build_pid=$!
 $py -m pytest envserver/tests analysis/tests -q -n 2
 wait "$build_pid" || { cat "$build_log" >&2; echo "test: cargo test --no-run failed" >&2; exit 1; }
-# Two at a time: each integration test trains against its own worker processes.
-stage "cargo test"; cargo test --release --locked -- --test-threads=2
+# The unit tests in one process each binary (a process of its own per test, as nextest
+# runs them, spends ~1 s each loading libtorch). Then the integration tests, two at a
+# time: each trains against its own worker processes. cargo-nextest, where the machine has
+# it, runs them and prints each one's time (the learner has no doc tests for it to miss).
+stage "cargo test (unit)"; cargo test --release --locked --lib --bins -- --test-threads=2
+if cargo nextest --version >/dev/null 2>&1; then
+  stage "cargo nextest (integration)"
+  cargo nextest run --release --locked --test integration --test-threads 2 --no-fail-fast
+else
+  stage "cargo test (integration)"; cargo test --release --locked --test integration -- --test-threads=2
+fi
 if [ "$docker_tests" = 1 ]; then
   stage "images (the rest of the build)"
   wait "$images_pid" || { cat "$images_log" >&2; echo "test: docker/build-images.sh failed" >&2; exit 1; }

@@ -59,6 +59,10 @@ const FAST: &[&str] = &[
     "--no-progress",
 ];
 
+/// For tests of the flow rather than of learning (workers lost and back, `vacm
+/// reproduce`'s bookkeeping): a tenth of FAST's updates, which are most of a run's time.
+const FEW_UPDATES: &[&str] = &["--set", "sac.updates_per_step=0.1"];
+
 fn vacm(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_vacm"))
         .args(args)
@@ -165,6 +169,7 @@ fn trains_and_reads_pixels(model: &str) {
     evaluates_on_held_out_seeds(model, &out);
     if model == "sac" {
         scores_an_average_and_a_shorter_budget(&out);
+        diagnoses_several_episodes_under_other_env_options(&out);
     }
     explains_an_episode(model, &out);
     let _ = std::fs::remove_dir_all(out);
@@ -183,6 +188,10 @@ fn explains_an_episode(model: &str, out: &Path) {
             "object_change",
             "--episode-seed",
             "7",
+            // A coarser perturbation grid than the default (stride 2): a quarter of the
+            // perturbed frames, the same code.
+            "--stride",
+            "4",
         ]);
         assert!(
             output.status.success(),
@@ -211,8 +220,9 @@ fn explains_an_episode(model: &str, out: &Path) {
     );
     let steps = episode["steps"].as_array().unwrap();
     assert!(!steps.is_empty());
-    // The maps' own resolutions: the 8 x 8 mask, or the 16 x 16 perturbation grid.
-    let side = if spatial { 8 } else { 16 };
+    // The maps' own resolutions: the 8 x 8 mask, or the perturbation grid of --stride 4
+    // over the 32 x 32 frame (8 x 8 as well, but from the stride).
+    let side = 8;
     assert_eq!(steps[0]["map_hw"], serde_json::json!([side, side]));
     assert_eq!(steps[0]["map"].as_array().unwrap().len(), side * side);
     let memory = model == "cognition" || model == "vacm";
@@ -391,6 +401,56 @@ fn evaluates_on_held_out_seeds(model: &str, out: &Path) {
 
 /// `vacm eval --averaged` and `--snapshot STEPS`: the policy's average and an earlier
 /// budget's policy, each filed under its own name; a snapshot not kept is refused by name.
+/// `vacm diagnose --episodes 2 --env-option ...`: one diagnosis per episode, each with its
+/// own reset seed, played by a worker with the extra option (here a shorter episode).
+fn diagnoses_several_episodes_under_other_env_options(out: &Path) {
+    let json = out.join("diagnose-two.json");
+    let args = [
+        "diagnose",
+        "--run",
+        out.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--env-option",
+        "episode_steps=12",
+        "--out",
+        json.to_str().unwrap(),
+    ];
+    let output = vacm(&args);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let document: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(
+        document["env_options"]
+            .as_array()
+            .unwrap()
+            .contains(&Value::from("episode_steps=12")),
+        "{document}"
+    );
+    let diagnoses = document["diagnoses"].as_array().unwrap();
+    let labels: Vec<&str> = diagnoses
+        .iter()
+        .map(|d| d["label"].as_str().unwrap())
+        .collect();
+    assert_eq!(labels, ["last#0", "last#1"]);
+    assert_ne!(diagnoses[0]["reset_seed"], diagnoses[1]["reset_seed"]);
+    for diagnosis in diagnoses {
+        assert_eq!(diagnosis["steps"].as_array().unwrap().len(), 12);
+    }
+    let refused = vacm(&[
+        "diagnose",
+        "--run",
+        out.to_str().unwrap(),
+        "--episodes",
+        "0",
+    ]);
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--episodes must be at least 1"));
+}
+
 fn scores_an_average_and_a_shorter_budget(out: &Path) {
     let run = out.to_str().unwrap();
     let mut kept: Vec<u64> = std::fs::read_dir(out.join("snapshots"))
@@ -744,6 +804,7 @@ fn training_goes_on_through(name: &str, extra: &[&str], disrupt: impl FnOnce(&mu
                 out.to_str().unwrap(),
             ])
             .args(FAST)
+            .args(FEW_UPDATES)
             .args(extra)
             .env("VACM_PYTHON", python())
             .stdout(Stdio::piped())
@@ -890,6 +951,7 @@ fn reproduce_train_args(extra: &[&str]) -> Vec<String> {
     .iter()
     .chain(extra)
     .chain(FAST)
+    .chain(FEW_UPDATES)
     .filter(|a| **a != "--no-progress")
     .map(|a| format!("--train-arg={a}"))
     .collect()

@@ -187,6 +187,40 @@ def test_the_gait_counts_the_steps_that_turn_the_valve():
     assert np.isnan(diag.gait(entry)["turning_share"])  # an env without angles
 
 
+def started_at(label, start, turned):
+    """An episode from valve angle ``start`` that turns it by ``turned`` on its first step
+    and then stays, the target moving on at its pace."""
+    entry = fake_entry(label, None, 0.4 + turned / 10)
+    for t, step in enumerate(entry["steps"]):
+        step["valve_angle"] = start + turned
+        step["target_angle"] = start + 0.05 * (t + 1)
+    return entry
+
+
+def test_episodes_from_several_starts_draw_where_each_ended(tmp_path):
+    """A policy that stops at one angle wherever it began: the starts figure's rows say
+    where each episode began and how far it turned."""
+    document = json.loads(fake_diagnose(tmp_path / "starts.json").read_text())
+    document["diagnoses"] = [
+        started_at("best#0", 0.5, 1.9),
+        started_at("best#1", -1.0, 3.4),
+        started_at("best#2", 2.6, 0.0),
+    ]
+    (tmp_path / "starts.json").write_text(json.dumps(document))
+    turns = diag.gait(document["diagnoses"][1])
+    assert turns["valve_start"] == pytest.approx(-1.0)
+    assert turns["advance"] == pytest.approx(3.4)
+    assert diag.varied_starts(document)
+    assert not diag.varied_starts(json.loads(fake_diagnose(tmp_path / "fixed.json").read_text()))
+    cli.main(
+        ["diagnosis", "--episodes", str(tmp_path / "starts.json"), "--out", str(tmp_path / "z")]
+    )
+    rows = read_csv(tmp_path / "z-starts.csv")
+    assert [r["label"] for r in rows] == ["best#0", "best#1", "best#2"]
+    assert [round(float(r["valve_end"]), 3) for r in rows] == [2.4, 2.4, 2.6]
+    assert matplotlib.image.imread(tmp_path / "z-starts.png").shape[0] > 100
+
+
 def test_runs_are_learned_or_stalled_by_their_last_evaluation(tmp_path):
     learned = diag.read_run(fake_run(tmp_path / "a", 0.9), action_dim=6)
     stalled = diag.read_run(fake_run(tmp_path / "b", 0.89), action_dim=6)

@@ -31,6 +31,11 @@ Writes, each as a PNG with its plotted data as CSV beside it (same stem):
   of steps that turned the valve, in the episode's first half and in its second
   (``gait``). CSV: a row per diagnosis.
 
+- ``PREFIX-starts.png`` (with ``--episodes`` whose JSON played episodes from several valve
+  angles: ``vacm diagnose --episodes N --env-option valve_start=random``): per JSON, each
+  episode's final valve angle against its starting one, coloured by success. CSV: a row
+  per episode.
+
 It also prints one line per diagnosis: label, success, saturated share, Q minus return,
 auxiliary R², mean dormant share over layers, and the gait (``gait``): the share of steps
 that turned the valve, in the first and the second half, the mean advance on those steps
@@ -500,6 +505,9 @@ def snapshots_figure(
 # A step turns the valve when it advances by more than this (rad): two fifths of the
 # target's pace (0.05 rad a step on the valve task).
 TURNING_STEP = 0.02
+# The target's advance per step on the valve task (rad): 0.5 rad/s x 0.1 s. It starts at
+# the valve's angle, so the valve's start is the first step's target less this.
+TARGET_STEP = 0.05
 
 
 def gait(entry: dict) -> dict:
@@ -513,8 +521,10 @@ def gait(entry: dict) -> dict:
     valve = np.array([_info(s, "valve_angle") for s in entry.get("steps", [])])
     target = np.array([_info(s, "target_angle") for s in entry.get("steps", [])])
     keys = ("turning_share", "turning_first_half", "turning_second_half", "advance_per_turn")
-    if valve.size < 3 or np.isnan(valve).any():
-        return dict.fromkeys(keys + ("valve_middle", "valve_end", "target_end"), float("nan"))
+    angles = ("valve_start", "valve_middle", "valve_end", "target_end", "advance")
+    if valve.size < 3 or np.isnan(valve).any() or np.isnan(target).any():
+        return dict.fromkeys(keys + angles, float("nan"))
+    start = float(target[0] - TARGET_STEP)
     advance = np.diff(valve)
     turning = advance > TURNING_STEP
     middle = len(advance) // 2
@@ -523,10 +533,71 @@ def gait(entry: dict) -> dict:
         "turning_first_half": float(turning[:middle].mean()),
         "turning_second_half": float(turning[middle:].mean()),
         "advance_per_turn": float(advance[turning].mean()) if turning.any() else 0.0,
+        "valve_start": start,
         "valve_middle": float(valve[middle]),
         "valve_end": float(valve[-1]),
         "target_end": float(target[-1]),
+        "advance": float(valve[-1] - start),
     }
+
+
+def varied_starts(document: dict) -> bool:
+    """Whether the document's episodes began at more than one valve angle (a run of
+    ``vacm diagnose --episodes N --env-option valve_start=random``)."""
+    starts = [gait(e)["valve_start"] for e in document.get("diagnoses", [])]
+    starts = [s for s in starts if np.isfinite(s)]
+    return len(starts) > 1 and float(np.ptp(starts)) > 1e-3
+
+
+def starts_figure(documents: list[tuple[str, dict]], out: Path) -> list[dict]:
+    """Per JSON, each episode's valve angle at its end against the one it started at, its
+    colour the episode's success: a policy that stops at one angle, wherever it started,
+    draws a level line below that angle; one that turns from anywhere, a band above the
+    diagonal. CSV: a row per episode with its ``gait``."""
+    plt = _pyplot()
+    rows = [
+        {
+            "source": name,
+            "label": entry["label"],
+            "env_steps": entry.get("env_steps"),
+            "reset_seed": entry.get("reset_seed"),
+            "success": number(entry.get("success")),
+            **gait(entry),
+        }
+        for name, document in documents
+        for entry in document.get("diagnoses", [])
+    ]
+    sources = list(dict.fromkeys(r["source"] for r in rows))
+    columns = min(4, len(sources))
+    lines = -(-len(sources) // columns)
+    figure, panels = plt.subplots(
+        lines, columns, figsize=(3.3 * columns, 3.1 * lines), dpi=120, squeeze=False
+    )
+    shown = None
+    for panel, source in zip(panels.flat, sources, strict=False):
+        mine = [r for r in rows if r["source"] == source]
+        starts = np.array([r["valve_start"] for r in mine])
+        ends = np.array([r["valve_end"] for r in mine])
+        success = np.array([r["success"] for r in mine])
+        panel.plot([-np.pi, np.pi], [-np.pi, np.pi], color="grey", lw=0.8, ls="--")
+        shown = panel.scatter(starts, ends, c=success, cmap="viridis", vmin=0.3, vmax=1.0, s=14)
+        panel.set_title(f"{source}: mean {np.nanmean(success):.2f}", fontsize=8)
+        panel.set_xlim(-np.pi, np.pi)
+        panel.grid(alpha=0.3)
+        panel.tick_params(labelsize=7)
+    for panel in list(panels.flat)[len(sources) :]:
+        panel.axis("off")
+    for panel in panels[-1]:
+        panel.set_xlabel("valve at the start (rad)", fontsize=8)
+    for panel in panels[:, 0]:
+        panel.set_ylabel("valve at the end (rad)", fontsize=8)
+    if shown is not None:
+        figure.colorbar(shown, ax=panels, shrink=0.8, label="episode success")
+    figure.suptitle("Where each episode's valve ended, by where it started", fontsize=9)
+    figure.savefig(out)
+    plt.close(figure)
+    write_csv(out.with_suffix(".csv"), rows)
+    return rows
 
 
 def gait_figure(documents: list[tuple[str, dict]], out: Path) -> list[dict]:
@@ -657,6 +728,11 @@ def diagnosis(
         gait_figure(documents, path)
         written.append(path)
         print(summary(documents, tau))
+    varied = [(n, d) for n, d in documents if varied_starts(d)]
+    if varied:
+        path = Path(f"{prefix}-starts.png")
+        starts_figure(varied, path)
+        written.append(path)
     for path in written:
         print(f"wrote {path} and {path.with_suffix('.csv')}")
     return written
@@ -679,7 +755,7 @@ def add_parser(commands) -> None:
         type=Path,
         required=True,
         metavar="PREFIX",
-        help="writes PREFIX-episode, -training, -snapshots, -gait (.png and .csv)",
+        help="writes PREFIX-episode, -training, -snapshots, -gait, -starts (.png and .csv)",
     )
     parser.add_argument(
         "--window", type=int, default=20, metavar="RECORDS", help="rolling median's width"

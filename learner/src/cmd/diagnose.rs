@@ -60,6 +60,15 @@ pub struct DiagnoseArgs {
     /// Where the JSON goes (default RUN/diagnose.json).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Episodes per set of weights, reset with the first seeds of the run's in-run
+    /// evaluation stream (the first is the one its evaluations play). More than one only
+    /// differ where the env's reset draws something (`--env-option valve_start=random`).
+    #[arg(long, default_value_t = 1)]
+    pub episodes: usize,
+    /// gymnasium.make option for the worker, KEY=VALUE (repeatable), after the run's own
+    /// (they win).
+    #[arg(long = "env-option")]
+    pub env_option: Vec<String>,
 }
 
 /// The dormant-unit thresholds reported.
@@ -99,6 +108,8 @@ pub struct LayerDormancy {
 pub struct Diagnosis {
     pub label: String,
     pub env_steps: Option<u64>,
+    /// The episode's reset seed.
+    pub reset_seed: i64,
     pub success: f64,
     /// Share of (step, dimension) pairs with |tanh(mean)| > 0.99.
     pub saturated_share: f64,
@@ -128,7 +139,16 @@ pub async fn run(args: DiagnoseArgs) -> Result<Vec<Diagnosis>> {
     // The numbers of the diagnosis, not the speed: float32 whatever the run used.
     config.run.precision = Precision::Float32;
     let sources = sources(&args)?;
-    let command = WorkerCommand::for_run(&run, &config.run, Some(1), &[], WorkerLogs::Eval);
+    if args.episodes == 0 {
+        return Err(LearnerError::Config("--episodes must be at least 1".into()));
+    }
+    let command = WorkerCommand::for_run(
+        &run,
+        &config.run,
+        Some(1),
+        &args.env_option,
+        WorkerLogs::Eval,
+    );
     let workers = LocalWorkers::start(&command, 1).await?;
     let address = workers.addresses().remove(0);
     let diagnoses = workers
@@ -143,6 +163,7 @@ pub async fn run(args: DiagnoseArgs) -> Result<Vec<Diagnosis>> {
         "model": config.model.kind.name(),
         "seed": config.run.seed,
         "scenario": args.scenario,
+        "env_options": config.run.env_options.iter().chain(&args.env_option).collect::<Vec<_>>(),
         "gamma": config.sac.gamma,
         "reward_scale": config.sac.reward_scale,
         "taus": TAUS,
@@ -196,7 +217,7 @@ async fn diagnose_all(
     // The critics read the privileged state whatever `asymmetric_critic` says here, as
     // they were trained: the run's own config decides.
     let (dims, privileged) = dims_of(&spec, config)?;
-    let seed = EnvSeeds::new(config.run.seed, Purpose::EvaluationResets, 0).take(1);
+    let seeds = EnvSeeds::new(config.run.seed, Purpose::EvaluationResets, 0).take(args.episodes);
     let mut out = vec![];
     for (label, env_steps, path) in sources {
         let nets = match path {
@@ -219,33 +240,33 @@ async fn diagnose_all(
                 &dims,
             )?,
         };
-        let episode = play(
-            &nets,
-            &mut client,
-            &seed,
-            &args.scenario,
-            &privileged,
-            &spec,
-        )
-        .await?;
-        let diagnosis = diagnose(label.clone(), *env_steps, &nets, config, &episode);
-        info!(
-            label,
-            success = diagnosis.success,
-            saturated = diagnosis.saturated_share,
-            q_minus_return = diagnosis.q_minus_return,
-            "diagnosed"
-        );
-        println!(
-            "{label:>8}: success {:.3}, saturated {:.2}, Q - return {:+.2}, aux R2 {}",
-            diagnosis.success,
-            diagnosis.saturated_share,
-            diagnosis.q_minus_return,
-            diagnosis
-                .auxiliary_r2
-                .map_or("-".into(), |r| format!("{r:.2}"))
-        );
-        out.push(diagnosis);
+        for (index, &seed) in seeds.iter().enumerate() {
+            let label = if seeds.len() > 1 {
+                format!("{label}#{index}")
+            } else {
+                label.clone()
+            };
+            let episode =
+                play(&nets, &mut client, seed, &args.scenario, &privileged, &spec).await?;
+            let diagnosis = diagnose(label.clone(), *env_steps, seed, &nets, config, &episode);
+            info!(
+                label,
+                success = diagnosis.success,
+                saturated = diagnosis.saturated_share,
+                q_minus_return = diagnosis.q_minus_return,
+                "diagnosed"
+            );
+            println!(
+                "{label:>8}: success {:.3}, saturated {:.2}, Q - return {:+.2}, aux R2 {}",
+                diagnosis.success,
+                diagnosis.saturated_share,
+                diagnosis.q_minus_return,
+                diagnosis
+                    .auxiliary_r2
+                    .map_or("-".into(), |r| format!("{r:.2}"))
+            );
+            out.push(diagnosis);
+        }
     }
     Ok(out)
 }
@@ -267,13 +288,13 @@ struct Episode {
 async fn play(
     nets: &Networks,
     client: &mut EnvClient,
-    seed: &[i64],
+    seed: i64,
     scenario: &str,
     privileged: &[String],
     spec: &crate::envclient::WorkerSpec,
 ) -> Result<Episode> {
     let k = spec.num_envs;
-    let seeds: Vec<i64> = std::iter::repeat_n(seed[0], k).collect();
+    let seeds: Vec<i64> = std::iter::repeat_n(seed, k).collect();
     let mut batch = client.reset(&seeds, scenario).await?;
     let mut window = memory_window(&nets.model, k);
     let bounds = ActionBounds::new(&spec.action_low, &spec.action_high);
@@ -363,6 +384,7 @@ fn dormancy(layer: &str, activations: &Tensor) -> LayerDormancy {
 fn diagnose(
     label: String,
     env_steps: Option<u64>,
+    reset_seed: i64,
     nets: &Networks,
     config: &Config,
     episode: &Episode,
@@ -487,6 +509,7 @@ fn diagnose(
         Diagnosis {
             label,
             env_steps,
+            reset_seed,
             success: episode
                 .info
                 .iter()
