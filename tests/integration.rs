@@ -405,6 +405,18 @@ fn evaluates_on_held_out_seeds(model: &str, out: &Path) {
 /// own reset seed, played by a worker with the extra option (here a shorter episode).
 fn diagnoses_several_episodes_under_other_env_options(out: &Path) {
     let json = out.join("diagnose-two.json");
+    let worker_logs = || -> Vec<(std::ffi::OsString, u64)> {
+        let mut logs: Vec<_> = std::fs::read_dir(out.join("eval/workers"))
+            .map(|dir| {
+                dir.filter_map(|e| e.ok())
+                    .map(|e| (e.file_name(), e.metadata().unwrap().len()))
+                    .collect()
+            })
+            .unwrap_or_default();
+        logs.sort();
+        logs
+    };
+    let logs_before = worker_logs();
     let args = [
         "diagnose",
         "--run",
@@ -440,6 +452,10 @@ fn diagnoses_several_episodes_under_other_env_options(out: &Path) {
     for diagnosis in diagnoses {
         assert_eq!(diagnosis["steps"].as_array().unwrap().len(), 12);
     }
+    // With --out the worker's log goes beside the JSON, and the run's own logs (of the
+    // `vacm eval`s before) are as they were.
+    assert!(out.join("diagnose-two-workers").is_dir());
+    assert_eq!(worker_logs(), logs_before);
     let refused = vacm(&[
         "diagnose",
         "--run",
