@@ -81,6 +81,16 @@ fn records(run: &Path, kind: &str) -> Vec<Value> {
         .collect()
 }
 
+/// The stderr of a command that must have failed.
+fn refusal(output: &std::process::Output) -> String {
+    assert!(
+        !output.status.success(),
+        "succeeded where it should have been refused: {}",
+        String::from_utf8_lossy(&output.stdout)
+    );
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
 fn summary(output: &std::process::Output) -> Value {
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(
@@ -357,8 +367,7 @@ fn evaluates_on_held_out_seeds(model: &str, out: &Path) {
         "two workers played other episodes, or scored them otherwise"
     );
     let refused = eval(&["--scenarios", "fog"]);
-    assert!(!refused.status.success());
-    assert!(String::from_utf8_lossy(&refused.stderr).contains("unknown scenario \"fog\""));
+    assert!(refusal(&refused).contains("unknown scenario \"fog\""));
     // On workers of 2 envs instead of 4: the same base episodes, scored alike (each env's
     // actions are its own, whatever its batch).
     let base_csv = |name: &str| -> Vec<String> {
@@ -395,8 +404,7 @@ fn evaluates_on_held_out_seeds(model: &str, out: &Path) {
     assert_eq!(noise["action_noise"].as_f64(), Some(0.001));
     assert_eq!(base_csv("best-noise1e-3").len(), 8);
     let refused = eval(&["--action-noise", "1.5"]);
-    assert!(!refused.status.success());
-    assert!(String::from_utf8_lossy(&refused.stderr).contains("--action-noise 1.5"));
+    assert!(refusal(&refused).contains("--action-noise 1.5"));
 }
 
 /// `vacm eval --averaged` and `--snapshot STEPS`: the policy's average and an earlier
@@ -454,7 +462,7 @@ fn diagnoses_several_episodes_under_other_env_options(out: &Path) {
     }
     // With --out the worker's log goes beside the JSON, and the run's own logs (of the
     // `vacm eval`s before) are as they were.
-    assert!(out.join("diagnose-two-workers").is_dir());
+    assert!(out.join("diagnose-two.workers").is_dir());
     assert_eq!(worker_logs(), logs_before);
     let refused = vacm(&[
         "diagnose",
@@ -463,8 +471,7 @@ fn diagnoses_several_episodes_under_other_env_options(out: &Path) {
         "--episodes",
         "0",
     ]);
-    assert!(!refused.status.success());
-    assert!(String::from_utf8_lossy(&refused.stderr).contains("--episodes must be at least 1"));
+    assert!(refusal(&refused).contains("--episodes must be at least 1"));
 }
 
 fn scores_an_average_and_a_shorter_budget(out: &Path) {
@@ -526,8 +533,7 @@ fn scores_an_average_and_a_shorter_budget(out: &Path) {
         "--scenarios",
         "base",
     ]);
-    assert!(!refused.status.success());
-    let stderr = String::from_utf8_lossy(&refused.stderr);
+    let stderr = refusal(&refused);
     assert!(
         stderr.contains("no snapshot at 7 env steps") && stderr.contains(&first),
         "{stderr}"
@@ -692,8 +698,7 @@ fn the_learner_trains_every_shape_the_server_serves() {
     // A model that attends over an image is refused clearly on an env that has none.
     let out = scratch("shape-vision-refused");
     let refused = train_on_mock("vision", 100, &out, &["--env-option", "observation=vector"]);
-    assert!(!refused.status.success());
-    let stderr = String::from_utf8_lossy(&refused.stderr);
+    let stderr = refusal(&refused);
     assert!(stderr.contains("observes none"), "{stderr}");
     let _ = std::fs::remove_dir_all(out);
 }
@@ -894,8 +899,7 @@ fn resume_continues_from_the_saved_step() {
         "--steps",
         "10",
     ]);
-    assert!(!refused.status.success());
-    assert!(String::from_utf8_lossy(&refused.stderr).contains("--resume"));
+    assert!(refusal(&refused).contains("--resume"));
     let second = vacm(
         &[
             &[
@@ -1211,12 +1215,10 @@ fn a_worker_with_a_token_and_tls_trains_only_a_learner_that_has_both() {
     };
     let ca = ca.as_os_str();
     let refused = train("no-token", &[("VACM_ENV_TLS_CA", ca)]);
-    let stderr = String::from_utf8_lossy(&refused.stderr);
-    assert!(!refused.status.success());
+    let stderr = refusal(&refused);
     assert!(stderr.contains("missing token"), "{stderr}");
     let plain = train("no-tls", &[("VACM_ENV_TOKEN", "s3cret".as_ref())]);
-    let stderr = String::from_utf8_lossy(&plain.stderr);
-    assert!(!plain.status.success());
+    let stderr = refusal(&plain);
     assert!(stderr.contains("no healthy env worker"), "{stderr}");
     let both = train(
         "both",

@@ -541,6 +541,23 @@ def gait(entry: dict) -> dict:
     }
 
 
+def gait_rows(documents: list[tuple[str, dict]], with_reset_seed: bool = False) -> list[dict]:
+    """A row per diagnosis of each JSON: its source, label, env steps (and reset seed),
+    success and ``gait``; the rows of the gait and starts figures' CSVs."""
+    return [
+        {
+            "source": name,
+            "label": entry["label"],
+            "env_steps": entry.get("env_steps"),
+            **({"reset_seed": entry.get("reset_seed")} if with_reset_seed else {}),
+            "success": number(entry.get("success")),
+            **gait(entry),
+        }
+        for name, document in documents
+        for entry in document.get("diagnoses", [])
+    ]
+
+
 def varied_starts(document: dict) -> bool:
     """Whether the document's episodes began at more than one valve angle (a run of
     ``vacm diagnose --episodes N --env-option valve_start=random``)."""
@@ -555,18 +572,7 @@ def starts_figure(documents: list[tuple[str, dict]], out: Path) -> list[dict]:
     draws a level line below that angle; one that turns from anywhere, a band above the
     diagonal. CSV: a row per episode with its ``gait``."""
     plt = _pyplot()
-    rows = [
-        {
-            "source": name,
-            "label": entry["label"],
-            "env_steps": entry.get("env_steps"),
-            "reset_seed": entry.get("reset_seed"),
-            "success": number(entry.get("success")),
-            **gait(entry),
-        }
-        for name, document in documents
-        for entry in document.get("diagnoses", [])
-    ]
+    rows = gait_rows(documents, with_reset_seed=True)
     sources = list(dict.fromkeys(r["source"] for r in rows))
     columns = min(4, len(sources))
     lines = -(-len(sources) // columns)
@@ -605,17 +611,7 @@ def gait_figure(documents: list[tuple[str, dict]], out: Path) -> list[dict]:
     episode's first half and in its second, one colour a JSON; CSV: a row per diagnosis
     with its ``gait``."""
     plt = _pyplot()
-    rows = [
-        {
-            "source": name,
-            "label": entry["label"],
-            "env_steps": entry.get("env_steps"),
-            "success": number(entry.get("success")),
-            **gait(entry),
-        }
-        for name, document in documents
-        for entry in document.get("diagnoses", [])
-    ]
+    rows = gait_rows(documents)
     figure, panels = plt.subplots(1, 2, figsize=(11, 4.4), dpi=120, sharey=True)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     sources = list(dict.fromkeys(r["source"] for r in rows))

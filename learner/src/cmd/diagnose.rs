@@ -58,7 +58,7 @@ pub struct DiagnoseArgs {
     #[arg(long, default_value = "base")]
     pub scenario: String,
     /// Where the JSON goes (default RUN/diagnose.json); the worker's log then goes to
-    /// OUT's stem + `-workers/` beside it (default RUN/eval/workers/).
+    /// OUT.workers/ beside it (default RUN/eval/workers/), as `vacm eval --out` does.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Episodes per set of weights, reset with the first seeds of the run's in-run
@@ -143,19 +143,14 @@ pub async fn run(args: DiagnoseArgs) -> Result<Vec<Diagnosis>> {
     if args.episodes == 0 {
         return Err(LearnerError::Config("--episodes must be at least 1".into()));
     }
-    let mut command = WorkerCommand::for_run(
+    let command = WorkerCommand::for_run(
         &run,
         &config.run,
         Some(1),
         &args.env_option,
         WorkerLogs::Eval,
-    );
-    // With --out, nothing is written into the run (a kept run stays as it was committed):
-    // the worker's log goes beside the JSON.
-    if let Some(out) = &args.out {
-        let stem = out.file_stem().unwrap_or_default().to_string_lossy();
-        command.log_dir = out.with_file_name(format!("{stem}-workers"));
-    }
+    )
+    .logging_beside(args.out.as_deref());
     let workers = LocalWorkers::start(&command, 1).await?;
     let address = workers.addresses().remove(0);
     let diagnoses = workers

@@ -138,17 +138,14 @@ pub async fn run(args: EvalArgs) -> Result<Vec<ScenarioResult>> {
         )));
     }
     let (workers, addresses) = if args.env_addr.is_empty() {
-        let mut command = WorkerCommand::for_run(
+        let command = WorkerCommand::for_run(
             &run,
             &config.run,
             args.envs,
             &args.env_option,
             WorkerLogs::Eval,
-        );
-        // With --out elsewhere, the run folder (a kept run, say) is only read.
-        if let Some(out) = &args.out {
-            command.log_dir = out.with_extension("workers");
-        }
+        )
+        .logging_beside(args.out.as_deref());
         let workers = LocalWorkers::start(&command, args.workers).await?;
         let addresses = workers.addresses();
         (workers, addresses)

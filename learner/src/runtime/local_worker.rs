@@ -60,6 +60,15 @@ impl WorkerCommand {
             log_dir: run.worker_logs(job),
         }
     }
+
+    /// With a command's `--out` (`Some`), its workers log to `OUT.workers/` beside that
+    /// output instead, so that the run folder (a kept run, say) is only read.
+    pub fn logging_beside(mut self, out: Option<&Path>) -> Self {
+        if let Some(out) = out {
+            self.log_dir = out.with_extension("workers");
+        }
+        self
+    }
 }
 
 /// The local workers of one job (training, `vacm eval`, `vacm saliency`). `run` stops them
