@@ -134,6 +134,9 @@ fn trains_and_reads_pixels(model: &str) {
             "run.keep_checkpoints=true",
             "--set",
             "run.checkpoint_every=1000",
+            // The mock's own scene, asked for explicitly: an option the env accepts.
+            "--eval-reset-option",
+            "scenario=base",
         ]
     } else {
         &[]
@@ -165,6 +168,9 @@ fn trains_and_reads_pixels(model: &str) {
     // The run recorded what it needs to be reproduced.
     let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
     assert!(config.contains(&format!("kind = \"{model}\"")) && config.contains("seed = 1"));
+    if model == "sac" {
+        assert!(config.contains(r#"eval_reset_options = ["scenario=base"]"#));
+    }
     let run: Value = serde_json::from_str(
         std::fs::read_to_string(out.join("runs.jsonl"))
             .unwrap()
@@ -700,6 +706,17 @@ fn the_learner_trains_every_shape_the_server_serves() {
     let refused = train_on_mock("vision", 100, &out, &["--env-option", "observation=vector"]);
     let stderr = refusal(&refused);
     assert!(stderr.contains("observes none"), "{stderr}");
+    let _ = std::fs::remove_dir_all(out);
+    // Evaluation reset options the env refuses end the run at its start, with the env's
+    // reason, not at every evaluation round.
+    let out = scratch("eval-reset-option-refused");
+    let refused = train_on_mock("sac", 100, &out, &["--eval-reset-option", "fog=1"]);
+    let stderr = refusal(&refused);
+    assert!(
+        stderr.contains("run.eval_reset_options") && stderr.contains("fog"),
+        "{stderr}"
+    );
+    assert!(!out.join("checkpoint").exists());
     let _ = std::fs::remove_dir_all(out);
 }
 

@@ -242,6 +242,13 @@ pub struct RunConfig {
     pub env_addr: Vec<String>,
     /// Extra gymnasium.make options for local workers, as KEY=VALUE.
     pub env_options: Vec<String>,
+    /// Reset options of the in-run evaluation's episodes, as KEY=VALUE (VALUE read as JSON
+    /// where it parses, else a string, as the workers read env options), sent with each of
+    /// their resets; the training episodes' resets carry none. `valve_start=fixed` scores a
+    /// run that trains from random valve starts on the task's own start. Empty: evaluation
+    /// plays the training episodes' env. The env must accept them: it is asked once, at
+    /// start. `vacm eval` does not read them (its `--env-option` sets the env it scores on).
+    pub eval_reset_options: Vec<String>,
     /// Total env steps.
     pub steps: u64,
     /// Seconds of wall time after which the run ends as if it had reached `steps`: final
@@ -296,6 +303,7 @@ impl Default for RunConfig {
             envs_per_worker: 4,
             env_addr: vec![],
             env_options: vec![],
+            eval_reset_options: vec![],
             steps: 200_000,
             wall_time_limit_s: 0.0,
             seed: 0,
@@ -416,6 +424,7 @@ impl Config {
         if self.sac.replay_capacity < 1000 {
             return bad("sac.replay_capacity must be >= 1000".into());
         }
+        reset_options_json(&self.run.eval_reset_options)?;
         if !matches!(self.run.device.as_str(), "cpu" | "cuda") {
             return bad(format!(
                 "run.device must be cpu or cuda, got {}",
@@ -426,9 +435,54 @@ impl Config {
     }
 }
 
+/// KEY=VALUE reset options as a Reset's `options_json`: one JSON object, VALUE read as JSON
+/// where it parses, else as a string; "" for none.
+pub fn reset_options_json(options: &[String]) -> Result<String, LearnerError> {
+    if options.is_empty() {
+        return Ok(String::new());
+    }
+    let mut object = serde_json::Map::new();
+    for option in options {
+        let Some((key, value)) = option.split_once('=').filter(|(key, _)| !key.is_empty()) else {
+            return Err(LearnerError::Config(format!(
+                "reset option {option:?} is not KEY=VALUE"
+            )));
+        };
+        let value =
+            serde_json::from_str(value).unwrap_or_else(|_| serde_json::Value::String(value.into()));
+        if object.insert(key.into(), value).is_some() {
+            return Err(LearnerError::Config(format!(
+                "reset option {key:?} is given twice"
+            )));
+        }
+    }
+    Ok(serde_json::Value::Object(object).to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reset_options_become_one_json_object() {
+        let options = |list: &[&str]| {
+            reset_options_json(&list.iter().map(|s| s.to_string()).collect::<Vec<_>>())
+        };
+        assert_eq!(options(&[]).unwrap(), "");
+        let json = options(&["valve_start=fixed", "episode_steps=12", "scale=[1,2]"]).unwrap();
+        let parsed: serde_json::Value = serde_json::from_str(&json).unwrap();
+        assert_eq!(
+            parsed,
+            serde_json::json!({"valve_start": "fixed", "episode_steps": 12, "scale": [1, 2]})
+        );
+        for bad in [&["valve_start"][..], &["=fixed"], &["a=1", "a=2"]] {
+            let error = options(bad).unwrap_err().to_string();
+            assert!(error.contains("reset option"), "{error}");
+        }
+        let mut config = Config::default();
+        config.run.eval_reset_options = vec!["no-equals-sign".into()];
+        assert!(config.validate().is_err());
+    }
 
     #[test]
     fn defaults_are_the_papers() {

@@ -234,6 +234,7 @@ async fn evaluate(
                         client,
                         &job.seeds,
                         &scenarios[job.scenario],
+                        "",
                         window,
                         |env, b, w| {
                             let acted = action::act(nets, b, w, Choice::Deterministic, bounds);

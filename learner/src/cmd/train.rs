@@ -51,6 +51,10 @@ pub struct TrainArgs {
     /// gymnasium.make option for local workers, KEY=VALUE (repeatable).
     #[arg(long = "env-option")]
     pub env_option: Vec<String>,
+    /// Reset option of the in-run evaluation's episodes, KEY=VALUE (repeatable), e.g.
+    /// --eval-reset-option valve_start=fixed beside --env-option valve_start=random.
+    #[arg(long = "eval-reset-option")]
+    pub eval_reset_option: Vec<String>,
     /// cpu or cuda.
     #[arg(long)]
     pub device: Option<String>,
@@ -139,6 +143,9 @@ pub fn build_config(args: &TrainArgs) -> Result<(Config, RunDir, bool)> {
     }
     if !args.env_option.is_empty() {
         config.run.env_options = args.env_option.clone();
+    }
+    if !args.eval_reset_option.is_empty() {
+        config.run.eval_reset_options = args.eval_reset_option.clone();
     }
     if let Some(device) = &args.device {
         config.run.device = device.clone();

@@ -223,12 +223,23 @@ impl EnvClient {
 
     /// Resets every env; `seeds` has K entries or is empty, `scenario` may be empty.
     pub async fn reset(&mut self, seeds: &[i64], scenario: &str) -> Result<Batch> {
+        self.reset_with_options(seeds, scenario, "").await
+    }
+
+    /// `reset` with the env's further reset options, a JSON object ("" for none; see
+    /// `config::reset_options_json`).
+    pub async fn reset_with_options(
+        &mut self,
+        seeds: &[i64],
+        scenario: &str,
+        options_json: &str,
+    ) -> Result<Batch> {
         let envs = seeds
             .iter()
             .map(|&seed| proto::EnvReset {
                 seed: Some(seed),
                 scenario: scenario.into(),
-                options_json: String::new(),
+                options_json: options_json.into(),
             })
             .collect();
         self.call(proto::session_request::Request::Reset(

@@ -153,7 +153,8 @@ pub fn perturbed(acted: Acted, noise: &[f32], bounds: &ActionBounds) -> Acted {
 }
 
 /// One deterministic episode on each of a worker's K envs, reset with `seeds` (K of them)
-/// in `scenario` ("" for the worker's own): their scores (`episode_score`: the success
+/// in `scenario` ("" for the worker's own) with the reset options `options_json` ("" for
+/// none): their scores (`episode_score`: the success
 /// rate, or the return where the env reports no success). `act(env, observation,
 /// window)` picks one env's action (`act_each`), advancing its row of `window` (the
 /// memory models).
@@ -161,6 +162,7 @@ pub async fn deterministic_episodes(
     client: &mut EnvClient,
     seeds: &[i64],
     scenario: &str,
+    options_json: &str,
     window: Option<Window>,
     mut act: impl FnMut(usize, &Batch, Option<&mut Window>) -> Acted,
 ) -> Result<Vec<f64>> {
@@ -168,7 +170,9 @@ pub async fn deterministic_episodes(
     let mut windows: Vec<Option<Window>> = (0..k)
         .map(|i| window.as_ref().map(|w| w.repeat(i as i64, 1)))
         .collect();
-    let mut batch = client.reset(seeds, scenario).await?;
+    let mut batch = client
+        .reset_with_options(seeds, scenario, options_json)
+        .await?;
     let mut successes: Vec<Vec<f64>> = vec![vec![]; k];
     let mut returns = vec![0.0; k];
     let mut ended = vec![false; k];

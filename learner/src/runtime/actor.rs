@@ -15,7 +15,7 @@ use tracing::{info, warn};
 use crate::algo::model::memory::Window;
 use crate::algo::networks::Dims;
 use crate::algo::replay::Layout;
-use crate::config::Config;
+use crate::config::{reset_options_json, Config};
 use crate::envclient::{Batch, EnvClient};
 use crate::error::{LearnerError, Result};
 use crate::rng::{stream, EnvSeeds, Purpose, Rng};
@@ -461,12 +461,18 @@ async fn evaluate(ctx: &ActorContext, client: &mut EnvClient, round: u64) -> Res
         Purpose::EvaluationResets,
         ctx.worker,
     );
+    let options = reset_options_json(&ctx.common.config.run.eval_reset_options)?;
     let mut scores = Vec::with_capacity(batches * k);
     for _ in 0..batches {
         let (batch_seeds, window) = (seeds.take(k), ctx.window(k));
-        let played = action::deterministic_episodes(client, &batch_seeds, "", window, |_, b, w| {
-            ctx.act(b, w, Choice::Deterministic)
-        });
+        let played = action::deterministic_episodes(
+            client,
+            &batch_seeds,
+            "",
+            &options,
+            window,
+            |_, b, w| ctx.act(b, w, Choice::Deterministic),
+        );
         scores.extend(played.await?);
     }
     info!(

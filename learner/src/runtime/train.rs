@@ -17,8 +17,8 @@ use tracing::{info, warn};
 use crate::algo::networks::Networks;
 use crate::algo::replay::{Layout, Replay};
 use crate::algo::sac::Sac;
-use crate::config::Config;
-use crate::envclient::WorkerSpec;
+use crate::config::{reset_options_json, Config};
+use crate::envclient::{EnvClient, WorkerSpec};
 use crate::error::{LearnerError, Result};
 use crate::rng::{stream, Purpose};
 use crate::runtime::action::ActionBounds;
@@ -208,6 +208,44 @@ async fn first_spec(addresses: &[String], deadline: Duration) -> Result<WorkerSp
     Err(last.unwrap_or_else(|| LearnerError::Config("no env worker address".into())))
 }
 
+/// Asks the first worker that answers to reset its envs once with `run.eval_reset_options`,
+/// so that options the env refuses end the run at its start, with the env's reason, instead
+/// of dropping the worker at every evaluation round.
+async fn check_eval_reset_options(
+    config: &Config,
+    addresses: &[String],
+    deadline: Duration,
+) -> Result<()> {
+    let options = reset_options_json(&config.run.eval_reset_options)?;
+    if options.is_empty() {
+        return Ok(());
+    }
+    let mut last = None;
+    for address in addresses {
+        let mut client = match EnvClient::connect(address, deadline).await {
+            Ok(client) => client,
+            Err(e) => {
+                last = Some(e);
+                continue;
+            }
+        };
+        let seeds = vec![0; client.spec.num_envs];
+        return match client.reset_with_options(&seeds, "", &options).await {
+            Ok(_) => Ok(()),
+            Err(LearnerError::Rpc { status, .. })
+                if status.code() == tonic::Code::InvalidArgument =>
+            {
+                Err(LearnerError::Config(format!(
+                    "run.eval_reset_options {options}: the env refuses them: {}",
+                    status.message()
+                )))
+            }
+            Err(e) => Err(e),
+        };
+    }
+    Err(last.unwrap_or_else(|| LearnerError::Config("no env worker address".into())))
+}
+
 async fn run_with_workers(
     config: &Config,
     options: &TrainOptions,
@@ -219,6 +257,7 @@ async fn run_with_workers(
     // The first worker's spec sets the sizes; the others must match it.
     let spec = first_spec(addresses, deadline).await?;
     let (dims, privileged) = dims_of(&spec, config)?;
+    check_eval_reset_options(config, addresses, deadline).await?;
     info!(env = %spec.env_id, workers = addresses.len(), k = spec.num_envs, ?dims, "env workers ready");
     if spec.critic_info_keys.is_empty() && config.sac.asymmetric_critic {
         info!(
