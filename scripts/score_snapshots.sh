@@ -6,6 +6,8 @@
 # noise 1e-4; then drawn and summarised (`python -m vacm_analysis snapshot-scores`).
 #   scripts/score_snapshots.sh runs/evidence-sac-seed100-base runs/evidence-sac-seed101-base
 #   OUT=docs/experiments/NAME AFTER=40000 NOISY_AFTER=40000 scripts/score_snapshots.sh RUN...
+#   SCORE_EXTRA="--env-option valve_start=fixed" scripts/score_snapshots.sh RUN   # a run that
+#     trained from random starts, scored from the task's own (SCORE_EXTRA goes to every eval)
 # Results: OUT/RUNNAME-snapshot-N[-averaged][-noise1e-4].{json,csv} and the figure OUT.png
 # with OUT.csv and OUT.json beside it. The run folders are only read. A run without an
 # average is scored online only. Results already in OUT are kept, so a second call scores
@@ -36,14 +38,15 @@ for run in "$@"; do
       if [ ! -f "$out/$label.json" ]; then
         # shellcheck disable=SC2086
         "$bin" eval --run "$run" --snapshot "$snapshot" $averaged --scenarios base --episodes 1 \
-          --out "$out/$label" >/dev/null
+          ${SCORE_EXTRA:-} --out "$out/$label" >/dev/null
       fi
       results+=("$out/$label.json")
       if [ "$snapshot" -ge "$noisy_after" ]; then
         if [ ! -f "$out/$label-noise1e-4.json" ]; then
           # shellcheck disable=SC2086
           "$bin" eval --run "$run" --snapshot "$snapshot" $averaged --scenarios base \
-            --episodes "${NOISY_EPISODES:-16}" --action-noise 1e-4 --out "$out/$label-noise1e-4" >/dev/null
+            --episodes "${NOISY_EPISODES:-16}" --action-noise 1e-4 ${SCORE_EXTRA:-} \
+            --out "$out/$label-noise1e-4" >/dev/null
         fi
         results+=("$out/$label-noise1e-4.json")
       fi
