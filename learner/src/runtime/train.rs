@@ -196,54 +196,42 @@ fn starting_replay(
     }
 }
 
-/// The spec of the first worker that answers (a list may name some that are down).
-async fn first_spec(addresses: &[String], deadline: Duration) -> Result<WorkerSpec> {
+/// The first worker that answers (a list may name some that are down): its address and spec.
+async fn first_spec(addresses: &[String], deadline: Duration) -> Result<(&str, WorkerSpec)> {
     let mut last = None;
     for address in addresses {
         match crate::envclient::spec_of(address, deadline).await {
-            Ok(spec) => return Ok(spec),
+            Ok(spec) => return Ok((address, spec)),
             Err(e) => last = Some(e),
         }
     }
     Err(last.unwrap_or_else(|| LearnerError::Config("no env worker address".into())))
 }
 
-/// Asks the first worker that answers to reset its envs once with `run.eval_reset_options`,
-/// so that options the env refuses end the run at its start, with the env's reason, instead
-/// of dropping the worker at every evaluation round.
+/// Asks the worker at `address` (the first that answered) to reset its envs once with
+/// `run.eval_reset_options`, so that options the env refuses end the run at its start, with
+/// the env's reason, instead of dropping the worker at every evaluation round.
 async fn check_eval_reset_options(
     config: &Config,
-    addresses: &[String],
+    address: &str,
     deadline: Duration,
 ) -> Result<()> {
     let options = reset_options_json(&config.run.eval_reset_options)?;
     if options.is_empty() {
         return Ok(());
     }
-    let mut last = None;
-    for address in addresses {
-        let mut client = match EnvClient::connect(address, deadline).await {
-            Ok(client) => client,
-            Err(e) => {
-                last = Some(e);
-                continue;
-            }
-        };
-        let seeds = vec![0; client.spec.num_envs];
-        return match client.reset_with_options(&seeds, "", &options).await {
-            Ok(_) => Ok(()),
-            Err(LearnerError::Rpc { status, .. })
-                if status.code() == tonic::Code::InvalidArgument =>
-            {
-                Err(LearnerError::Config(format!(
-                    "run.eval_reset_options {options}: the env refuses them: {}",
-                    status.message()
-                )))
-            }
-            Err(e) => Err(e),
-        };
+    let mut client = EnvClient::connect(address, deadline).await?;
+    let seeds = vec![0; client.spec.num_envs];
+    match client.reset_with_options(&seeds, "", &options).await {
+        Ok(_) => Ok(()),
+        Err(LearnerError::Rpc { status, .. }) if status.code() == tonic::Code::InvalidArgument => {
+            Err(LearnerError::Config(format!(
+                "run.eval_reset_options {options}: the env refuses them: {}",
+                status.message()
+            )))
+        }
+        Err(e) => Err(e),
     }
-    Err(last.unwrap_or_else(|| LearnerError::Config("no env worker address".into())))
 }
 
 async fn run_with_workers(
@@ -255,9 +243,9 @@ async fn run_with_workers(
 ) -> Result<Summary> {
     let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
     // The first worker's spec sets the sizes; the others must match it.
-    let spec = first_spec(addresses, deadline).await?;
+    let (answered, spec) = first_spec(addresses, deadline).await?;
     let (dims, privileged) = dims_of(&spec, config)?;
-    check_eval_reset_options(config, addresses, deadline).await?;
+    check_eval_reset_options(config, answered, deadline).await?;
     info!(env = %spec.env_id, workers = addresses.len(), k = spec.num_envs, ?dims, "env workers ready");
     if spec.critic_info_keys.is_empty() && config.sac.asymmetric_critic {
         info!(
