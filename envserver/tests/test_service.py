@@ -610,6 +610,26 @@ def test_fuzzed_bad_requests_get_short_named_statuses_and_the_worker_serves_on(w
     assert_session_works(address, 2)
 
 
+def stop_every_thread(pid: int, within_s: float = 10.0) -> None:
+    """SIGSTOP, then wait until every thread is stopped: the kernel stops the other threads
+    only once the one it woke has run, and on a busy machine a poller thread can answer a
+    request in between."""
+    os.kill(pid, signal.SIGSTOP)
+    deadline = time.monotonic() + within_s
+    while True:
+        states = []
+        for task in os.listdir(f"/proc/{pid}/task"):
+            try:
+                with open(f"/proc/{pid}/task/{task}/stat") as stat:
+                    states.append(stat.read().rsplit(")", 1)[1].split()[0])
+            except FileNotFoundError:  # a thread that ended meanwhile
+                pass
+        if states and all(state in "tT" for state in states):
+            return
+        assert time.monotonic() < deadline, f"worker {pid} not stopped: thread states {states}"
+        time.sleep(0.01)
+
+
 def test_a_frozen_worker_raises_within_the_deadline_and_is_used_again(tmp_path):
     """SIGSTOP: step() raises, naming the worker, within the call's deadline; after SIGCONT
     the next reset opens a new Session and the envs serve again."""
@@ -617,7 +637,7 @@ def test_a_frozen_worker_raises_within_the_deadline_and_is_used_again(tmp_path):
     remote = RemoteVectorEnv(address, timeout=3)
     try:
         remote.reset(seed=0)
-        process.send_signal(signal.SIGSTOP)
+        stop_every_thread(process.pid)
         started = time.monotonic()
         with pytest.raises(RemoteEnvError) as error:
             remote.step(np.full((2, 6), 0.5, np.float32))
