@@ -431,24 +431,7 @@ fn diagnoses_several_episodes_under_other_env_options(out: &Path) {
         logs
     };
     let logs_before = worker_logs();
-    let args = [
-        "diagnose",
-        "--run",
-        out.to_str().unwrap(),
-        "--episodes",
-        "2",
-        "--env-option",
-        "episode_steps=12",
-        "--out",
-        json.to_str().unwrap(),
-    ];
-    let output = vacm(&args);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let document: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let document = diagnose_two_short_episodes(out, &json, &[]);
     assert!(
         document["env_options"]
             .as_array()
@@ -478,6 +461,81 @@ fn diagnoses_several_episodes_under_other_env_options(out: &Path) {
         "0",
     ]);
     assert!(refusal(&refused).contains("--episodes must be at least 1"));
+    diagnoses_explored_episodes(out);
+}
+
+/// `vacm diagnose --run OUT --episodes 2 --env-option episode_steps=12 --out JSON EXTRA...`,
+/// which must succeed: its JSON.
+fn diagnose_two_short_episodes(out: &Path, json: &Path, extra: &[&str]) -> Value {
+    let mut args = vec![
+        "diagnose",
+        "--run",
+        out.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--env-option",
+        "episode_steps=12",
+        "--out",
+        json.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let output = vacm(&args);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap()
+}
+
+/// `vacm diagnose --explore color=1 --explore-scale 2`: the policy's Gaussian with pink
+/// noise, a stream per episode, so the actions taken are not the squashed means and two
+/// episodes differ.
+fn diagnoses_explored_episodes(out: &Path) {
+    let json = out.join("diagnose-explored.json");
+    let extra = ["--explore", "color=1", "--explore-scale", "2"];
+    let document = diagnose_two_short_episodes(out, &json, &extra);
+    assert!(
+        document["explore"]
+            .as_str()
+            .unwrap()
+            .starts_with("Colored { beta: 1.0"),
+        "{}",
+        document["explore"]
+    );
+    assert_eq!(document["explore_scale"], 2.0);
+    let actions = |episode: usize| -> Vec<(f64, f64)> {
+        document["diagnoses"][episode]["steps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|step| {
+                let taken = step["action"].as_array().unwrap().clone();
+                let mean = step["mean"].as_array().unwrap().clone();
+                taken
+                    .into_iter()
+                    .zip(mean)
+                    .map(|(a, m)| (a.as_f64().unwrap(), m.as_f64().unwrap().tanh()))
+            })
+            .collect()
+    };
+    let (first, second) = (actions(0), actions(1));
+    assert_eq!(first.len(), 12 * 6);
+    let off_mean = first.iter().filter(|(a, m)| (a - m).abs() > 1e-3).count();
+    assert!(
+        off_mean > first.len() / 2,
+        "{off_mean} of {} off the mean",
+        first.len()
+    );
+    assert_ne!(first[0].0, second[0].0, "two episodes, one noise stream");
+    let refused = vacm(&[
+        "diagnose",
+        "--run",
+        out.to_str().unwrap(),
+        "--explore",
+        "pink",
+    ]);
+    assert!(refusal(&refused).contains("expected white, ar1=RHO, color=BETA or run"));
 }
 
 fn scores_an_average_and_a_shorter_budget(out: &Path) {

@@ -5,8 +5,8 @@
 (:mod:`vacm_analysis.saliency_parts`), ``milestones`` (:mod:`vacm_analysis.milestones`),
 ``score-noise`` (:mod:`vacm_analysis.score_noise`), ``snapshot-scores``
 (:mod:`vacm_analysis.snapshot_scores`), ``severity`` (:mod:`vacm_analysis.severity`),
-``budget-rules`` (:mod:`vacm_analysis.budget_rules`) and ``confirmation``
-(:mod:`vacm_analysis.confirmation`).
+``budget-rules`` (:mod:`vacm_analysis.budget_rules`), ``confirmation``
+(:mod:`vacm_analysis.confirmation`) and ``exploration`` (:mod:`vacm_analysis.exploration`).
 
 Each module declares its own subcommand (``add_parser``); only this one gathers them, so
 that none of them imports another's command line.
@@ -22,6 +22,7 @@ from vacm_analysis import (
     confirmation,
     curves,
     diagnosis,
+    exploration,
     milestones,
     report,
     saliency_parts,
@@ -51,6 +52,7 @@ def main(argv: list[str] | None = None) -> None:
     severity.add_parser(commands)
     budget_rules.add_parser(commands)
     confirmation.add_parser(commands)
+    exploration.add_parser(commands)
     args = parser.parse_args(argv)
     try:
         args.handler(args)

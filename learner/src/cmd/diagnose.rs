@@ -20,6 +20,12 @@
 //! al. 2023: unit i is tau-dormant when E|h_i| / mean_k E|h_k| <= tau), for tau = 0 and
 //! 0.025; the encoder's two convolutions count channels, the MLPs units.
 //!
+//! With `--explore NOISE` the episodes are played as training plays them instead: the
+//! policy's Gaussian with exploration noise of that kind (`white`, `ar1=RHO`, `color=BETA`
+//! or `run`, the run's own `sac.noise_*`), one noise stream per episode. Whether a policy's
+//! exploration ever carries the valve past where its deterministic episode stops is what
+//! an exploration lever has to change (`python -m vacm_analysis exploration`).
+//!
 //! Output: one JSON (`--out`, default `RUN/diagnose.json`) with a summary and the per-step
 //! records of each set of weights; `python -m vacm_analysis diagnosis` draws them.
 
@@ -36,11 +42,12 @@ use crate::config::Config;
 use crate::envclient::EnvClient;
 use crate::error::{LearnerError, Result};
 use crate::platform::Precision;
-use crate::rng::{EnvSeeds, Purpose};
-use crate::runtime::action::{memory_window, ActionBounds};
+use crate::rng::{stream, EnvSeeds, Purpose, Rng};
+use crate::runtime::action::{memory_window, ActionBounds, Choice};
 use crate::runtime::checkpoint::{self, Weights};
 use crate::runtime::env_shape::{dims_of, privileged_of};
 use crate::runtime::local_worker::{LocalWorkers, WorkerCommand};
+use crate::runtime::noise::{Noise, NoiseKind};
 use crate::runtime::run_dir::{RunDir, WorkerLogs};
 
 #[derive(Args, Debug)]
@@ -70,7 +77,66 @@ pub struct DiagnoseArgs {
     /// (they win).
     #[arg(long = "env-option")]
     pub env_option: Vec<String>,
+    /// Play the policy's Gaussian with this exploration noise, as training does, instead of
+    /// its mean: `white`, `ar1=RHO`, `color=BETA` (1: pink) or `run` (the run's own
+    /// `sac.noise_correlation` / `sac.noise_color`). Each episode draws its own noise.
+    #[arg(long, value_parser = parse_explore)]
+    pub explore: Option<Explore>,
+    /// With --explore: the noise's draws times this (1: training's own width; 2: twice the
+    /// policy's standard deviation), to ask how much wider exploration would have to be.
+    #[arg(long, default_value_t = 1.0, requires = "explore")]
+    pub explore_scale: f32,
 }
+
+/// `--explore`: a noise kind, or the run's own.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Explore {
+    Run,
+    Kind(NoiseKind),
+}
+
+impl Explore {
+    fn kind(self, config: &Config) -> NoiseKind {
+        match self {
+            Explore::Run => NoiseKind::of(&config.sac),
+            Explore::Kind(NoiseKind::Colored { beta, .. }) => NoiseKind::Colored {
+                beta,
+                horizon: config.sac.noise_horizon,
+            },
+            Explore::Kind(kind) => kind,
+        }
+    }
+}
+
+fn parse_explore(text: &str) -> std::result::Result<Explore, String> {
+    let number = |value: &str, what: &str, range: std::ops::RangeInclusive<f64>| {
+        value
+            .parse::<f64>()
+            .ok()
+            .filter(|v| range.contains(v))
+            .ok_or(format!(
+                "{what} must be a number in {range:?}, got {value:?}"
+            ))
+    };
+    match text.split_once('=') {
+        None if text == "run" => Ok(Explore::Run),
+        None if text == "white" => Ok(Explore::Kind(NoiseKind::Ar1 { rho: 0.0 })),
+        Some(("ar1", rho)) => Ok(Explore::Kind(NoiseKind::Ar1 {
+            rho: number(rho, "ar1's RHO", 0.0..=0.999)? as f32,
+        })),
+        Some(("color", beta)) => Ok(Explore::Kind(NoiseKind::Colored {
+            beta: number(beta, "color's BETA", 0.01..=4.0)?,
+            horizon: 0, // the run's sac.noise_horizon (Explore::kind)
+        })),
+        _ => Err(format!(
+            "{text:?}: expected white, ar1=RHO, color=BETA or run"
+        )),
+    }
+}
+
+/// Each explored episode's noise stream: the acting purpose, past any worker slot a run
+/// uses, so that no training env's stream is repeated.
+const EXPLORE_STREAMS_FROM: u64 = 1 << 20;
 
 /// The dormant-unit thresholds reported.
 const TAUS: [f64; 2] = [0.0, 0.025];
@@ -143,6 +209,12 @@ pub async fn run(args: DiagnoseArgs) -> Result<Vec<Diagnosis>> {
     if args.episodes == 0 {
         return Err(LearnerError::Config("--episodes must be at least 1".into()));
     }
+    if !(args.explore_scale.is_finite() && args.explore_scale > 0.0) {
+        return Err(LearnerError::Config(format!(
+            "--explore-scale must be a positive number, got {}",
+            args.explore_scale
+        )));
+    }
     let command = WorkerCommand::for_run(
         &run,
         &config.run,
@@ -168,6 +240,8 @@ pub async fn run(args: DiagnoseArgs) -> Result<Vec<Diagnosis>> {
         "env_options": config.run.env_options.iter().chain(&args.env_option).collect::<Vec<_>>(),
         "gamma": config.sac.gamma,
         "reward_scale": config.sac.reward_scale,
+        "explore": args.explore.map(|e| format!("{:?}", e.kind(&config))),
+        "explore_scale": args.explore.map(|_| args.explore_scale),
         "taus": TAUS,
         "saturated_above": SATURATED,
         "code_version": crate::CODE_VERSION,
@@ -248,8 +322,23 @@ async fn diagnose_all(
             } else {
                 label.clone()
             };
-            let episode =
-                play(&nets, &mut client, seed, &args.scenario, &privileged, &spec).await?;
+            let explore = args.explore.map(|e| {
+                let rng = stream(
+                    config.run.seed,
+                    Purpose::Acting,
+                    EXPLORE_STREAMS_FROM + index as u64,
+                );
+                (e.kind(config), args.explore_scale, rng)
+            });
+            let episode = play(
+                &nets,
+                &mut client,
+                (seed, &args.scenario),
+                explore,
+                &privileged,
+                &spec,
+            )
+            .await?;
             let diagnosis = diagnose(label.clone(), *env_steps, seed, &nets, config, &episode);
             info!(
                 label,
@@ -285,13 +374,14 @@ struct Episode {
     info: Vec<std::collections::BTreeMap<String, f64>>,
 }
 
-/// Plays one deterministic episode on env 0 of the worker (its other envs, if any, play
-/// the same actions and are ignored).
+/// Plays one episode on env 0 of the worker (its other envs, if any, play the same actions
+/// and are ignored): deterministic, or with `explore`'s noise (its kind, the scale of its
+/// draws and its generator).
 async fn play(
     nets: &Networks,
     client: &mut EnvClient,
-    seed: i64,
-    scenario: &str,
+    (seed, scenario): (i64, &str),
+    explore: Option<(NoiseKind, f32, Rng)>,
     privileged: &[String],
     spec: &crate::envclient::WorkerSpec,
 ) -> Result<Episode> {
@@ -302,6 +392,9 @@ async fn play(
     let bounds = ActionBounds::new(&spec.action_low, &spec.action_high);
     let frame = nets.dims.image_bytes();
     let j = nets.dims.vector as usize;
+    let du = nets.dims.action as usize;
+    let mut explore = explore
+        .map(|(kind, scale, mut rng)| (Noise::new(k, du, kind, &mut rng), scale, rng, vec![]));
     let mut episode = Episode {
         images: vec![],
         vector: vec![],
@@ -316,14 +409,15 @@ async fn play(
         episode
             .privileged
             .push(privileged_of(&batch, privileged, 0));
-        let acted = crate::runtime::action::act(
-            nets,
-            &batch,
-            window.as_mut(),
-            crate::runtime::action::Choice::Deterministic,
-            &bounds,
-        );
-        let du = nets.dims.action as usize;
+        let choice = match &mut explore {
+            Some((noise, scale, rng, scaled)) => {
+                noise.advance(rng);
+                *scaled = noise.values.iter().map(|v| v * *scale).collect();
+                Choice::Explore(scaled)
+            }
+            None => Choice::Deterministic,
+        };
+        let acted = crate::runtime::action::act(nets, &batch, window.as_mut(), choice, &bounds);
         episode.squashed.push(acted.squashed[..du].to_vec());
         let next = client.step(&acted.actions).await?;
         episode.rewards.push(next.rewards[0] as f64);
@@ -539,6 +633,31 @@ fn diagnose(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn explore_names_each_noise_and_refuses_the_rest() {
+        let mut config = Config::default();
+        config.sac.noise_horizon = 80;
+        config.sac.noise_correlation = 0.8;
+        let kind = |text: &str| parse_explore(text).map(|e| e.kind(&config));
+        assert_eq!(kind("white"), Ok(NoiseKind::Ar1 { rho: 0.0 }));
+        assert_eq!(kind("ar1=0.5"), Ok(NoiseKind::Ar1 { rho: 0.5 }));
+        assert_eq!(kind("run"), Ok(NoiseKind::Ar1 { rho: 0.8 }));
+        assert_eq!(
+            kind("color=1"),
+            Ok(NoiseKind::Colored {
+                beta: 1.0,
+                horizon: 80
+            })
+        );
+        for bad in ["pink", "ar1=1.5", "color=x", "ar1", ""] {
+            let error = parse_explore(bad).unwrap_err();
+            assert!(
+                error.contains("expected") || error.contains("must be"),
+                "{bad}: {error}"
+            );
+        }
+    }
 
     #[test]
     fn dormancy_counts_dead_and_nearly_dead_units() {
