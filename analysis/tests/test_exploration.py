@@ -85,3 +85,28 @@ def test_a_policy_without_its_deterministic_episode_is_refused(tmp_path):
         ex.exploration([det], tmp_path / "fig")
     with pytest.raises(ValueError, match="comes twice"):
         ex.exploration([det, pink, pink], tmp_path / "fig")
+
+
+def test_checkpoint_copies_are_policies_of_their_own(tmp_path):
+    """``vacm diagnose --snapshots``: one JSON holds several checkpoints, each its own stop."""
+
+    def at(steps, *args):
+        return {**episode(*args), "env_steps": steps}
+
+    det = write(
+        tmp_path / "det.json",
+        "runs/a",
+        None,
+        [at(5004, "5004", 0.5, 0.5), at(10004, "10004", 2.0, 2.0)],
+    )
+    ar1 = write(
+        tmp_path / "ar1.json",
+        "runs/a",
+        "Ar1 { rho: 0.8 }",
+        [at(5004, "5004#0", 1.7, 1.7), at(10004, "10004#0", 2.7, 2.7)],
+    )
+    summary = ex.exploration([det, ar1], tmp_path / "fig")
+    assert {(s["policy"], s["stop"], s["passed"]) for s in summary} == {
+        ("a@5004", 0.5, 1),
+        ("a@10004", 2.0, 0),
+    }

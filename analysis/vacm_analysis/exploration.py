@@ -7,9 +7,10 @@
 Each FILE is one ``vacm diagnose`` JSON: either a policy's deterministic episode (no
 ``--explore``) or N episodes of the same policy played with an exploration noise
 (``--explore white``, ``ar1=RHO``, ``color=BETA``; ``--explore-scale K`` widens it).
-Files are grouped by the run they diagnosed (the JSON's ``run``); a group needs one
-deterministic file, whose furthest valve angle is the policy's *stop* (its final angle
-can lie lower: a policy that lets go near the end lets the valve turn back).
+Files are grouped by the weights they diagnosed (the JSON's ``run``, and each checkpoint
+copy's env steps for ``vacm diagnose --snapshots``); each group needs a deterministic
+episode, whose furthest valve angle is the policy's *stop* (its final angle can lie lower:
+a policy that lets go near the end lets the valve turn back).
 
 An explored episode *passes the stop* when its valve goes more than ``--margin`` rad
 (default 1.0) beyond that stop at any step. On the valve task the kept stalled, plateaued
@@ -67,19 +68,24 @@ def noise_order(name: str) -> tuple[float, int, str]:
     return (float(scale or 1), family, base)
 
 
-def policy_name(document: dict) -> str:
-    """A short name for the diagnosed run: its folder's name."""
-    return Path(str(document.get("run", "?"))).name
+def policy_name(document: dict, entry: dict) -> str:
+    """A short name for the diagnosed weights: the run folder's name, and ``@STEPS`` for a
+    checkpoint copy (``vacm diagnose --snapshots``)."""
+    name = Path(str(document.get("run", "?"))).name
+    steps = entry.get("env_steps")
+    return name if steps is None else f"{name}@{steps}"
 
 
 def valve_angles(entry: dict) -> np.ndarray:
     return np.array([_info(step, "valve_angle") for step in entry.get("steps", [])])
 
 
-def read_documents(paths: list[Path]) -> dict[str, dict[str, dict]]:
-    """policy -> noise -> document, refusing a file without angles or a noise given twice."""
-    grouped: dict[str, dict[str, dict]] = {}
-    for path in paths:
+def read_documents(paths: list[Path]) -> dict[str, dict[str, list[dict]]]:
+    """policy -> noise -> its episodes (diagnoses), refusing a file without angles or a
+    policy and noise that two files give."""
+    grouped: dict[str, dict[str, list[dict]]] = {}
+    source: dict[tuple[str, str], int] = {}
+    for index, path in enumerate(paths):
         if not Path(path).is_file():
             raise ValueError(f"{path} is not a file")
         document = json.loads(Path(path).read_text())
@@ -88,13 +94,12 @@ def read_documents(paths: list[Path]) -> dict[str, dict[str, dict]]:
             raise ValueError(f"{path} holds no diagnoses")
         if any(np.isnan(valve_angles(e)).all() for e in entries):
             raise ValueError(f"{path}: an episode without valve angles (not the valve env?)")
-        policy, noise = (
-            policy_name(document),
-            noise_name(document.get("explore"), document.get("explore_scale")),
-        )
-        if noise in grouped.setdefault(policy, {}):
-            raise ValueError(f"{path}: {policy} played with {noise} comes twice")
-        grouped[policy][noise] = document
+        noise = noise_name(document.get("explore"), document.get("explore_scale"))
+        for entry in entries:
+            policy = policy_name(document, entry)
+            if source.setdefault((policy, noise), index) != index:
+                raise ValueError(f"{path}: {policy} played with {noise} comes twice")
+            grouped.setdefault(policy, {}).setdefault(noise, []).append(entry)
     for policy, by_noise in grouped.items():
         if "deterministic" not in by_noise:
             raise ValueError(f"{policy}: no deterministic episode (diagnose without --explore)")
@@ -103,14 +108,14 @@ def read_documents(paths: list[Path]) -> dict[str, dict[str, dict]]:
     return grouped
 
 
-def episode_rows(grouped: dict[str, dict[str, dict]], margin: float) -> list[dict]:
+def episode_rows(grouped: dict[str, dict[str, list[dict]]], margin: float) -> list[dict]:
     rows = []
     for policy, by_noise in grouped.items():
-        stop = float(np.nanmax(valve_angles(by_noise["deterministic"]["diagnoses"][0])))
-        for noise, document in by_noise.items():
+        stop = float(np.nanmax(valve_angles(by_noise["deterministic"][0])))
+        for noise, entries in by_noise.items():
             if noise == "deterministic":
                 continue
-            for entry in document["diagnoses"]:
+            for entry in entries:
                 valve = valve_angles(entry)
                 rows.append(
                     {
@@ -127,12 +132,12 @@ def episode_rows(grouped: dict[str, dict[str, dict]], margin: float) -> list[dic
     return rows
 
 
-def angle_rows(grouped: dict[str, dict[str, dict]]) -> list[dict]:
+def angle_rows(grouped: dict[str, dict[str, list[dict]]]) -> list[dict]:
     """Every episode's valve angles, a row each (to 4 decimals: 0.1 mrad)."""
     rows = []
     for policy, by_noise in grouped.items():
-        for noise, document in by_noise.items():
-            for entry in document["diagnoses"]:
+        for noise, entries in by_noise.items():
+            for entry in entries:
                 angles = {
                     f"angle_{t}": round(float(a), 4) for t, a in enumerate(valve_angles(entry))
                 }
