@@ -504,30 +504,45 @@ fn diagnoses_explored_episodes(out: &Path) {
         document["explore"]
     );
     assert_eq!(document["explore_scale"], 2.0);
-    let actions = |episode: usize| -> Vec<(f64, f64)> {
-        document["diagnoses"][episode]["steps"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .flat_map(|step| {
-                let taken = step["action"].as_array().unwrap().clone();
-                let mean = step["mean"].as_array().unwrap().clone();
-                taken
-                    .into_iter()
-                    .zip(mean)
-                    .map(|(a, m)| (a.as_f64().unwrap(), m.as_f64().unwrap().tanh()))
-            })
-            .collect()
+    // The noise each step drew, recovered from the action taken (squashed) and the
+    // policy's Gaussian at that observation: action = tanh(mean + std * eps).
+    let noise = |episode: usize| -> Vec<f64> {
+        let mut drawn = vec![];
+        for step in document["diagnoses"][episode]["steps"].as_array().unwrap() {
+            let floats = |key: &str| -> Vec<f64> {
+                step[key]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect()
+            };
+            let (action, mean, log_std) = (floats("action"), floats("mean"), floats("log_std"));
+            for ((a, m), s) in action.iter().zip(&mean).zip(&log_std) {
+                if a.abs() < 0.999 {
+                    drawn.push((a.atanh() - m) / s.exp());
+                }
+            }
+        }
+        drawn
     };
-    let (first, second) = (actions(0), actions(1));
-    assert_eq!(first.len(), 12 * 6);
-    let off_mean = first.iter().filter(|(a, m)| (a - m).abs() > 1e-3).count();
+    let (first, second) = (noise(0), noise(1));
     assert!(
-        off_mean > first.len() / 2,
-        "{off_mean} of {} off the mean",
+        first.len() > 12 * 6 / 2,
+        "most actions unsaturated: {}",
         first.len()
     );
-    assert_ne!(first[0].0, second[0].0, "two episodes, one noise stream");
+    // --explore-scale 2: draws of standard deviation 2, so a mean |eps| near 1.6 (pink
+    // noise over 12 steps is correlated, hence the wide band); without the noise it is 0.
+    let mean_abs = first.iter().map(|e| e.abs()).sum::<f64>() / first.len() as f64;
+    assert!((0.5..4.0).contains(&mean_abs), "mean |eps| {mean_abs}");
+    let apart = first
+        .iter()
+        .zip(&second)
+        .map(|(a, b)| (a - b).abs())
+        .sum::<f64>()
+        / first.len().min(second.len()) as f64;
+    assert!(apart > 0.2, "two episodes, one noise stream: {apart}");
     let refused = vacm(&[
         "diagnose",
         "--run",

@@ -85,6 +85,17 @@ def test_a_policy_without_its_deterministic_episode_is_refused(tmp_path):
         ex.exploration([det], tmp_path / "fig")
     with pytest.raises(ValueError, match="comes twice"):
         ex.exploration([det, pink, pink], tmp_path / "fig")
+    # The stop is one episode's, and a policy's episodes come from one setting.
+    two = write(tmp_path / "two.json", "runs/a", None, [episode("b", 1, 1), episode("b#1", 1, 1)])
+    with pytest.raises(ValueError, match="2 deterministic episodes"):
+        ex.exploration([two, pink], tmp_path / "fig")
+    other = write(tmp_path / "o.json", "other/a", "Ar1 { rho: 0.0 }", [episode("b", 1, 1)])
+    with pytest.raises(ValueError, match="another run, scenario or env options"):
+        ex.exploration([det, pink, other], tmp_path / "fig")
+    # best/ and last/ of one run are two policies: a stop of one is not the other's.
+    last = write(tmp_path / "l.json", "runs/a", "Ar1 { rho: 0.8 }", [episode("last#0", 1, 1)])
+    with pytest.raises(ValueError, match="a last: no deterministic episode"):
+        ex.exploration([det, pink, last], tmp_path / "fig")
 
 
 def test_checkpoint_copies_are_policies_of_their_own(tmp_path):

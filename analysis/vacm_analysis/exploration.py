@@ -69,11 +69,21 @@ def noise_order(name: str) -> tuple[float, int, str]:
 
 
 def policy_name(document: dict, entry: dict) -> str:
-    """A short name for the diagnosed weights: the run folder's name, and ``@STEPS`` for a
-    checkpoint copy (``vacm diagnose --snapshots``)."""
+    """A short name for the diagnosed weights: the run folder's name and the weights'
+    label (``best``, ``last``), or ``@STEPS`` for a checkpoint copy (``vacm diagnose
+    --snapshots``)."""
     name = Path(str(document.get("run", "?"))).name
-    steps = entry.get("env_steps")
-    return name if steps is None else f"{name}@{steps}"
+    weights = str(entry["label"]).split("#")[0]
+    return f"{name}@{weights}" if entry.get("env_steps") is not None else f"{name} {weights}"
+
+
+def played_under(document: dict) -> tuple:
+    """What the episodes were played in: the run, the scenario and the worker's options."""
+    return (
+        str(document.get("run")),
+        document.get("scenario", "base"),
+        tuple(document.get("env_options") or ()),
+    )
 
 
 def valve_angles(entry: dict) -> np.ndarray:
@@ -85,6 +95,7 @@ def read_documents(paths: list[Path]) -> dict[str, dict[str, list[dict]]]:
     policy and noise that two files give."""
     grouped: dict[str, dict[str, list[dict]]] = {}
     source: dict[tuple[str, str], int] = {}
+    setting: dict[str, tuple] = {}
     for index, path in enumerate(paths):
         if not Path(path).is_file():
             raise ValueError(f"{path} is not a file")
@@ -99,10 +110,22 @@ def read_documents(paths: list[Path]) -> dict[str, dict[str, list[dict]]]:
             policy = policy_name(document, entry)
             if source.setdefault((policy, noise), index) != index:
                 raise ValueError(f"{path}: {policy} played with {noise} comes twice")
+            # One name, one set of weights played in one setting: two runs of one folder
+            # name, or a scenario or env options other than the stop's, would mix.
+            if setting.setdefault(policy, played_under(document)) != played_under(document):
+                raise ValueError(
+                    f"{path}: {policy} comes from another run, scenario or env options "
+                    f"than before: {played_under(document)} against {setting[policy]}"
+                )
             grouped.setdefault(policy, {}).setdefault(noise, []).append(entry)
     for policy, by_noise in grouped.items():
         if "deterministic" not in by_noise:
             raise ValueError(f"{policy}: no deterministic episode (diagnose without --explore)")
+        if len(by_noise["deterministic"]) > 1:
+            raise ValueError(
+                f"{policy}: {len(by_noise['deterministic'])} deterministic episodes; the stop "
+                "is one episode's (the base scene's reset is deterministic: give one)"
+            )
         if len(by_noise) < 2:
             raise ValueError(f"{policy}: no explored episodes (vacm diagnose --explore NOISE)")
     return grouped

@@ -622,7 +622,7 @@ def stop_every_thread(pid: int, within_s: float = 10.0) -> None:
             try:
                 with open(f"/proc/{pid}/task/{task}/stat") as stat:
                     states.append(stat.read().rsplit(")", 1)[1].split()[0])
-            except FileNotFoundError:  # a thread that ended meanwhile
+            except OSError:  # a thread that ended meanwhile
                 pass
         if states and all(state in "tT" for state in states):
             return

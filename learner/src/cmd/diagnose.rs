@@ -294,6 +294,18 @@ async fn diagnose_all(
     // they were trained: the run's own config decides.
     let (dims, privileged) = dims_of(&spec, config)?;
     let seeds = EnvSeeds::new(config.run.seed, Purpose::EvaluationResets, 0).take(args.episodes);
+    let explore_streams = match args.explore.map(|e| e.kind(config)) {
+        Some(NoiseKind::Colored { horizon, .. }) if horizon < 2 => {
+            return Err(LearnerError::Config(format!(
+                "--explore color=BETA needs the run's sac.noise_horizon of 2 or more, not {horizon}"
+            )))
+        }
+        Some(kind) => Some((
+            kind,
+            stream(config.run.seed, Purpose::Acting, EXPLORE_STREAMS_FROM),
+        )),
+        None => None,
+    };
     let mut out = vec![];
     for (label, env_steps, path) in sources {
         let nets = match path {
@@ -322,13 +334,12 @@ async fn diagnose_all(
             } else {
                 label.clone()
             };
-            let explore = args.explore.map(|e| {
-                let rng = stream(
-                    config.run.seed,
-                    Purpose::Acting,
-                    EXPLORE_STREAMS_FROM + index as u64,
-                );
-                (e.kind(config), args.explore_scale, rng)
+            let explore = explore_streams.as_ref().map(|(kind, first)| {
+                // stream(seed, Acting, EXPLORE_STREAMS_FROM + index), without its 2^20
+                // jumps again for every episode.
+                let mut rng = first.clone();
+                (0..index).for_each(|_| rng.jump());
+                (*kind, args.explore_scale, rng)
             });
             let episode = play(
                 &nets,
@@ -374,9 +385,9 @@ struct Episode {
     info: Vec<std::collections::BTreeMap<String, f64>>,
 }
 
-/// Plays one episode on env 0 of the worker (its other envs, if any, play the same actions
-/// and are ignored): deterministic, or with `explore`'s noise (its kind, the scale of its
-/// draws and its generator).
+/// Plays one episode on env 0 of the worker (its other envs, if any, are ignored):
+/// deterministic, or with `explore`'s noise (its kind, the scale of its draws and its
+/// generator).
 async fn play(
     nets: &Networks,
     client: &mut EnvClient,
