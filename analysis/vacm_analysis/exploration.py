@@ -140,6 +140,7 @@ def episode_rows(grouped: dict[str, dict[str, list[dict]]], margin: float) -> li
                 continue
             for entry in entries:
                 valve = valve_angles(entry)
+                furthest = float(np.nanmax(valve))
                 rows.append(
                     {
                         "policy": policy,
@@ -147,9 +148,9 @@ def episode_rows(grouped: dict[str, dict[str, list[dict]]], margin: float) -> li
                         "label": entry["label"],
                         "success": number(entry.get("success")),
                         "valve_end": float(valve[-1]),
-                        "valve_max": float(np.nanmax(valve)),
+                        "valve_max": furthest,
                         "stop": stop,
-                        "passed": bool(np.nanmax(valve) > stop + margin),
+                        "passed": furthest > stop + margin,
                     }
                 )
     return rows

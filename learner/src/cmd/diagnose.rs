@@ -215,6 +215,14 @@ pub async fn run(args: DiagnoseArgs) -> Result<Vec<Diagnosis>> {
             args.explore_scale
         )));
     }
+    // Refused before a worker starts: a coloured sequence needs two steps or more.
+    if let Some(NoiseKind::Colored { horizon, .. }) = args.explore.map(|e| e.kind(&config)) {
+        if horizon < 2 {
+            return Err(LearnerError::Config(format!(
+                "--explore color=BETA needs the run's sac.noise_horizon of 2 or more, not {horizon}"
+            )));
+        }
+    }
     let command = WorkerCommand::for_run(
         &run,
         &config.run,
@@ -294,18 +302,12 @@ async fn diagnose_all(
     // they were trained: the run's own config decides.
     let (dims, privileged) = dims_of(&spec, config)?;
     let seeds = EnvSeeds::new(config.run.seed, Purpose::EvaluationResets, 0).take(args.episodes);
-    let explore_streams = match args.explore.map(|e| e.kind(config)) {
-        Some(NoiseKind::Colored { horizon, .. }) if horizon < 2 => {
-            return Err(LearnerError::Config(format!(
-                "--explore color=BETA needs the run's sac.noise_horizon of 2 or more, not {horizon}"
-            )))
-        }
-        Some(kind) => Some((
-            kind,
+    let explore_streams = args.explore.map(|e| {
+        (
+            e.kind(config),
             stream(config.run.seed, Purpose::Acting, EXPLORE_STREAMS_FROM),
-        )),
-        None => None,
-    };
+        )
+    });
     let mut out = vec![];
     for (label, env_steps, path) in sources {
         let nets = match path {
