@@ -791,6 +791,15 @@ fn the_learner_trains_every_shape_the_server_serves() {
     );
     assert!(!out.join("checkpoint").exists());
     let _ = std::fs::remove_dir_all(out);
+    // So do the training episodes' reset options.
+    let out = scratch("train-reset-option-refused");
+    let refused = train_on_mock("sac", 100, &out, &["--train-reset-option", "mist=2"]);
+    let stderr = refusal(&refused);
+    assert!(
+        stderr.contains("run.train_reset_options") && stderr.contains("mist"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(out);
 }
 
 /// A child process killed and reaped when dropped, so a failing assertion leaves no

@@ -75,6 +75,20 @@ def _short(text: str, limit: int = 200) -> str:
     return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
+# The info key under which an env reports the action it executed in place of the one sent
+# (StepResult.executed_actions).
+EXECUTED_ACTION = "executed_action"
+
+
+def _executed_action(info: dict[str, Any], shape: tuple[int, ...]) -> np.ndarray:
+    value = np.asarray(info[EXECUTED_ACTION], dtype=np.float32)
+    if value.shape != shape:
+        raise ValueError(f'info["{EXECUTED_ACTION}"] has shape {value.shape}, the action {shape}')
+    if not np.all(np.isfinite(value)):
+        raise ValueError(f'info["{EXECUTED_ACTION}"] is not finite: {value.tolist()}')
+    return value
+
+
 def _scalar_info(info: dict[str, Any]) -> dict[str, float]:
     return {
         key: float(value)
@@ -351,10 +365,14 @@ class EnvService(pb_grpc.EnvServiceServicer):
         terminated = np.zeros(count, np.bool_)
         truncated = np.zeros(count, np.bool_)
         observations, infos, finals, failures = [], [], [], []
+        executed, overridden = actions.astype(np.float32, copy=True), False
         for index, env in enumerate(self.envs):
             try:
                 action = actions[index].astype(self.env_action_dtype, copy=False)
                 observation, reward, term, trunc, info = env.step(action)
+                if EXECUTED_ACTION in info:
+                    executed[index] = _executed_action(info, executed.shape[1:])
+                    overridden = True
                 if term or trunc:
                     final_observation = observation
                     observation, reset_info = env.reset(options=self.reset_options[index])
@@ -367,7 +385,10 @@ class EnvService(pb_grpc.EnvServiceServicer):
             rewards[index], terminated[index], truncated[index] = reward, term, trunc
             observations.append(observation)
             infos.append(info)
-        return self._result(observations, rewards, terminated, truncated, infos, finals, failures)
+        result = self._result(observations, rewards, terminated, truncated, infos, finals, failures)
+        if overridden:
+            result.executed_actions.CopyFrom(to_tensor(executed))
+        return result
 
     def _recover(self, index: int):
         """Resets a failed env; remakes it if even the reset fails."""

@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from envserver import assets, lod
+from envserver.policies import gait_joint_targets
 from envserver.render import QUALITIES as RENDER_QUALITIES
 from envserver.render import FrameRenderer
 from envserver.visual_changes import (
@@ -200,6 +201,27 @@ def reset_scenario(
     return current if scenario is None else check_scenario(scenario)
 
 
+# Reset options of the scripted behaviour (see the env's docstring, "Scripted episodes").
+SCRIPTED_OPTIONS = ("scripted_episodes", "scripted_noise")
+# Std of the gait's action noise, in half-ranges of the action. 0: the gait is fragile, and
+# even 0.02 stops it near 2.1 rad (a third of a turn) in 10 of 12 seeds; noiseless it turns
+# the valve 4.18 rad in 80 steps.
+DEFAULT_SCRIPTED_NOISE = 0.0
+
+
+def scripted_options(options: dict[str, Any] | None) -> tuple[int, float]:
+    """``(scripted_episodes, scripted_noise)`` of a reset's options, ValueError naming a bad
+    one."""
+    options = dict(options or {})
+    episodes, noise = options.get("scripted_episodes", 0), options.get("scripted_noise")
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 0:
+        raise ValueError(f"scripted_episodes must be an integer >= 0, got {episodes!r}")
+    noise = DEFAULT_SCRIPTED_NOISE if noise is None else noise
+    if isinstance(noise, bool) or not isinstance(noise, int | float) or not 0 <= noise <= 10:
+        raise ValueError(f"scripted_noise must be a number within 0-10, got {noise!r}")
+    return episodes, float(noise)
+
+
 def check_valve_start(start: str) -> str:
     """``start`` if it is one of ``VALVE_STARTS``, else ValueError naming it."""
     if start not in VALVE_STARTS:
@@ -283,6 +305,22 @@ class ValveScrewEnv(gym.Env):
     start at one angle drawn uniformly from [-pi, pi) by the seeded generator, as ROBEL's
     ``DClawScrewRandom`` does; ``reset(options={"valve_start": ...})`` overrides it for that
     reset only.
+
+    ## Scripted episodes
+
+    ``reset(seed=..., options={"scripted_episodes": K})`` makes this env's next K episodes
+    (this one and the K - 1 unseeded resets after it, a worker's autoresets) play DESIGN.md's
+    open-loop gait (:func:`envserver.policies.gait_joint_targets`) in place of the actions
+    sent, with Gaussian noise of ``scripted_noise`` half-ranges of the action per dimension
+    (default 0: the gait itself, which turns the valve 4.18 rad in 80 steps; even 0.02 stops
+    it near 2.1 rad in most seeds), clipped to the action space, from a generator seeded by
+    the reset's seed.
+    Every step of such an episode reports the action it executed as
+    ``info["executed_action"]`` (float32, the action's shape), which the service sends as
+    ``StepResult.executed_actions``, so that a learner's replay holds what was played. A
+    seeded reset without the option plays none: an evaluation's resets never carry it. It
+    puts episodes that turn the valve past where early policies stop into a learner's replay
+    (docs/decisions.md); the scene, rewards and frames are those of any episode.
 
     ## Episode end
 
@@ -418,6 +456,9 @@ class ValveScrewEnv(gym.Env):
         self._frame: np.ndarray | None = None
         self._visual_params: dict[str, Any] = {}
         self._part_of_object: dict[int, np.ndarray] | None = None
+        self._scripted_left = 0  # episodes still to play the gait, this one included
+        self._scripted_noise = DEFAULT_SCRIPTED_NOISE
+        self._scripted_rng = np.random.default_rng(0)
 
     # -- task ------------------------------------------------------------------------------
 
@@ -462,8 +503,17 @@ class ValveScrewEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        self.scenario = reset_scenario(options, self.scenario, also_valid=("valve_start",))
+        self.scenario = reset_scenario(
+            options, self.scenario, also_valid=("valve_start", *SCRIPTED_OPTIONS)
+        )
         start = check_valve_start(dict(options or {}).get("valve_start", self.valve_start))
+        scripted_episodes, self._scripted_noise = scripted_options(options)
+        if seed is not None:
+            self._scripted_left = scripted_episodes
+            # Its own stream: the visual changes draw the same with or without a script.
+            self._scripted_rng = np.random.default_rng([seed, 0x5C])
+        else:
+            self._scripted_left = max(self._scripted_left - 1, 0)
         mujoco, data = self._mujoco, self.data
         mujoco.mj_resetData(self.model, data)
         self._visual_params = self.visuals.begin_episode(self.scenario, self.np_random)
@@ -477,11 +527,17 @@ class ValveScrewEnv(gym.Env):
         self._steps = 0
         return self._observe(), self._info()
 
+    @property
+    def scripted(self) -> bool:
+        """Whether this episode plays the scripted gait (see "Scripted episodes")."""
+        return self._scripted_left > 0
+
     def step(self, action):
         check_steppable(self._steps, self.episode_steps)
-        self.physics_step(
-            clipped_action(action, self.action_space, f"action_mode={self.action_mode!r}")
-        )
+        action = clipped_action(action, self.action_space, f"action_mode={self.action_mode!r}")
+        if self.scripted:
+            action = self._scripted_action()
+        self.physics_step(action)
         self._steps += 1
         self._visual_params = self.visuals.on_step(self.scenario, self._steps, self.np_random)
         observation = self._observe()
@@ -493,7 +549,17 @@ class ValveScrewEnv(gym.Env):
             fast = claw_qvel[np.abs(claw_qvel) >= VELOCITY_COST_THRESHOLD]
             reward -= VELOCITY_COST * np.linalg.norm(fast)
         truncated = self._steps >= self.episode_steps
-        return observation, float(reward), False, truncated, self._info()
+        info = self._info()
+        if self.scripted:
+            info["executed_action"] = action.astype(np.float32)
+        return observation, float(reward), False, truncated, info
+
+    def _scripted_action(self) -> np.ndarray:
+        """The gait's action at this step, with the scripted noise, in the action space."""
+        gait = self.action_for_targets(gait_joint_targets(self._steps)).astype(np.float64)
+        low, high = self.action_space.low, self.action_space.high
+        noise = self._scripted_rng.normal(0.0, self._scripted_noise, gait.shape)
+        return np.clip(gait + noise * (high - low) / 2, low, high)
 
     def render(self):
         return None if self._frame is None else self._frame.copy()

@@ -153,6 +153,34 @@ def test_an_autoreset_keeps_the_last_resets_options(worker):
     assert next_starts(responses[5].result) == [0.0, 0.0]
 
 
+def test_executed_actions_are_sent_where_an_env_played_others(worker):
+    """A scripted env's played actions come back as StepResult.executed_actions, the other
+    envs' rows as sent; a step where every env played what it was sent carries none."""
+    address, _ = worker(VALVE_SCREW_ID, 2, episode_steps=2)
+    scripted = json.dumps({"scripted_episodes": 1})
+    sent = np.full((2, 6), 0.25, np.float32)
+    responses = run_session(
+        address,
+        [
+            {
+                "reset": pb.ResetRequest(
+                    envs=[pb.EnvReset(seed=3, options_json=scripted), pb.EnvReset(seed=4)]
+                )
+            },
+            step_request(sent),
+            step_request(sent),
+            step_request(sent),  # after the autoreset: env 0's count is used up
+        ],
+    )
+    assert not responses[0].result.HasField("executed_actions")
+    for response in responses[1:3]:
+        executed = from_tensor(response.result.executed_actions)
+        assert executed.shape == (2, 6)
+        assert not np.allclose(executed[0], sent[0])
+        np.testing.assert_array_equal(executed[1], sent[1])
+    assert not responses[3].result.HasField("executed_actions")
+
+
 def test_mock_service_equals_in_process(worker):
     address, _ = worker(MOCK_ID, 4, episode_steps=30)
     assert compare_with_in_process(address, MOCK_ID, 4, steps=100, seed=1, episode_steps=30) == 12

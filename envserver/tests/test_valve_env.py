@@ -1,6 +1,7 @@
 """The valve env's task: API, physics, reward, success rate, bounds and bad input."""
 
 import ast
+import re
 
 import gymnasium as gym
 import mujoco
@@ -317,12 +318,80 @@ def test_bad_reset_options(make_env):
         env.reset(seed=0, options={"scenario": "night"})
     with pytest.raises(
         ValueError,
-        match=r"unknown reset option\(s\) \['speed'\]; valid: \['scenario', 'valve_start'\]",
+        match=r"unknown reset option\(s\) \['speed'\]; valid: \['scenario', 'valve_start', "
+        r"'scripted_episodes', 'scripted_noise'\]",
     ):
         env.reset(seed=0, options={"speed": 2})
     _, info = env.reset(seed=0, options={"scenario": "object_change"})
     assert info["scenario"] == "object_change"
     assert info["visual"]["marker_mode"] in ("recolor", "remove", "cover")
+
+
+def play(env, steps, action=None):
+    """Steps ``env`` ``steps`` times with ``action`` (zeros by default); the infos."""
+    action = np.zeros(env.action_space.shape, np.float32) if action is None else action
+    return [env.step(action)[4] for _ in range(steps)]
+
+
+def test_scripted_episodes_play_the_gait_and_report_it(make_env):
+    """scripted_episodes=1: the first episode after a seeded reset plays the gait whatever
+    is sent, and says what it played; the autoreset after it and a seeded reset without the
+    option play what they are sent."""
+    env = make_env(episode_steps=80)
+    options = {"scripted_episodes": 1}
+    env.reset(seed=4, options=options)
+    infos = play(env, 80)
+    executed = np.array([info["executed_action"] for info in infos])
+    assert executed.shape == (80, 6) and executed.dtype == np.float32
+    assert np.all((executed >= 0) & (executed <= 1))
+    assert np.abs(executed).sum() > 10  # not the zeros sent
+    assert infos[-1]["valve_angle"] > 4.0  # the gait's turn, past every learnt stop
+    # With noise: seeded, the same reset plays the same noise, another seed other noise.
+    noisy = {"scripted_episodes": 1, "scripted_noise": 0.1}
+    played = []
+    for seed in (4, 4, 5):
+        env.reset(seed=seed, options=noisy)
+        played.append(np.array([info["executed_action"] for info in play(env, 80)]))
+    np.testing.assert_array_equal(played[0], played[1])
+    assert not np.array_equal(played[0], played[2])
+    assert not np.array_equal(played[0], executed)
+    # The worker's autoreset: unseeded, the same options, the count used up.
+    env.reset(options=options)
+    assert not env.unwrapped.scripted
+    later = play(env, 80)
+    assert all("executed_action" not in info for info in later)
+    assert abs(later[-1]["valve_angle"]) < 0.5  # zeros do not turn it
+    env.reset(seed=4)
+    assert not env.unwrapped.scripted
+
+
+def test_scripted_episodes_count_through_autoresets(make_env):
+    env = make_env(episode_steps=2)
+    options = {"scripted_episodes": 2}
+    env.reset(seed=0, options=options)
+    played = []
+    for _ in range(3):
+        played.append(env.unwrapped.scripted)
+        play(env, 2)
+        env.reset(options=options)
+    assert played == [True, True, False]
+    # Without noise (the default) the gait itself.
+    env.reset(seed=0, options={"scripted_episodes": 1})
+    first = play(env, 1)[0]["executed_action"]
+    np.testing.assert_allclose(first, gait_action(env, 0), atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"scripted_episodes": -1}, "scripted_episodes must be an integer >= 0, got -1"),
+        ({"scripted_episodes": 1.5}, "scripted_episodes must be an integer >= 0, got 1.5"),
+        ({"scripted_noise": "loud"}, "scripted_noise must be a number within 0-10, got 'loud'"),
+    ],
+)
+def test_bad_scripted_options_are_named(make_env, options, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        make_env().reset(seed=0, options=options)
 
 
 def test_random_valve_start_holds_for_its_reset_only(make_env):

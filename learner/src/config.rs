@@ -249,6 +249,13 @@ pub struct RunConfig {
     /// plays the training episodes' env. The env must accept them: it is asked once, at
     /// start. `vacm eval` does not read them (its `--env-option` sets the env it scores on).
     pub eval_reset_options: Vec<String>,
+    /// Reset options of the training episodes, as KEY=VALUE (read as `eval_reset_options`
+    /// are), sent with each training reset: at the run's start and after each evaluation
+    /// round, and held by the worker's autoresets in between. `scripted_episodes=1` has the
+    /// valve env play its scripted gait in each env's first episode after such a reset (off:
+    /// docs/decisions.md); the replay stores the actions an env reports it executed. The env
+    /// must accept them: it is asked once, at start.
+    pub train_reset_options: Vec<String>,
     /// Total env steps.
     pub steps: u64,
     /// Seconds of wall time after which the run ends as if it had reached `steps`: final
@@ -304,6 +311,7 @@ impl Default for RunConfig {
             env_addr: vec![],
             env_options: vec![],
             eval_reset_options: vec![],
+            train_reset_options: vec![],
             steps: 200_000,
             wall_time_limit_s: 0.0,
             seed: 0,
@@ -425,6 +433,7 @@ impl Config {
             return bad("sac.replay_capacity must be >= 1000".into());
         }
         reset_options_json(&self.run.eval_reset_options)?;
+        reset_options_json(&self.run.train_reset_options)?;
         if !matches!(self.run.device.as_str(), "cpu" | "cuda") {
             return bad(format!(
                 "run.device must be cpu or cuda, got {}",

@@ -55,6 +55,10 @@ pub struct TrainArgs {
     /// --eval-reset-option valve_start=fixed beside --env-option valve_start=random.
     #[arg(long = "eval-reset-option")]
     pub eval_reset_option: Vec<String>,
+    /// Reset option of the training episodes, KEY=VALUE (repeatable), e.g.
+    /// --train-reset-option scripted_episodes=1 (the valve env's scripted gait).
+    #[arg(long = "train-reset-option")]
+    pub train_reset_option: Vec<String>,
     /// cpu or cuda.
     #[arg(long)]
     pub device: Option<String>,
@@ -146,6 +150,9 @@ pub fn build_config(args: &TrainArgs) -> Result<(Config, RunDir, bool)> {
     }
     if !args.eval_reset_option.is_empty() {
         config.run.eval_reset_options = args.eval_reset_option.clone();
+    }
+    if !args.train_reset_option.is_empty() {
+        config.run.train_reset_options = args.train_reset_option.clone();
     }
     if let Some(device) = &args.device {
         config.run.device = device.clone();

@@ -22,6 +22,9 @@ pub struct Batch {
     pub finals: Vec<Final>,
     /// (env index, message) of envs that raised.
     pub failures: Vec<(usize, String)>,
+    /// K x du in the env's bounds: the actions the envs executed, where an env played
+    /// others than it was sent (StepResult.executed_actions); None when all played theirs.
+    pub executed: Option<Vec<f32>>,
 }
 
 /// An ended episode's last observation, and the info of the reset that followed it.
@@ -125,6 +128,17 @@ impl Batch {
                 vector,
                 reset_info,
             });
+        }
+        if let Some(t) = &result.executed_actions {
+            let executed = f32s(t, "executed_actions")?;
+            if executed.len() != k * spec.action_dim {
+                return Err(LearnerError::Protocol(format!(
+                    "executed_actions has {} values, expected {k} envs x {} action dimensions",
+                    executed.len(),
+                    spec.action_dim
+                )));
+            }
+            batch.executed = Some(executed);
         }
         batch.failures = result
             .failures

@@ -47,6 +47,20 @@ impl ActionBounds {
         let bound = |values: &[f32]| Tensor::from_slice(values).to_device(squashed.device());
         to_bounds(squashed, &bound(&self.low), &bound(&self.high))
     }
+
+    /// The inverse of `to_env` for actions in the env's bounds (K x du, row-major), clamped
+    /// into [-1, 1]: how the replay stores actions an env executed in place of ours.
+    pub fn to_squashed(&self, actions: &[f32]) -> Vec<f32> {
+        let du = self.dims();
+        actions
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| {
+                let (low, high) = (self.low[i % du], self.high[i % du]);
+                (2.0 * (a - low) / (high - low) - 1.0).clamp(-1.0, 1.0)
+            })
+            .collect()
+    }
 }
 
 /// K envs' actions.
@@ -269,6 +283,20 @@ mod tests {
             &bounds,
         );
         assert!(acted.states_before.iter().any(|&s| s != 0.0));
+    }
+
+    #[test]
+    fn executed_actions_map_back_into_the_squashed_space() {
+        let bounds = ActionBounds::new(&[0.0, -2.0], &[1.0, 2.0]);
+        // Two envs: the bounds' ends, their middles, and values outside them (clamped).
+        let squashed = bounds.to_squashed(&[0.0, 2.0, 0.5, 0.0, 1.5, -3.0]);
+        assert_eq!(squashed, [-1.0, 1.0, 0.0, 0.0, 1.0, -1.0]);
+        // The inverse of `to_env` inside the bounds.
+        let u = [0.3f32, -0.7];
+        let env = to_vec(&bounds.to_env(&Tensor::from_slice(&u).view([1, 2])));
+        for (back, u) in bounds.to_squashed(&env).iter().zip(u) {
+            assert!((back - u).abs() < 1e-6, "{back} from {u}");
+        }
     }
 
     #[test]

@@ -318,18 +318,30 @@ impl TrainingEnvs {
     ) -> Result<Vec<FinishedEpisode>> {
         let (state, du) = (ctx.state_size(), ctx.common.dims.action as usize);
         let success = next.info("success");
+        // Where an env played other actions than ours, the replay holds what it played.
+        let executed = next
+            .executed
+            .as_ref()
+            .map(|a| ctx.common.bounds.to_squashed(a));
+        let actions = executed.as_deref().unwrap_or(acted.squashed.as_slice());
         for (i, collector) in self.collectors.iter_mut().enumerate() {
             let state_before = if state > 0 {
                 &acted.states_before[i * state..(i + 1) * state]
             } else {
                 &[]
             };
+            let action = &actions[i * du..(i + 1) * du];
             collector.record(Transition {
                 state_before,
-                action: &acted.squashed[i * du..(i + 1) * du],
+                action,
                 reward: next.rewards[i],
                 terminal: next.terminated[i],
                 success: success.map(|s| s[i]),
+                executed_other: executed.is_some()
+                    && action
+                        .iter()
+                        .zip(&acted.squashed[i * du..(i + 1) * du])
+                        .any(|(a, b)| (a - b).abs() > 1e-6),
             });
         }
         for (i, message) in &next.failures {
@@ -401,7 +413,8 @@ async fn train(ctx: &ActorContext, client: &mut EnvClient, state: &mut ActorStat
     state.seeds.skip(skipped * k as u64);
     ctx.resets.fetch_add(1, Ordering::SeqCst);
     let seeds = state.seeds.take(k);
-    let mut batch = client.reset(&seeds, "").await?;
+    let options = reset_options_json(&ctx.common.config.run.train_reset_options)?;
+    let mut batch = client.reset_with_options(&seeds, "", &options).await?;
     let mut envs = TrainingEnvs::start(ctx, k, &batch, &mut state.rng);
     let sac = &ctx.common.config.sac;
     while !ctx.common.coordination.stopping() && !ctx.evaluation_pending(state.evaluations_done) {
@@ -597,6 +610,31 @@ mod tests {
         let mut broken = observations(2, 4);
         broken.terminated[1] = true;
         assert!(envs.after_step(&ctx, &acted, &broken, &mut rng).is_err());
+    }
+
+    #[test]
+    fn the_replay_stores_the_actions_an_env_executed() {
+        let (ctx, _received) = context();
+        let mut rng = stream(0, Purpose::Acting, 0);
+        let reset = observations(2, 1);
+        let mut envs = TrainingEnvs::start(&ctx, 2, &reset, &mut rng);
+        // Env 0 played its own actions (the bounds are [0, 1]); env 1's row is ours.
+        let acted = ctx.act(&reset, envs.window.as_mut(), Choice::Deterministic);
+        let mut next = observations(2, 2);
+        let mut executed = vec![0.75; 6];
+        executed.extend_from_slice(&acted.actions[6..]);
+        next.executed = Some(executed);
+        next.truncated = vec![true, true];
+        next.finals = vec![ended(0, 3, 0.0), ended(1, 3, 0.0)];
+        let finished = envs.after_step(&ctx, &acted, &next, &mut rng).unwrap();
+        assert_eq!(finished[0].episode.actions, [0.5; 6]);
+        assert_eq!(
+            (finished[0].executed_steps, finished[1].executed_steps),
+            (1, 0)
+        );
+        for (stored, ours) in finished[1].episode.actions.iter().zip(&acted.squashed[6..]) {
+            assert!((stored - ours).abs() < 1e-6, "{stored} against {ours}");
+        }
     }
 
     #[test]

@@ -23,6 +23,8 @@ pub struct Transition<'a> {
     pub terminal: bool,
     /// The env's `success` info for this step, when it reports one.
     pub success: Option<f64>,
+    /// The env executed another action than ours (`action` is the one it executed).
+    pub executed_other: bool,
 }
 
 /// An episode handed to the learner.
@@ -33,6 +35,8 @@ pub struct FinishedEpisode {
     pub success: f64,
     /// Sum of the rewards (eq. 5).
     pub ret: f64,
+    /// Transitions whose action the env executed in place of ours.
+    pub executed_steps: usize,
 }
 
 #[derive(Debug)]
@@ -40,6 +44,7 @@ pub struct EpisodeCollector {
     layout: Layout,
     episode: Episode,
     successes: Vec<f64>,
+    executed_steps: usize,
 }
 
 impl EpisodeCollector {
@@ -49,6 +54,7 @@ impl EpisodeCollector {
             layout,
             episode: Episode::default(),
             successes: vec![],
+            executed_steps: 0,
         };
         collector.observe(first);
         collector
@@ -74,6 +80,7 @@ impl EpisodeCollector {
         if let Some(success) = step.success {
             self.successes.push(success);
         }
+        self.executed_steps += usize::from(step.executed_other);
     }
 
     pub fn transitions(&self) -> usize {
@@ -96,6 +103,7 @@ impl EpisodeCollector {
             episode: self.episode,
             success,
             ret,
+            executed_steps: self.executed_steps,
         }
     }
 }
@@ -135,6 +143,7 @@ mod tests {
                 reward: 2.0,
                 terminal: false,
                 success: Some(t as f64 / 10.0),
+                executed_other: t == 2,
             });
             if t < 5 {
                 let (image, vector, privileged) = frame(t);
@@ -163,6 +172,7 @@ mod tests {
         assert_eq!(&episode.states[10..], &[0.0, 0.0]);
         assert_eq!(finished.ret, 10.0);
         assert!((finished.success - 0.3).abs() < 1e-12);
+        assert_eq!(finished.executed_steps, 1);
         let mut replay = Replay::new(LAYOUT, 100);
         replay.push(episode); // asserts every length
         assert_eq!(replay.transitions(), 5);

@@ -386,6 +386,7 @@ impl Learner {
             worker,
             session,
             steps: finished.episode.transitions(),
+            executed_steps: finished.executed_steps,
         })
     }
 
@@ -558,6 +559,7 @@ mod tests {
                 episode: crate::algo::replay::fixtures::random_episode(layout, &mut rng),
                 success: 0.5,
                 ret: 1.0,
+                executed_steps: 0,
             };
             sender
                 .send(ActorMessage::Episode {

@@ -5,7 +5,9 @@
 //! its numeric fields.
 //! - `episode` (`EpisodeRecord`): `env_steps`, `return` (sum of eq. 5 rewards), `success`
 //!   (mean of eq. 6 over the episode), `worker` (slot), `session` (the slot's Session, 1,
-//!   2, ...), `steps` (transitions).
+//!   2, ...), `steps` (transitions), `executed_steps` (transitions whose action the env
+//!   executed in place of the learner's and reported, a scripted behaviour: the replay
+//!   holds the executed one).
 //! - `train` (`TrainRecord`, every 100 updates): `env_steps`, `updates`, `critic_loss`,
 //!   `actor_loss`, `alpha`, `alpha_loss`, `q_mean`, `entropy` (of the policy, nats),
 //!   `critic_grad_norm` (before the clip at `sac.grad_clip`), `auxiliary_loss` (MSE of the
@@ -118,6 +120,7 @@ pub struct EpisodeRecord {
     pub worker: usize,
     pub session: u64,
     pub steps: usize,
+    pub executed_steps: usize,
 }
 record!(EpisodeRecord, "episode");
 

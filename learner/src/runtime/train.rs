@@ -209,29 +209,34 @@ async fn first_spec(addresses: &[String], deadline: Duration) -> Result<(&str, W
 }
 
 /// Asks the worker at `address` (the first that answered) to reset its envs once with
-/// `run.eval_reset_options`, so that options the env refuses end the run at its start, with
-/// the env's reason, instead of dropping the worker at every evaluation round.
-async fn check_eval_reset_options(
-    config: &Config,
-    address: &str,
-    deadline: Duration,
-) -> Result<()> {
-    let options = reset_options_json(&config.run.eval_reset_options)?;
-    if options.is_empty() {
-        return Ok(());
-    }
-    let mut client = EnvClient::connect(address, deadline).await?;
-    let seeds = vec![0; client.spec.num_envs];
-    match client.reset_with_options(&seeds, "", &options).await {
-        Ok(_) => Ok(()),
-        Err(LearnerError::Rpc { status, .. }) if status.code() == tonic::Code::InvalidArgument => {
-            Err(LearnerError::Config(format!(
-                "run.eval_reset_options {options}: the env refuses them: {}",
-                status.message()
-            )))
+/// `run.eval_reset_options`, and once with `run.train_reset_options`, so that options the
+/// env refuses end the run at its start, with the env's reason, instead of dropping the
+/// worker at every reset.
+async fn check_reset_options(config: &Config, address: &str, deadline: Duration) -> Result<()> {
+    for (name, list) in [
+        ("run.eval_reset_options", &config.run.eval_reset_options),
+        ("run.train_reset_options", &config.run.train_reset_options),
+    ] {
+        let options = reset_options_json(list)?;
+        if options.is_empty() {
+            continue;
         }
-        Err(e) => Err(e),
+        let mut client = EnvClient::connect(address, deadline).await?;
+        let seeds = vec![0; client.spec.num_envs];
+        match client.reset_with_options(&seeds, "", &options).await {
+            Ok(_) => {}
+            Err(LearnerError::Rpc { status, .. })
+                if status.code() == tonic::Code::InvalidArgument =>
+            {
+                return Err(LearnerError::Config(format!(
+                    "{name} {options}: the env refuses them: {}",
+                    status.message()
+                )));
+            }
+            Err(e) => return Err(e),
+        }
     }
+    Ok(())
 }
 
 async fn run_with_workers(
@@ -245,7 +250,7 @@ async fn run_with_workers(
     // The first worker's spec sets the sizes; the others must match it.
     let (answered, spec) = first_spec(addresses, deadline).await?;
     let (dims, privileged) = dims_of(&spec, config)?;
-    check_eval_reset_options(config, answered, deadline).await?;
+    check_reset_options(config, answered, deadline).await?;
     info!(env = %spec.env_id, workers = addresses.len(), k = spec.num_envs, ?dims, "env workers ready");
     if spec.critic_info_keys.is_empty() && config.sac.asymmetric_critic {
         info!(

@@ -133,7 +133,7 @@ class SessionResponse(_message.Message):
     def __init__(self, id: _Optional[int] = ..., result: _Optional[_Union[StepResult, _Mapping]] = ...) -> None: ...
 
 class StepResult(_message.Message):
-    __slots__ = ("observation", "reward", "terminated", "truncated", "final_observations", "info", "failures")
+    __slots__ = ("observation", "reward", "terminated", "truncated", "final_observations", "info", "failures", "executed_actions")
     OBSERVATION_FIELD_NUMBER: _ClassVar[int]
     REWARD_FIELD_NUMBER: _ClassVar[int]
     TERMINATED_FIELD_NUMBER: _ClassVar[int]
@@ -141,6 +141,7 @@ class StepResult(_message.Message):
     FINAL_OBSERVATIONS_FIELD_NUMBER: _ClassVar[int]
     INFO_FIELD_NUMBER: _ClassVar[int]
     FAILURES_FIELD_NUMBER: _ClassVar[int]
+    EXECUTED_ACTIONS_FIELD_NUMBER: _ClassVar[int]
     observation: _containers.RepeatedCompositeFieldContainer[NamedTensor]
     reward: Tensor
     terminated: Tensor
@@ -148,7 +149,8 @@ class StepResult(_message.Message):
     final_observations: _containers.RepeatedCompositeFieldContainer[FinalObservation]
     info: _containers.RepeatedCompositeFieldContainer[NamedTensor]
     failures: _containers.RepeatedCompositeFieldContainer[EnvFailure]
-    def __init__(self, observation: _Optional[_Iterable[_Union[NamedTensor, _Mapping]]] = ..., reward: _Optional[_Union[Tensor, _Mapping]] = ..., terminated: _Optional[_Union[Tensor, _Mapping]] = ..., truncated: _Optional[_Union[Tensor, _Mapping]] = ..., final_observations: _Optional[_Iterable[_Union[FinalObservation, _Mapping]]] = ..., info: _Optional[_Iterable[_Union[NamedTensor, _Mapping]]] = ..., failures: _Optional[_Iterable[_Union[EnvFailure, _Mapping]]] = ...) -> None: ...
+    executed_actions: Tensor
+    def __init__(self, observation: _Optional[_Iterable[_Union[NamedTensor, _Mapping]]] = ..., reward: _Optional[_Union[Tensor, _Mapping]] = ..., terminated: _Optional[_Union[Tensor, _Mapping]] = ..., truncated: _Optional[_Union[Tensor, _Mapping]] = ..., final_observations: _Optional[_Iterable[_Union[FinalObservation, _Mapping]]] = ..., info: _Optional[_Iterable[_Union[NamedTensor, _Mapping]]] = ..., failures: _Optional[_Iterable[_Union[EnvFailure, _Mapping]]] = ..., executed_actions: _Optional[_Union[Tensor, _Mapping]] = ...) -> None: ...
 
 class FinalObservation(_message.Message):
     __slots__ = ("env_index", "observation", "reset_info")
