@@ -204,8 +204,8 @@ def reset_scenario(
 # Reset options of the scripted behaviour (see the env's docstring, "Scripted episodes").
 SCRIPTED_OPTIONS = ("scripted_episodes", "scripted_noise")
 # Std of the gait's action noise, in half-ranges of the action. 0: the gait is fragile, and
-# even 0.02 stops it near 2.1 rad (a third of a turn) in 10 of 12 seeds; noiseless it turns
-# the valve 4.18 rad in 80 steps.
+# even 0.01 stops it at 2.1-2.3 rad (a third of a turn) in 5 of 12 seeds, 0.02 in 8 of 12;
+# noiseless it turns the valve 4.18 rad in 80 steps.
 DEFAULT_SCRIPTED_NOISE = 0.0
 
 
@@ -313,7 +313,7 @@ class ValveScrewEnv(gym.Env):
     open-loop gait (:func:`envserver.policies.gait_joint_targets`) in place of the actions
     sent, with Gaussian noise of ``scripted_noise`` half-ranges of the action per dimension
     (default 0: the gait itself, which turns the valve 4.18 rad in 80 steps; even 0.02 stops
-    it near 2.1 rad in most seeds), clipped to the action space, from a generator seeded by
+    it near 2.1 rad in 8 of 12 seeds), clipped to the action space, from a generator seeded by
     the reset's seed.
     Every step of such an episode reports the action it executed as
     ``info["executed_action"]`` (float32, the action's shape), which the service sends as
