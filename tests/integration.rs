@@ -134,8 +134,11 @@ fn trains_and_reads_pixels(model: &str) {
             "run.keep_checkpoints=true",
             "--set",
             "run.checkpoint_every=1000",
-            // The mock's own scene, asked for explicitly: an option the env accepts.
+            // The mock's own scene, asked for explicitly: an option the env accepts, for
+            // the evaluation's resets and the training's (both checked in one session).
             "--eval-reset-option",
+            "scenario=base",
+            "--train-reset-option",
             "scenario=base",
         ]
     } else {
@@ -170,6 +173,7 @@ fn trains_and_reads_pixels(model: &str) {
     assert!(config.contains(&format!("kind = \"{model}\"")) && config.contains("seed = 1"));
     if model == "sac" {
         assert!(config.contains(r#"eval_reset_options = ["scenario=base"]"#));
+        assert!(config.contains(r#"train_reset_options = ["scenario=base"]"#));
     }
     let run: Value = serde_json::from_str(
         std::fs::read_to_string(out.join("runs.jsonl"))
@@ -799,6 +803,7 @@ fn the_learner_trains_every_shape_the_server_serves() {
         stderr.contains("run.train_reset_options") && stderr.contains("mist"),
         "{stderr}"
     );
+    assert!(!out.join("checkpoint").exists());
     let _ = std::fs::remove_dir_all(out);
 }
 

@@ -39,6 +39,15 @@ def test_curves_write_image_and_data(tmp_path):
     assert float(evaluation_a["wall_s"]) == 500.0
 
 
+def test_episodes_an_env_played_itself_are_not_the_policys_curve(tmp_path):
+    run = fake_run(tmp_path / "scripted", [0.4] * 6)
+    with open(run / "metrics.jsonl", "a") as out:
+        scripted = {"kind": "episode", "env_steps": 500, "success": 0.885, "executed_steps": 80}
+        out.write(json.dumps(scripted | {"time": 1100.0}) + "\n")
+    curve = plots.run_curve(run)
+    assert [s for _, _, s in curve.train] == [0.4] * 6
+
+
 def test_a_resumed_runs_wall_time_leaves_out_its_pause(tmp_path):
     run = tmp_path / "resumed"
     run.mkdir()

@@ -4,8 +4,9 @@
     python -m vacm_analysis curves RUN OLD-FIGURE.csv:OLD-RUN --out curves.png
 
 Learning curves: success rate (eq. 6, mean over each episode) against env steps and against
-wall time, one line per run (training episodes smoothed over 20 episodes; deterministic
-evaluations as markers, the one whose weights the run kept in ``best/`` as a star).
+wall time, one line per run (training episodes smoothed over 20 episodes, leaving out the
+ones an env played itself, ``executed_steps`` > 0, such as the valve's scripted episodes;
+deterministic evaluations as markers, the one whose weights the run kept in ``best/`` as a star).
 Also writes the plotted data as ``curves.csv`` beside the image; a run whose folder is gone
 is drawn again from such a CSV (``FIGURE.csv:RUN``, the CSV's ``run`` column).
 
@@ -30,6 +31,12 @@ from pathlib import Path
 import numpy as np
 
 from vacm_analysis.tables import write_csv
+
+
+def policy_episodes(metrics: dict[str, list[dict]]) -> list[dict]:
+    """The training episodes the learner's policy played: not those whose env played its own
+    actions (``executed_steps`` > 0, a scripted behaviour), which measure the script."""
+    return [e for e in metrics.get("episode", []) if not e.get("executed_steps", 0)]
 
 
 def read_metrics(run: Path) -> dict[str, list[dict]]:
@@ -111,7 +118,7 @@ def run_curve(run: Path) -> Curve:
 
     curve = Curve(run.name)
     curve.machines = list(dict.fromkeys(i["cpu"] for i in invocations if i.get("cpu")))
-    curve.train = [(e["env_steps"], hours(e), e["success"]) for e in metrics.get("episode", [])]
+    curve.train = [(e["env_steps"], hours(e), e["success"]) for e in policy_episodes(metrics)]
     evals = metrics.get("eval", [])
     curve.evals = [(e["env_steps"], hours(e), e["success_mean"]) for e in evals]
     best = read_best(run)
@@ -236,7 +243,7 @@ def gaps(runs: list[Path], after: int, width: int = 2500) -> list[dict]:
     for run in runs:
         metrics = read_metrics(run)
         evals = binned_success(metrics.get("eval", []), after, width, "success_mean")
-        curves_of[run.name] = (evals, binned_success(metrics.get("episode", []), after, width))
+        curves_of[run.name] = (evals, binned_success(policy_episodes(metrics), after, width))
     if len(curves_of) != len(runs):
         raise ValueError("runs must have distinct folder names")
     rows = []

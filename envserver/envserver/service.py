@@ -365,14 +365,16 @@ class EnvService(pb_grpc.EnvServiceServicer):
         terminated = np.zeros(count, np.bool_)
         truncated = np.zeros(count, np.bool_)
         observations, infos, finals, failures = [], [], [], []
-        executed, overridden = actions.astype(np.float32, copy=True), False
+        executed = None  # the actions sent, with the rows the envs played otherwise
         for index, env in enumerate(self.envs):
             try:
                 action = actions[index].astype(self.env_action_dtype, copy=False)
                 observation, reward, term, trunc, info = env.step(action)
                 if EXECUTED_ACTION in info:
-                    executed[index] = _executed_action(info, executed.shape[1:])
-                    overridden = True
+                    played = _executed_action(info, actions.shape[1:])
+                    if executed is None:
+                        executed = actions.astype(np.float32, copy=True)
+                    executed[index] = played
                 if term or trunc:
                     final_observation = observation
                     observation, reset_info = env.reset(options=self.reset_options[index])
@@ -386,7 +388,7 @@ class EnvService(pb_grpc.EnvServiceServicer):
             observations.append(observation)
             infos.append(info)
         result = self._result(observations, rewards, terminated, truncated, infos, finals, failures)
-        if overridden:
+        if executed is not None:
             result.executed_actions.CopyFrom(to_tensor(executed))
         return result
 

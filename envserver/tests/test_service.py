@@ -17,7 +17,7 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 
 from envserver.registration import MOCK_ID, VALVE_SCREW_ID
 from envserver.remote import RemoteEnvError, RemoteVectorEnv
-from envserver.service import MAX_MESSAGE_BYTES, EnvService, SpaceError
+from envserver.service import MAX_MESSAGE_BYTES, EnvService, SpaceError, _executed_action
 from envserver.tensors import from_tensor, to_tensor
 from envserver.valve_env import CRITIC_INFO_KEYS
 from vacm.env.v1 import env_service_pb2 as pb
@@ -179,6 +179,17 @@ def test_executed_actions_are_sent_where_an_env_played_others(worker):
         assert not np.allclose(executed[0], sent[0])
         np.testing.assert_array_equal(executed[1], sent[1])
     assert not responses[3].result.HasField("executed_actions")
+
+
+def test_a_malformed_executed_action_is_named():
+    """An env's reported action must have the action's shape and be finite; the service
+    raises inside the env's step, so the env fails alone (EnvFailure) and is reset."""
+    good = _executed_action({"executed_action": [0.5, 1.0]}, (2,))
+    assert good.dtype == np.float32 and good.tolist() == [0.5, 1.0]
+    with pytest.raises(ValueError, match=re.escape("has shape (3,), the action (2,)")):
+        _executed_action({"executed_action": [0.0, 0.0, 0.0]}, (2,))
+    with pytest.raises(ValueError, match="is not finite"):
+        _executed_action({"executed_action": [0.0, np.nan]}, (2,))
 
 
 def test_mock_service_equals_in_process(worker):

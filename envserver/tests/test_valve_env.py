@@ -361,7 +361,13 @@ def test_scripted_episodes_play_the_gait_and_report_it(make_env):
     later = play(env, 80)
     assert all("executed_action" not in info for info in later)
     assert abs(later[-1]["valve_angle"]) < 0.5  # zeros do not turn it
-    env.reset(seed=4)
+    # An evaluation's seeded reset, without the option, cancels the episodes still owed,
+    # and the autoresets after it play none.
+    env.reset(seed=0, options={"scripted_episodes": 3})
+    assert env.unwrapped.scripted
+    env.reset(seed=1)
+    assert not env.unwrapped.scripted
+    env.reset(options={"scripted_episodes": 3})
     assert not env.unwrapped.scripted
 
 

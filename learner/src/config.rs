@@ -244,17 +244,18 @@ pub struct RunConfig {
     pub env_options: Vec<String>,
     /// Reset options of the in-run evaluation's episodes, as KEY=VALUE (VALUE read as JSON
     /// where it parses, else a string, as the workers read env options), sent with each of
-    /// their resets; the training episodes' resets carry none. `valve_start=fixed` scores a
+    /// their resets; the training episodes' resets carry `train_reset_options` instead. `valve_start=fixed` scores a
     /// run that trains from random valve starts on the task's own start. Empty: evaluation
     /// plays the training episodes' env. The env must accept them: it is asked once, at
     /// start. `vacm eval` does not read them (its `--env-option` sets the env it scores on).
     pub eval_reset_options: Vec<String>,
     /// Reset options of the training episodes, as KEY=VALUE (read as `eval_reset_options`
-    /// are), sent with each training reset: at the run's start and after each evaluation
-    /// round, and held by the worker's autoresets in between. `scripted_episodes=1` has the
-    /// valve env play its scripted gait in each env's first episode after such a reset (off:
-    /// docs/decisions.md); the replay stores the actions an env reports it executed. The env
-    /// must accept them: it is asked once, at start.
+    /// are), sent with each training reset: at the run's start, after each in-run evaluation
+    /// round but the last, and when a worker is reconnected or a run resumed; the worker's
+    /// autoresets hold them in between. `scripted_episodes=1` has the valve env play its
+    /// scripted gait in each env's first episode after such a reset (off: docs/decisions.md);
+    /// the replay stores the actions an env reports it executed. The env must accept them: it
+    /// is asked once, at start.
     pub train_reset_options: Vec<String>,
     /// Total env steps.
     pub steps: u64,

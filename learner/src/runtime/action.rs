@@ -49,15 +49,21 @@ impl ActionBounds {
     }
 
     /// The inverse of `to_env` for actions in the env's bounds (K x du, row-major), clamped
-    /// into [-1, 1]: how the replay stores actions an env executed in place of ours.
+    /// into [-1, 1]: how the replay stores actions an env executed in place of ours. A
+    /// dimension whose bounds are one value maps to 0, the middle.
     pub fn to_squashed(&self, actions: &[f32]) -> Vec<f32> {
-        let du = self.dims();
         actions
-            .iter()
-            .enumerate()
-            .map(|(i, &a)| {
-                let (low, high) = (self.low[i % du], self.high[i % du]);
-                (2.0 * (a - low) / (high - low) - 1.0).clamp(-1.0, 1.0)
+            .chunks_exact(self.dims())
+            .flat_map(|row| {
+                row.iter()
+                    .zip(self.low.iter().zip(&self.high))
+                    .map(|(&a, (&low, &high))| {
+                        if high > low {
+                            (2.0 * (a - low) / (high - low) - 1.0).clamp(-1.0, 1.0)
+                        } else {
+                            0.0
+                        }
+                    })
             })
             .collect()
     }
@@ -288,9 +294,11 @@ mod tests {
     #[test]
     fn executed_actions_map_back_into_the_squashed_space() {
         let bounds = ActionBounds::new(&[0.0, -2.0], &[1.0, 2.0]);
-        // Two envs: the bounds' ends, their middles, and values outside them (clamped).
+        // Three envs' rows: the bounds' ends, their middles, values outside them (clamped).
         let squashed = bounds.to_squashed(&[0.0, 2.0, 0.5, 0.0, 1.5, -3.0]);
         assert_eq!(squashed, [-1.0, 1.0, 0.0, 0.0, 1.0, -1.0]);
+        let fixed = ActionBounds::new(&[0.5], &[0.5]);
+        assert_eq!(fixed.to_squashed(&[0.5, 0.7]), [0.0, 0.0]);
         // The inverse of `to_env` inside the bounds.
         let u = [0.3f32, -0.7];
         let env = to_vec(&bounds.to_env(&Tensor::from_slice(&u).view([1, 2])));

@@ -318,30 +318,29 @@ impl TrainingEnvs {
     ) -> Result<Vec<FinishedEpisode>> {
         let (state, du) = (ctx.state_size(), ctx.common.dims.action as usize);
         let success = next.info("success");
-        // Where an env played other actions than ours, the replay holds what it played.
-        let executed = next
-            .executed
-            .as_ref()
-            .map(|a| ctx.common.bounds.to_squashed(a));
-        let actions = executed.as_deref().unwrap_or(acted.squashed.as_slice());
         for (i, collector) in self.collectors.iter_mut().enumerate() {
             let state_before = if state > 0 {
                 &acted.states_before[i * state..(i + 1) * state]
             } else {
                 &[]
             };
-            let action = &actions[i * du..(i + 1) * du];
+            let rows = i * du..(i + 1) * du;
+            // Where an env played other actions than ours, the replay holds what it played.
+            // The worker echoes the rows it did not change exactly, so those keep our
+            // squashed action as it was (no round trip through the bounds).
+            let executed = next
+                .executed
+                .as_ref()
+                .map(|executed| &executed[rows.clone()])
+                .filter(|executed| *executed != &acted.actions[rows.clone()])
+                .map(|executed| ctx.common.bounds.to_squashed(executed));
             collector.record(Transition {
                 state_before,
-                action,
+                action: executed.as_deref().unwrap_or(&acted.squashed[rows]),
                 reward: next.rewards[i],
                 terminal: next.terminated[i],
                 success: success.map(|s| s[i]),
-                executed_other: executed.is_some()
-                    && action
-                        .iter()
-                        .zip(&acted.squashed[i * du..(i + 1) * du])
-                        .any(|(a, b)| (a - b).abs() > 1e-6),
+                executed_other: executed.is_some(),
             });
         }
         for (i, message) in &next.failures {

@@ -213,16 +213,21 @@ async fn first_spec(addresses: &[String], deadline: Duration) -> Result<(&str, W
 /// env refuses end the run at its start, with the env's reason, instead of dropping the
 /// worker at every reset.
 async fn check_reset_options(config: &Config, address: &str, deadline: Duration) -> Result<()> {
-    for (name, list) in [
+    let lists = [
         ("run.eval_reset_options", &config.run.eval_reset_options),
         ("run.train_reset_options", &config.run.train_reset_options),
-    ] {
+    ];
+    if lists.iter().all(|(_, list)| list.is_empty()) {
+        return Ok(());
+    }
+    // One session for both: a worker serves one at a time.
+    let mut client = EnvClient::connect(address, deadline).await?;
+    let seeds = vec![0; client.spec.num_envs];
+    for (name, list) in lists {
         let options = reset_options_json(list)?;
         if options.is_empty() {
             continue;
         }
-        let mut client = EnvClient::connect(address, deadline).await?;
-        let seeds = vec![0; client.spec.num_envs];
         match client.reset_with_options(&seeds, "", &options).await {
             Ok(_) => {}
             Err(LearnerError::Rpc { status, .. })
