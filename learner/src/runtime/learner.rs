@@ -44,7 +44,7 @@ pub struct Summary {
     pub updates: u64,
     pub episodes: u64,
     pub wall_s: f64,
-    /// Mean success of the last 20 training episodes.
+    /// Mean success of the last 20 training episodes the policy played.
     pub train_success: f64,
     /// Deterministic evaluation at the end (the last weights).
     pub eval_success: Option<f64>,
@@ -374,10 +374,13 @@ impl Learner {
             store.append(placed.id, placed.first_frame, &finished.episode)?;
         }
         self.state.counters.episodes += 1;
-        // The status line's score: success, or the return where the env reports none.
-        self.reporter
-            .recent
-            .push(action::episode_score(finished.success, finished.ret));
+        // The status line's score: success, or the return where the env reports none; of the
+        // policy's episodes only (an episode the env played itself scores its script).
+        if finished.executed_steps == 0 {
+            self.reporter
+                .recent
+                .push(action::episode_score(finished.success, finished.ret));
+        }
         let env_steps = self.env_steps();
         self.metrics.write(&EpisodeRecord {
             env_steps,
