@@ -784,27 +784,20 @@ fn the_learner_trains_every_shape_the_server_serves() {
     let stderr = refusal(&refused);
     assert!(stderr.contains("observes none"), "{stderr}");
     let _ = std::fs::remove_dir_all(out);
-    // Evaluation reset options the env refuses end the run at its start, with the env's
-    // reason, not at every evaluation round.
-    let out = scratch("eval-reset-option-refused");
-    let refused = train_on_mock("sac", 100, &out, &["--eval-reset-option", "fog=1"]);
-    let stderr = refusal(&refused);
-    assert!(
-        stderr.contains("run.eval_reset_options") && stderr.contains("fog"),
-        "{stderr}"
-    );
-    assert!(!out.join("checkpoint").exists());
-    let _ = std::fs::remove_dir_all(out);
-    // So do the training episodes' reset options.
-    let out = scratch("train-reset-option-refused");
-    let refused = train_on_mock("sac", 100, &out, &["--train-reset-option", "mist=2"]);
-    let stderr = refusal(&refused);
-    assert!(
-        stderr.contains("run.train_reset_options") && stderr.contains("mist"),
-        "{stderr}"
-    );
-    assert!(!out.join("checkpoint").exists());
-    let _ = std::fs::remove_dir_all(out);
+    // Reset options the env refuses, of the evaluation's episodes or the training's, end
+    // the run at its start, with the env's reason, not at every reset.
+    for (which, option, key) in [("eval", "fog=1", "fog"), ("train", "mist=2", "mist")] {
+        let out = scratch(&format!("{which}-reset-option-refused"));
+        let flag = format!("--{which}-reset-option");
+        let refused = train_on_mock("sac", 100, &out, &[flag.as_str(), option]);
+        let stderr = refusal(&refused);
+        assert!(
+            stderr.contains(&format!("run.{which}_reset_options")) && stderr.contains(key),
+            "{stderr}"
+        );
+        assert!(!out.join("checkpoint").exists());
+        let _ = std::fs::remove_dir_all(out);
+    }
 }
 
 /// A child process killed and reaped when dropped, so a failing assertion leaves no

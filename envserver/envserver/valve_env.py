@@ -313,9 +313,8 @@ class ValveScrewEnv(gym.Env):
     open-loop gait (:func:`envserver.policies.gait_joint_targets`) in place of the actions
     sent, with Gaussian noise of ``scripted_noise`` half-ranges of the action per dimension
     (default 0: the gait itself, which turns the valve 4.18 rad in 80 steps; even 0.02 stops
-    it below 2.5 rad in 8 of 12 seeds), clipped to the action space, from a generator seeded by
-    the reset's seed.
-    Every step of such an episode reports the action it executed as
+    it below 2.5 rad in 8 of 12 seeds), clipped to the action space, from a generator seeded
+    by the reset's seed. Every step of such an episode reports the action it executed as
     ``info["executed_action"]`` (float32, the action's shape), which the service sends as
     ``StepResult.executed_actions``, so that a learner's replay holds what was played. A
     seeded reset without the option plays none: an evaluation's resets never carry it. It
