@@ -20,6 +20,7 @@ import numpy as np
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 
 import envserver
+from envserver.info_keys import EXECUTED_ACTION
 from envserver.security import ServerSecurity
 from envserver.tensors import TensorError, from_tensor, proto_dtype, to_tensor
 from envserver.wrappers import make_env
@@ -73,11 +74,6 @@ def _quoted(text: str) -> str:
 def _short(text: str, limit: int = 200) -> str:
     """A message of ours that may carry a client's input (an env's refusal), cut short."""
     return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
-
-
-# The info key under which an env reports the action it executed in place of the one sent
-# (StepResult.executed_actions).
-EXECUTED_ACTION = "executed_action"
 
 
 def _executed_action(info: dict[str, Any], shape: tuple[int, ...]) -> np.ndarray:

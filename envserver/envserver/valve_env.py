@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from envserver import assets, lod
+from envserver.info_keys import EXECUTED_ACTION
 from envserver.policies import gait_joint_targets
 from envserver.render import QUALITIES as RENDER_QUALITIES
 from envserver.render import FrameRenderer
@@ -315,11 +316,12 @@ class ValveScrewEnv(gym.Env):
     (default 0: the gait itself, which turns the valve 4.18 rad in 80 steps; even 0.02 stops
     it below 2.5 rad in 8 of 12 seeds), clipped to the action space, from a generator seeded
     by the reset's seed. Every step of such an episode reports the action it executed as
-    ``info["executed_action"]`` (float32, the action's shape), which the service sends as
-    ``StepResult.executed_actions``, so that a learner's replay holds what was played. A
-    seeded reset without the option plays none: an evaluation's resets never carry it. It
-    puts episodes that turn the valve past where early policies stop into a learner's replay
-    (docs/decisions.md); the scene, rewards and frames are those of any episode.
+    ``info["executed_action"]`` (``info_keys.EXECUTED_ACTION``; float32, the action's
+    shape), which the service sends as ``StepResult.executed_actions``, so that a learner's
+    replay holds what was played. A seeded reset without the option plays none: an
+    evaluation's resets never carry it. It puts episodes that turn the valve past where early
+    policies stop into a learner's replay (docs/decisions.md); the scene, rewards and frames
+    are those of any episode.
 
     ## Episode end
 
@@ -550,7 +552,7 @@ class ValveScrewEnv(gym.Env):
         truncated = self._steps >= self.episode_steps
         info = self._info()
         if self.scripted:
-            info["executed_action"] = action.astype(np.float32)
+            info[EXECUTED_ACTION] = action.astype(np.float32)
         return observation, float(reward), False, truncated, info
 
     def _scripted_action(self) -> np.ndarray:
