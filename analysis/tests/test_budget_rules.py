@@ -179,5 +179,16 @@ def test_a_lever_is_judged_against_the_defaults_final_policies(tmp_path):
         "lever_rule"
     ]
     assert rule["broken"] == [100] and rule["verdict"] == "rejected"
+    # Seed 101 (the defaults' 0.89) ends at 0.93: short of 0.95 and no break. Seed 102
+    # could add one more gain at most, so the margin of two is out of reach: rejected
+    # before 102 runs.
+    short = body.replace(
+        ",pink-budget120k-noise1e-4,120004,0.9600", ",pink-budget120k-noise1e-4,120004,0.9300"
+    )
+    rule = br.budget_rules(write_table(tmp_path / "s.csv", short), out, seeds, lever="pink")[
+        "lever_rule"
+    ]
+    assert (rule["gain"], rule["best_gain"], rule["missing"]) == (0, 1, [102])
+    assert rule["broken"] == [] and rule["verdict"] == "rejected"
     with pytest.raises(ValueError, match="not base"):
         br.budget_rules(table, out, seeds, lever="base")

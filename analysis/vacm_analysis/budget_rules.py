@@ -24,7 +24,9 @@ The rules, as written down before the runs (docs/experiments.md):
   final policies at B reach 0.95 on at least two more seeds than the defaults' final
   policies at B, and none that the defaults pass at 0.9 ends below 0.9.
 
-A rule over seeds that have not all run says ``undecided``, with the seeds it still needs.
+A rule over seeds that have not all run says ``undecided``, with the seeds it still needs,
+unless a break has already come or those seeds can no longer lift the gain to the margin
+(``best_gain``: the gain if each ends as well as it can); then it says ``rejected``.
 
 Writes the figure (each seed's score at both budgets, online and averaged), its rows as CSV
 and the verdicts, with each bar's rate and Wilson 95% interval, as JSON.
@@ -152,12 +154,15 @@ def rates(values: list[float]) -> dict:
     return {"pass": rate(values, PASS_BAR), "confirm": rate(values, CONFIRM_BAR)}
 
 
-def _verdict(gain: int, broken: list[int], missing: list[int]) -> str:
-    if broken:
+def _verdict(gain: int, broken: list[int], missing: list[int], best_gain: int) -> str:
+    """BEST_GAIN: the gain if every missing seed ends as well as it can."""
+    if broken or best_gain < MARGIN:
+        # A break decides at once, and so does a gain that the seeds still to run can no
+        # longer lift to the margin (a pre-registered screen stops there).
         return "rejected"
     if missing:
         # A seed still to run can take the gain away (by losing 0.95 it had at the
-        # screening budget), so only a break decides before every seed has run.
+        # screening budget).
         return "undecided"
     return "adopted" if gain >= MARGIN else "rejected"
 
@@ -174,11 +179,18 @@ def _compare(runs: dict[int, dict], seeds: list[int], before: str, after: str) -
     gain = _count(second, CONFIRM_BAR) - _count(first, CONFIRM_BAR)
     broken = [s for s in done if runs[s][before] >= PASS_BAR > runs[s][after]]
     missing = [s for s in seeds if s not in done]
+    # A missing seed adds at most one: where BEFORE has no score yet or misses 0.95.
+    best_gain = gain + sum(
+        1
+        for s in missing
+        if s not in runs or runs[s][before] is None or runs[s][before] < CONFIRM_BAR
+    )
     return {
         "gain": gain,
         "broken": broken,
         "missing": missing,
-        "verdict": _verdict(gain, broken, missing),
+        "best_gain": best_gain,
+        "verdict": _verdict(gain, broken, missing, best_gain),
         "scores": (first, second),
     }
 
