@@ -28,6 +28,9 @@
 # its rows again, the same run (budget-rules counts a seed's last run, confirmation its
 # first).
 set -euo pipefail
+# Parsed whole before it runs (the braces): a run takes hours, and an edit to this file
+# meanwhile must not change what the running copy reads next.
+{
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 source scripts/run_helpers.sh
@@ -99,3 +102,5 @@ else:
 EOF
 done
 tail -n 4 "$table"
+exit
+}

@@ -18,6 +18,9 @@
 # episode: 4 (one batch of the K envs) say all that 16 would.
 # Then: .venv/bin/python -m vacm_analysis curves runs/evidence-sac runs/evidence-vacm --out X.png
 set -euo pipefail
+# Parsed whole before it runs (the braces): a run takes hours, and an edit to this file
+# meanwhile must not change what the running copy reads next.
+{
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 source scripts/env.sh
@@ -44,3 +47,5 @@ for spec in ${RUNS:-sac:0 vacm:0}; do
 done
 trap 'kill -INT "${pids[@]}" 2>/dev/null; wait' INT TERM
 wait "${pids[@]}"
+exit
+}

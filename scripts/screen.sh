@@ -14,6 +14,9 @@
 # (as scripts/evidence.sh names them; not -base, which scripts/budget.sh's runs of other
 # settings use); a run that stopped early resumes from its checkpoint.
 set -euo pipefail
+# Parsed whole before it runs (the braces): a run takes hours, and an edit to this file
+# meanwhile must not change what the running copy reads next.
+{
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 seed=${1:?usage: scripts/screen.sh SEED LEVER [SUFFIX]}
@@ -55,3 +58,5 @@ for name, suffix in (("last", ""), ("last-noise1e-4", "-noise1e-4")):
 EOF
 done
 tail -n 4 "$table"
+exit
+}

@@ -223,10 +223,14 @@ def average_rule(runs: dict[int, dict], seeds: list[int], at: str = "budget") ->
 def lever_rule(runs: dict[int, dict], lever_runs: dict[int, dict], seeds: list[int]) -> dict:
     """A lever's rule: its runs' final policies at B against the defaults' (RUNS), seed by
     seed; the two sets of runs need not have run side by side (both end at B env steps)."""
+    # A seed the lever has not run yet keeps the defaults' score: it bounds what it can add.
     paired = {
-        s: {"defaults": runs[s]["budget_online"], "lever": lever_runs[s]["budget_online"]}
+        s: {
+            "defaults": runs[s]["budget_online"],
+            "lever": lever_runs[s]["budget_online"] if s in lever_runs else None,
+        }
         for s in seeds
-        if s in runs and s in lever_runs
+        if s in runs
     }
     compared = _compare(paired, seeds, "defaults", "lever")
     defaults, lever = compared.pop("scores")
