@@ -170,7 +170,8 @@ def _verdict(gain: int, broken: list[int], missing: list[int], best_gain: int) -
 def _compare(runs: dict[int, dict], seeds: list[int], before: str, after: str) -> dict:
     """Both rules' shape: the seeds where AFTER reaches 0.95 against those where BEFORE does
     (each a key of a seed's run), the seeds that BEFORE passed at 0.9 and AFTER does not,
-    and the seeds with no score for either."""
+    the seeds with no score for either, and ``best_gain``, which takes the BEFORE scores
+    in the table as final (a rerun of a seed's BEFORE side can move the bound)."""
     done = [
         s for s in seeds if s in runs and runs[s][before] is not None and runs[s][after] is not None
     ]
