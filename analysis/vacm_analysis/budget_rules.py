@@ -154,8 +154,9 @@ def rates(values: list[float]) -> dict:
     return {"pass": rate(values, PASS_BAR), "confirm": rate(values, CONFIRM_BAR)}
 
 
-def _verdict(gain: int, broken: list[int], missing: list[int], best_gain: int) -> str:
-    """BEST_GAIN: the gain if every missing seed ends as well as it can."""
+def _verdict(broken: list[int], missing: list[int], best_gain: int) -> str:
+    """BEST_GAIN: the gain if every missing seed ends as well as it can (with none missing,
+    the gain itself)."""
     if broken or best_gain < MARGIN:
         # A break decides at once, and so does a gain that the seeds still to run can no
         # longer lift to the margin (a pre-registered screen stops there).
@@ -164,7 +165,7 @@ def _verdict(gain: int, broken: list[int], missing: list[int], best_gain: int) -
         # A seed still to run can take the gain away (by losing 0.95 it had at the
         # screening budget).
         return "undecided"
-    return "adopted" if gain >= MARGIN else "rejected"
+    return "adopted"
 
 
 def _compare(runs: dict[int, dict], seeds: list[int], before: str, after: str) -> dict:
@@ -191,7 +192,7 @@ def _compare(runs: dict[int, dict], seeds: list[int], before: str, after: str) -
         "broken": broken,
         "missing": missing,
         "best_gain": best_gain,
-        "verdict": _verdict(gain, broken, missing, best_gain),
+        "verdict": _verdict(broken, missing, best_gain),
         "scores": (first, second),
     }
 
