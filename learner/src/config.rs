@@ -246,8 +246,9 @@ pub struct RunConfig {
     /// where it parses, else a string, as the workers read env options), sent with each of
     /// their resets; the training episodes' resets carry `train_reset_options` instead.
     /// `valve_start=fixed` scores a run that trains from random valve starts on the task's
-    /// own start. Empty: evaluation plays the training episodes' env. The env must accept them: it is asked once, at
-    /// start. `vacm eval` does not read them (its `--env-option` sets the env it scores on).
+    /// own start. Empty: evaluation plays the training episodes' env. The env must accept
+    /// them: it is asked once, at start. `vacm eval` does not read them (its `--env-option`
+    /// sets the env it scores on).
     pub eval_reset_options: Vec<String>,
     /// Reset options of the training episodes, as KEY=VALUE (read as `eval_reset_options`
     /// are), sent with each training reset: at the run's start, after each in-run evaluation
