@@ -189,6 +189,14 @@ pub struct SacConfig {
     /// A reset (`reset_every`) leaves the average alone. 0: none (the default until
     /// evidence adopts it).
     pub policy_average: f64,
+    /// The env step from which the actor's and the critic's learning rates fall linearly,
+    /// to `lr_anneal_to` of `actor_lr` and `critic_lr` at the run's budget (`run.steps`),
+    /// so that the policy a run ends with has settled rather than being caught mid-swing
+    /// (the temperature's rate stays; a training aid, not in the paper). 0: never (the
+    /// default until evidence adopts it).
+    pub lr_anneal_from: u64,
+    /// With `lr_anneal_from`: the share of the learning rates left at `run.steps`, in (0, 1].
+    pub lr_anneal_to: f64,
 }
 
 impl Default for SacConfig {
@@ -223,6 +231,8 @@ impl Default for SacConfig {
             reset_every: 0,
             reset_representation: false,
             policy_average: 0.0,
+            lr_anneal_from: 0,
+            lr_anneal_to: 0.1,
         }
     }
 }
@@ -374,8 +384,32 @@ impl Config {
         }
     }
 
+    /// The share of `actor_lr` and `critic_lr` that updates at `env_steps` use
+    /// (`sac.lr_anneal_from`): 1 before the anneal, then linear to `lr_anneal_to` at
+    /// `run.steps`, and that share past it.
+    pub fn lr_scale(&self, env_steps: u64) -> f64 {
+        let from = self.sac.lr_anneal_from;
+        if from == 0 || env_steps <= from {
+            return 1.0;
+        }
+        let done = ((env_steps - from) as f64 / (self.run.steps - from) as f64).min(1.0);
+        1.0 - done * (1.0 - self.sac.lr_anneal_to)
+    }
+
     pub fn validate(&self) -> Result<(), LearnerError> {
         let bad = |m: String| Err(LearnerError::Config(m));
+        if !(self.sac.lr_anneal_to > 0.0 && self.sac.lr_anneal_to <= 1.0) {
+            return bad(format!(
+                "sac.lr_anneal_to must lie in (0, 1], got {}",
+                self.sac.lr_anneal_to
+            ));
+        }
+        if self.sac.lr_anneal_from > 0 && self.sac.lr_anneal_from >= self.run.steps {
+            return bad(format!(
+                "sac.lr_anneal_from ({}) must come before the budget's end (run.steps {})",
+                self.sac.lr_anneal_from, self.run.steps
+            ));
+        }
         if self.model.image_feature < 1 || self.model.hidden < 1 || self.model.lstm_hidden < 1 {
             return bad("model sizes must be positive".into());
         }
@@ -493,6 +527,39 @@ mod tests {
         let mut config = Config::default();
         config.run.eval_reset_options = vec!["no-equals-sign".into()];
         assert!(config.validate().is_err());
+    }
+
+    #[test]
+    fn the_learning_rates_anneal_linearly_from_their_step_to_the_budget() {
+        let mut config = Config::default();
+        config.run.steps = 120_000;
+        assert_eq!(config.lr_scale(119_000), 1.0, "off by default");
+        config.sac.lr_anneal_from = 60_000;
+        config.sac.lr_anneal_to = 0.1;
+        config.validate().unwrap();
+        assert_eq!(config.lr_scale(0), 1.0);
+        assert_eq!(config.lr_scale(60_000), 1.0);
+        assert!((config.lr_scale(90_000) - 0.55).abs() < 1e-12);
+        assert!((config.lr_scale(120_000) - 0.1).abs() < 1e-12);
+        assert!(
+            (config.lr_scale(130_000) - 0.1).abs() < 1e-12,
+            "held past the budget"
+        );
+        config.sac.lr_anneal_from = 120_000;
+        assert!(config
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("lr_anneal_from"));
+        config.sac.lr_anneal_from = 60_000;
+        for bad in [0.0, 1.5, f64::NAN] {
+            config.sac.lr_anneal_to = bad;
+            assert!(config
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("lr_anneal_to"));
+        }
     }
 
     #[test]

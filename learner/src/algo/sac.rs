@@ -82,6 +82,8 @@ pub struct UpdateStats {
     pub critic_grad_norm: f64,
     /// Mean squared error of the auxiliary head (0 without it).
     pub auxiliary_loss: f64,
+    /// The share of `actor_lr` and `critic_lr` the update used (`sac.lr_anneal_from`).
+    pub lr_scale: f64,
 }
 
 /// The Polyak-averaged target networks.
@@ -111,6 +113,8 @@ pub struct Sac {
     last_actor: (f64, f64, f64),
     /// The running average of the online networks (`sac.policy_average`), checkpointed.
     pub average: Option<Networks>,
+    /// The share of the configured actor and critic learning rates in use (`set_lr_scale`).
+    lr_scale: f64,
 }
 
 impl Sac {
@@ -172,12 +176,21 @@ impl Sac {
             resets: vec![],
             last_actor: (0.0, 0.0, 0.0),
             average,
+            lr_scale: 1.0,
         }
     }
 
     /// The target networks' variables, named as their online counterparts.
     pub fn target_store(&self) -> &VarStore {
         self.target.store()
+    }
+
+    /// Sets the actor's and the critic's learning rates to `scale` of the configured ones
+    /// (`Config::lr_scale`); the temperature's stays.
+    pub fn set_lr_scale(&mut self, scale: f64) {
+        self.critic_optimizer.lr = self.config.critic_lr * scale;
+        self.actor_optimizer.lr = self.config.actor_lr * scale;
+        self.lr_scale = scale;
     }
 
     /// The temperature the losses use: the learned one, never below `sac.alpha_floor`.
@@ -296,6 +309,7 @@ impl Sac {
             entropy,
             critic_grad_norm,
             auxiliary_loss: auxiliary_loss.map_or(0.0, |a| a.double_value(&[])),
+            lr_scale: self.lr_scale,
         }
     }
 
@@ -538,6 +552,60 @@ mod tests {
         assert!(Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu)
             .average
             .is_none());
+    }
+
+    #[test]
+    fn an_annealed_update_steps_the_actor_and_critic_by_the_scale_and_the_temperature_not() {
+        use crate::algo::networks::VALVE as dims;
+        let mut config = Config::default();
+        config.model.kind = crate::config::ModelKind::Sac;
+        config.sac.batch = 32;
+        config.sac.actor_every = 1;
+        let snapshot = |sac: &Sac| -> Vec<(String, Tensor)> {
+            let mut vars: Vec<(String, Tensor)> = sac
+                .nets
+                .named_variables()
+                .into_iter()
+                .chain(sac.alpha_store.variables())
+                .map(|(n, t)| (n, t.detach().copy()))
+                .collect();
+            vars.sort_by(|a, b| a.0.cmp(&b.0));
+            vars
+        };
+        // One Adam step from fresh moments moves each weight by about lr * sign(gradient),
+        // so a run at scale s steps s times as far as one at full rate.
+        let step_of = |scale: f64| {
+            tch::manual_seed(11);
+            let mut sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+            let mut rng = crate::rng::stream(5, crate::rng::Purpose::Learner, 0);
+            let replay =
+                crate::algo::replay::fixtures::filled_replay(sac.nets.replay_layout(), 2, &mut rng);
+            let batch = replay.sample(&mut rng, 8, 4, 0);
+            let before = snapshot(&sac);
+            sac.set_lr_scale(scale);
+            tch::manual_seed(12);
+            let stats = sac.update(&batch);
+            assert_eq!(stats.lr_scale, scale);
+            let after = snapshot(&sac);
+            before
+                .into_iter()
+                .zip(after)
+                .map(|((name, b), (_, a))| (name, (a - b).abs().max().double_value(&[])))
+                .collect::<Vec<_>>()
+        };
+        let full = step_of(1.0);
+        let half = step_of(0.5);
+        let mut compared = 0;
+        for ((name, full), (_, half)) in full.iter().zip(&half) {
+            if name == "log_alpha" {
+                assert!((half - full).abs() < 1e-9, "the temperature's rate stays");
+            } else if *full > 1e-5 {
+                let ratio = half / full;
+                assert!((ratio - 0.5).abs() < 0.02, "{name}: {ratio}");
+                compared += 1;
+            }
+        }
+        assert!(compared > 4, "too few weights moved: {compared}");
     }
 
     #[test]

@@ -238,6 +238,7 @@ impl Learner {
             self.config.sac.random_shift,
         );
         let resets_before = self.sac.resets.len();
+        self.sac.set_lr_scale(self.config.lr_scale(env_steps));
         self.last_stats = self.sac.update(&batch);
         if self.sac.resets.len() > resets_before {
             let representation = self.config.sac.reset_representation;
