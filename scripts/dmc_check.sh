@@ -23,6 +23,7 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 source scripts/env.sh
+source scripts/run_helpers.sh
 scripts/setup_dmc.sh
 task=${TASK:-cartpole-swingup}
 repeat=${REPEAT:-8}
@@ -38,6 +39,7 @@ drq=(--set sac.gamma=0.99 --set sac.n_step=1 --set sac.actor_lr=1e-3 --set sac.c
   --set run.eval_every=$((10000 / repeat)) --set run.eval_episodes=5
   --set run.checkpoint_every=$((10000 / repeat)))
 pids=()
+named=()
 for seed in ${SEEDS:-0 1 2}; do
   run=$out/sac-$task-seed$seed
   limit=(--set run.wall_time_limit_s="${LIMIT:-36000}")
@@ -50,6 +52,7 @@ for seed in ${SEEDS:-0 1 2}; do
   fi
   VACM_PYTHON=.venv-dmc/bin/python ${VACM_BIN:-target/release/vacm} "${args[@]}" >>"$run.log" 2>&1 &  # a resume appends
   pids+=($!)
+  named+=("$run=$!")
 done
 trap 'kill -INT "${pids[@]}" 2>/dev/null; wait' INT TERM
-wait "${pids[@]}"
+wait_named "${named[@]}"

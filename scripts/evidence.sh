@@ -24,9 +24,11 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 source scripts/env.sh
+source scripts/run_helpers.sh
 limit=${1:-7000}
 mkdir -p runs
 pids=()
+named=()
 for spec in ${RUNS:-sac:0 vacm:0}; do
   model=${spec%%:*}
   seed=${spec#*:}
@@ -44,8 +46,9 @@ for spec in ${RUNS:-sac:0 vacm:0}; do
   fi
   ${VACM_BIN:-target/release/vacm} "${args[@]}" >"$run.log" 2>&1 &
   pids+=($!)
+  named+=("$run=$!")
 done
 trap 'kill -INT "${pids[@]}" 2>/dev/null; wait' INT TERM
-wait "${pids[@]}"
+wait_named "${named[@]}"
 exit
 }

@@ -5,3 +5,22 @@
 keeps_policy_average() {
   python3 -c 'import sys, tomllib; sys.exit(tomllib.load(open(sys.argv[1], "rb"))["sac"].get("policy_average", 0) <= 0)' "$1/config.toml"
 }
+
+# Waits for every background run named by NAME=PID (each argument) and reports each that
+# failed by its name on stderr; returns 1 after all have ended if any failed. A bare
+# `wait PID...` returns only the last PID's status, so a run that crashed beside one that
+# finished would pass unseen.
+wait_named() {
+  local failed=0 spec name pid status
+  for spec in "$@"; do
+    name=${spec%=*}
+    pid=${spec##*=}
+    status=0
+    wait "$pid" || status=$?
+    if [ "$status" -ne 0 ]; then
+      echo "$name: exited with status $status" >&2
+      failed=1
+    fi
+  done
+  return "$failed"
+}

@@ -19,6 +19,7 @@ set -euo pipefail
 {
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
+source scripts/run_helpers.sh
 seed=${1:?usage: scripts/screen.sh SEED LEVER [SUFFIX]}
 lever=${2:?the lever, as one --set KEY=VALUE}
 suffix=${3:--${lever//[^a-z0-9]/}}
@@ -33,7 +34,7 @@ defaults=$!
 RUNS="$model:$seed" SUFFIX="$suffix" EXTRA="--set $lever" scripts/evidence.sh 36000 &
 with_lever=$!
 trap 'kill -INT "$defaults" "$with_lever" 2>/dev/null; wait' INT TERM
-wait "$defaults" "$with_lever"
+wait_named defaults="$defaults" "${suffix#-}=$with_lever"
 table=${TABLE:-docs/experiments/screening.csv}
 [ -f "$table" ] || echo "model,seed,setting,env_steps,final_base_success,passes,code_version" >"$table"
 for setting in defaults "${suffix#-}"; do

@@ -1,0 +1,29 @@
+"""scripts/run_helpers.sh: the shell helpers the run scripts share."""
+
+import pathlib
+import subprocess
+
+HELPERS = pathlib.Path(__file__).resolve().parents[2] / "scripts" / "run_helpers.sh"
+
+
+def run_bash(body):
+    return subprocess.run(
+        ["bash", "-c", f"source {HELPERS}\n{body}"], capture_output=True, text=True, timeout=30
+    )
+
+
+def test_wait_named_reports_a_failed_run_that_ended_before_the_last_one():
+    # The failing run ends first and the last one succeeds: a bare `wait A B` would say 0.
+    result = run_bash(
+        "(exit 3) & a=$!\n(sleep 0.2; exit 0) & b=$!\nwait_named runs/first=$a runs/second=$b"
+    )
+    assert result.returncode == 1
+    assert "runs/first: exited with status 3" in result.stderr
+    assert "runs/second" not in result.stderr
+
+
+def test_wait_named_waits_for_every_run_and_passes_when_all_succeed(tmp_path):
+    marker = tmp_path / "done"
+    result = run_bash(f"(exit 0) & a=$!\n(sleep 0.2; touch {marker}) & b=$!\nwait_named a=$a b=$b")
+    assert result.returncode == 0, result.stderr
+    assert marker.exists()
