@@ -21,6 +21,8 @@
 #   STEPS=150000 LIMIT=36000 scripts/budget.sh 102
 #   SCORE_ONLY=1 scripts/budget.sh 104 105      # score runs that already ended
 #   VACM_BIN=/path/to/a-copy scripts/budget.sh ...   # a build copied aside
+#   scripts/aside.sh /work/x && cd /work/x && scripts/budget.sh 104   # stricter: the whole
+#                                               # tree aside, so edits here cannot reach it
 #   TABLE=docs/experiments/confirmation.csv scripts/budget.sh 200 201   # the confirmation
 # Runs land in runs/evidence-sac-seedSEED-LABEL (as scripts/evidence.sh names them; a
 # LABEL must not be one of scripts/screen.sh's suffixes, whose folders those are too); a run
@@ -33,6 +35,7 @@ set -euo pipefail
 {
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
+source scripts/env.sh
 source scripts/run_helpers.sh
 [ $# -ge 1 ] || { echo "usage: scripts/budget.sh SEED [SEED ...]" >&2; exit 2; }
 model=${MODEL:-sac}

@@ -5,3 +5,6 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 export LIBTORCH_USE_PYTORCH=1
 export PATH="$root/.venv/bin:$PATH"
 export VACM_PYTHON="$root/.venv/bin/python"
+# This tree's env server before the editable install's: a tree set aside for long runs
+# (scripts/aside.sh) then serves its own copy, which no edit here can change.
+export PYTHONPATH="$root/envserver${PYTHONPATH:+:$PYTHONPATH}"

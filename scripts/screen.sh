@@ -19,6 +19,7 @@ set -euo pipefail
 {
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
+source scripts/env.sh
 source scripts/run_helpers.sh
 seed=${1:?usage: scripts/screen.sh SEED LEVER [SUFFIX]}
 lever=${2:?the lever, as one --set KEY=VALUE}

@@ -27,3 +27,34 @@ def test_wait_named_waits_for_every_run_and_passes_when_all_succeed(tmp_path):
     result = run_bash(f"(exit 0) & a=$!\n(sleep 0.2; touch {marker}) & b=$!\nwait_named a=$a b=$b")
     assert result.returncode == 0, result.stderr
     assert marker.exists()
+
+
+SCRIPTS = HELPERS.parent
+
+
+def test_env_sh_puts_its_own_trees_env_server_first_on_the_path(tmp_path):
+    # A tree set aside (scripts/aside.sh) must serve its own env server, not the one the
+    # .venv's editable install points at.
+    (tmp_path / "scripts").mkdir()
+    (tmp_path / "scripts" / "env.sh").write_text((SCRIPTS / "env.sh").read_text())
+    result = subprocess.run(
+        [
+            "bash",
+            "-c",
+            f"PYTHONPATH=/elsewhere; source {tmp_path}/scripts/env.sh; echo $PYTHONPATH",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert result.stdout.strip() == f"{tmp_path}/envserver:/elsewhere"
+
+
+def test_aside_refuses_a_folder_that_exists(tmp_path):
+    (tmp_path / "runs").mkdir()
+    result = subprocess.run(
+        [str(SCRIPTS / "aside.sh"), str(tmp_path)], capture_output=True, text=True, timeout=30
+    )
+    assert result.returncode == 1
+    assert "exists" in result.stderr
+    assert list(tmp_path.iterdir()) == [tmp_path / "runs"]
