@@ -54,5 +54,7 @@ for seed in ${SEEDS:-0 1 2}; do
   pids+=($!)
   named+=("$run=$!")
 done
-trap 'kill -INT "${pids[@]}" 2>/dev/null; wait' INT TERM
+# Each run checkpoints and exits 0 on SIGINT; an interrupted script still exits 130.
+trap 'interrupted=1; kill -INT "${pids[@]}" 2>/dev/null' INT TERM
 wait_named "${named[@]}"
+[ -z "${interrupted:-}" ] || exit 130

@@ -48,7 +48,10 @@ for spec in ${RUNS:-sac:0 vacm:0}; do
   pids+=($!)
   named+=("$run=$!")
 done
-trap 'kill -INT "${pids[@]}" 2>/dev/null; wait' INT TERM
+# Each run checkpoints and exits 0 on SIGINT; an interrupted script still exits 130, so
+# that a caller (budget.sh) does not go on to score runs stopped short.
+trap 'interrupted=1; kill -INT "${pids[@]}" 2>/dev/null' INT TERM
 wait_named "${named[@]}"
+[ -z "${interrupted:-}" ] || exit 130
 exit
 }

@@ -34,8 +34,11 @@ RUNS="$model:$seed" SUFFIX=-defaults scripts/evidence.sh 36000 &
 defaults=$!
 RUNS="$model:$seed" SUFFIX="$suffix" EXTRA="--set $lever" scripts/evidence.sh 36000 &
 with_lever=$!
-trap 'kill -INT "$defaults" "$with_lever" 2>/dev/null; wait' INT TERM
+# TERM, not INT: a background job of a non-interactive shell ignores SIGINT (evidence.sh
+# turns TERM into its runs' SIGINT).
+trap 'interrupted=1; kill -TERM "$defaults" "$with_lever" 2>/dev/null' INT TERM
 wait_named defaults="$defaults" "${suffix#-}=$with_lever"
+[ -z "${interrupted:-}" ] || exit 130
 table=${TABLE:-docs/experiments/screening.csv}
 [ -f "$table" ] || echo "model,seed,setting,env_steps,final_base_success,passes,code_version" >"$table"
 for setting in defaults "${suffix#-}"; do

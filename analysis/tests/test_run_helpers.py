@@ -58,3 +58,16 @@ def test_aside_refuses_a_folder_that_exists(tmp_path):
     assert result.returncode == 1
     assert "exists" in result.stderr
     assert list(tmp_path.iterdir()) == [tmp_path / "runs"]
+
+
+def test_wait_named_waits_out_an_interrupt_and_reports_no_run_that_exited_cleanly():
+    # As in evidence.sh: the trap passes the signal on, and each run winds down and exits 0.
+    result = run_bash(
+        "(trap 'exit 0' TERM; while :; do sleep 0.05; done) & a=$!\n"
+        "(trap 'sleep 0.3; exit 0' TERM; while :; do sleep 0.05; done) & b=$!\n"
+        'trap \'interrupted=1; kill -TERM "$a" "$b"\' TERM\n'
+        "(sleep 0.3; kill -TERM $$) &\n"
+        'wait_named first=$a second=$b; echo "rc=$? interrupted=${interrupted:-}"'
+    )
+    assert result.stderr == ""
+    assert result.stdout.strip() == "rc=0 interrupted=1"

@@ -192,8 +192,10 @@ pub struct SacConfig {
     /// The env step from which the actor's and the critic's learning rates fall linearly,
     /// to `lr_anneal_to` of `actor_lr` and `critic_lr` at the run's budget (`run.steps`),
     /// so that the policy a run ends with has settled rather than being caught mid-swing
-    /// (the temperature's rate stays; a training aid, not in the paper). 0: never (the
-    /// default until evidence adopts it).
+    /// (the temperature's rate stays; `critic_lr` is also the encoder's, the memory's and
+    /// the auxiliary head's; a training aid, not in the paper). 0: never (the default
+    /// until evidence adopts it). The schedule is read from the config at every update, so
+    /// a resume that raises `run.steps` stretches it, and the rates climb back.
     pub lr_anneal_from: u64,
     /// With `lr_anneal_from`: the share of the learning rates left at `run.steps`, in (0, 1].
     pub lr_anneal_to: f64,
