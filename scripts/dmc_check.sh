@@ -38,7 +38,6 @@ drq=(--set sac.gamma=0.99 --set sac.n_step=1 --set sac.actor_lr=1e-3 --set sac.c
   --set run.precision="${PRECISION:-float32}"
   --set run.eval_every=$((10000 / repeat)) --set run.eval_episodes=5
   --set run.checkpoint_every=$((10000 / repeat)))
-pids=()
 named=()
 for seed in ${SEEDS:-0 1 2}; do
   run=$out/sac-$task-seed$seed
@@ -51,10 +50,6 @@ for seed in ${SEEDS:-0 1 2}; do
       --env-option action_repeat="$repeat" --out "$run" "${drq[@]}" "${limit[@]}")
   fi
   VACM_PYTHON=.venv-dmc/bin/python ${VACM_BIN:-target/release/vacm} "${args[@]}" >>"$run.log" 2>&1 &  # a resume appends
-  pids+=($!)
   named+=("$run=$!")
 done
-# Each run checkpoints and exits 0 on SIGINT; an interrupted script still exits 130.
-trap 'interrupted=1; kill -INT "${pids[@]}" 2>/dev/null' INT TERM
-wait_named "${named[@]}"
-[ -z "${interrupted:-}" ] || exit 130
+wait_named INT "${named[@]}"

@@ -27,7 +27,6 @@ source scripts/env.sh
 source scripts/run_helpers.sh
 limit=${1:-7000}
 mkdir -p runs
-pids=()
 named=()
 for spec in ${RUNS:-sac:0 vacm:0}; do
   model=${spec%%:*}
@@ -45,13 +44,8 @@ for spec in ${RUNS:-sac:0 vacm:0}; do
       --set run.checkpoint_every=5000 --set run.keep_checkpoints=true ${EXTRA:-} "${common[@]}")
   fi
   ${VACM_BIN:-target/release/vacm} "${args[@]}" >"$run.log" 2>&1 &
-  pids+=($!)
   named+=("$run=$!")
 done
-# Each run checkpoints and exits 0 on SIGINT; an interrupted script still exits 130, so
-# that a caller (budget.sh) does not go on to score runs stopped short.
-trap 'interrupted=1; kill -INT "${pids[@]}" 2>/dev/null' INT TERM
-wait_named "${named[@]}"
-[ -z "${interrupted:-}" ] || exit 130
+wait_named INT "${named[@]}"
 exit
 }

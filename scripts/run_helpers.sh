@@ -6,21 +6,25 @@ keeps_policy_average() {
   python3 -c 'import sys, tomllib; sys.exit(tomllib.load(open(sys.argv[1], "rb"))["sac"].get("policy_average", 0) <= 0)' "$1/config.toml"
 }
 
-# Waits for every background run named by NAME=PID (each argument) and reports each that
-# failed by its name on stderr; returns 1 after all have ended if any failed. A bare
-# `wait PID...` returns only the last PID's status, so a run that crashed beside one that
-# finished would pass unseen. The callers' traps must not `wait` themselves: a run reaped
-# there is no longer this shell's child to report.
+# Waits for every background run named by NAME=PID (arguments after SIGNAL) and reports
+# each that failed by its name on stderr. A bare `wait PID...` returns only the last PID's
+# status, so a run that crashed beside one that finished would pass unseen. An INT or TERM
+# meanwhile is passed on to every run as SIGNAL (each run checkpoints and exits 0 on it)
+# and waited out. Returns 130 if interrupted (so that a caller under `set -e`, budget.sh,
+# does not go on to score runs stopped short), else 1 if any run failed, else 0.
 wait_named() {
-  local failed=0 spec name pid status
+  local signal=$1 failed=0 interrupted=0 spec name pid status pids=()
+  shift
+  for spec in "$@"; do pids+=("${spec##*=}"); done
+  # shellcheck disable=SC2064  # the PIDs are fixed now
+  trap "interrupted=1; kill -$signal ${pids[*]} 2>/dev/null" INT TERM
   for spec in "$@"; do
     name=${spec%=*}
     pid=${spec##*=}
     while :; do
       status=0
       wait "$pid" || status=$?
-      # A signal to this shell (its trap passes it on) ends `wait` early while the run
-      # winds down: wait again until the run has gone.
+      # The signal ends `wait` early while the run winds down: wait again until it has gone.
       kill -0 "$pid" 2>/dev/null || break
     done
     if [ "$status" -ne 0 ]; then
@@ -28,5 +32,7 @@ wait_named() {
       failed=1
     fi
   done
+  trap - INT TERM
+  [ "$interrupted" = 0 ] || return 130
   return "$failed"
 }

@@ -36,9 +36,7 @@ RUNS="$model:$seed" SUFFIX="$suffix" EXTRA="--set $lever" scripts/evidence.sh 36
 with_lever=$!
 # TERM, not INT: a background job of a non-interactive shell ignores SIGINT (evidence.sh
 # turns TERM into its runs' SIGINT).
-trap 'interrupted=1; kill -TERM "$defaults" "$with_lever" 2>/dev/null' INT TERM
-wait_named defaults="$defaults" "${suffix#-}=$with_lever"
-[ -z "${interrupted:-}" ] || exit 130
+wait_named TERM defaults="$defaults" "${suffix#-}=$with_lever"
 table=${TABLE:-docs/experiments/screening.csv}
 [ -f "$table" ] || echo "model,seed,setting,env_steps,final_base_success,passes,code_version" >"$table"
 for setting in defaults "${suffix#-}"; do

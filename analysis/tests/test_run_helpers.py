@@ -3,7 +3,8 @@
 import pathlib
 import subprocess
 
-HELPERS = pathlib.Path(__file__).resolve().parents[2] / "scripts" / "run_helpers.sh"
+SCRIPTS = pathlib.Path(__file__).resolve().parents[2] / "scripts"
+HELPERS = SCRIPTS / "run_helpers.sh"
 
 
 def run_bash(body):
@@ -15,7 +16,7 @@ def run_bash(body):
 def test_wait_named_reports_a_failed_run_that_ended_before_the_last_one():
     # The failing run ends first and the last one succeeds: a bare `wait A B` would say 0.
     result = run_bash(
-        "(exit 3) & a=$!\n(sleep 0.2; exit 0) & b=$!\nwait_named runs/first=$a runs/second=$b"
+        "(exit 3) & a=$!\n(sleep 0.2; exit 0) & b=$!\nwait_named INT runs/first=$a runs/second=$b"
     )
     assert result.returncode == 1
     assert "runs/first: exited with status 3" in result.stderr
@@ -24,12 +25,11 @@ def test_wait_named_reports_a_failed_run_that_ended_before_the_last_one():
 
 def test_wait_named_waits_for_every_run_and_passes_when_all_succeed(tmp_path):
     marker = tmp_path / "done"
-    result = run_bash(f"(exit 0) & a=$!\n(sleep 0.2; touch {marker}) & b=$!\nwait_named a=$a b=$b")
+    result = run_bash(
+        f"(exit 0) & a=$!\n(sleep 0.2; touch {marker}) & b=$!\nwait_named INT a=$a b=$b"
+    )
     assert result.returncode == 0, result.stderr
     assert marker.exists()
-
-
-SCRIPTS = HELPERS.parent
 
 
 def test_env_sh_puts_its_own_trees_env_server_first_on_the_path(tmp_path):
@@ -61,13 +61,12 @@ def test_aside_refuses_a_folder_that_exists(tmp_path):
 
 
 def test_wait_named_waits_out_an_interrupt_and_reports_no_run_that_exited_cleanly():
-    # As in evidence.sh: the trap passes the signal on, and each run winds down and exits 0.
+    # As in evidence.sh: the signal is passed on, and each run winds down and exits 0.
     result = run_bash(
         "(trap 'exit 0' TERM; while :; do sleep 0.05; done) & a=$!\n"
         "(trap 'sleep 0.3; exit 0' TERM; while :; do sleep 0.05; done) & b=$!\n"
-        'trap \'interrupted=1; kill -TERM "$a" "$b"\' TERM\n'
         "(sleep 0.3; kill -TERM $$) &\n"
-        'wait_named first=$a second=$b; echo "rc=$? interrupted=${interrupted:-}"'
+        'wait_named TERM first=$a second=$b; echo "rc=$?"'
     )
     assert result.stderr == ""
-    assert result.stdout.strip() == "rc=0 interrupted=1"
+    assert result.stdout.strip() == "rc=130"
