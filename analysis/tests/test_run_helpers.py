@@ -50,6 +50,31 @@ def test_env_sh_puts_its_own_trees_env_server_first_on_the_path(tmp_path):
     assert result.stdout.strip() == f"{tmp_path}/envserver:/elsewhere"
 
 
+def test_env_sh_sourced_again_or_from_another_tree_keeps_one_entry_each_its_own_first(tmp_path):
+    trees = [tmp_path / "one", tmp_path / "two"]
+    for tree in trees:
+        (tree / "scripts").mkdir(parents=True)
+        (tree / "scripts" / "env.sh").write_text((SCRIPTS / "env.sh").read_text())
+    one, two = (f"{tree}/scripts/env.sh" for tree in trees)
+    result = subprocess.run(
+        [
+            "bash",
+            "-c",
+            f"set -u; PYTHONPATH=/a:{trees[0]}/envserver:{trees[0]}/envserver:/b; "
+            f"source {one}; source {two}; source {one}; echo $PYTHONPATH; echo $PATH",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert result.returncode == 0, result.stderr
+    pythonpath, path = result.stdout.split()
+    assert pythonpath == f"{trees[0]}/envserver:{trees[1]}/envserver:/a:/b"
+    entries = path.split(":")
+    assert entries[:2] == [f"{trees[0]}/.venv/bin", f"{trees[1]}/.venv/bin"]
+    assert [entries.count(entry) for entry in entries[:2]] == [1, 1]
+
+
 def test_aside_refuses_a_folder_that_exists(tmp_path):
     (tmp_path / "runs").mkdir()
     result = subprocess.run(
