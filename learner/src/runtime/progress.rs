@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use crate::runtime::metrics::TrainRecord;
 use indicatif::{ProgressBar, ProgressStyle};
-use tracing::info;
+use tracing::{info, warn};
 
 use crate::algo::sac::UpdateStats;
 
@@ -82,6 +82,21 @@ impl StatusWindow {
     }
 }
 
+/// The env steps a run stands at when its wall-time limit ends it, if it keeps the rate it
+/// has: `None` when the budget (`total`) comes first. Said in the log, so that a run set a
+/// limit too short for its machine shows it early, not at the end.
+pub fn steps_at_limit(
+    env_steps: u64,
+    env_steps_per_s: f64,
+    total: u64,
+    elapsed: Duration,
+    limit: Duration,
+) -> Option<u64> {
+    let left = limit.saturating_sub(elapsed).as_secs_f64();
+    let reached = env_steps as f64 + env_steps_per_s.max(0.0) * left;
+    (reached < total as f64).then_some(reached as u64)
+}
+
 /// The learner's reporting: progress bar, status lines, train-record fields.
 pub struct Reporter {
     bar: ProgressBar,
@@ -92,6 +107,10 @@ pub struct Reporter {
     /// Time the learner waited for data.
     waited: Duration,
     window: StatusWindow,
+    /// `run.wall_time_limit_s`, counted from this invocation's start.
+    wall_time_limit: Option<Duration>,
+    /// Whether the last status line's rate ran out of wall time before the budget.
+    short_at_limit: bool,
     pub recent: RecentSuccess,
     /// Whether `recent` averages successes (the env reports them) or episode returns.
     reports_success: bool,
@@ -127,9 +146,17 @@ impl Reporter {
             total_steps,
             waited: Duration::ZERO,
             window: StatusWindow::new(started, env_steps),
+            wall_time_limit: None,
+            short_at_limit: false,
             recent: RecentSuccess::default(),
             reports_success,
         }
+    }
+
+    /// Status lines also forecast where this limit stops the run (none: no forecast).
+    pub fn with_wall_time_limit(mut self, limit: Option<Duration>) -> Self {
+        self.wall_time_limit = limit;
+        self
     }
 
     pub fn elapsed(&self) -> Duration {
@@ -184,6 +211,39 @@ impl Reporter {
                 "status"
             );
         }
+        self.forecast_limit(env_steps, rates.env_steps_per_s);
+    }
+
+    /// A warning when the status rate would leave the run short of its budget at its
+    /// wall-time limit, once each time the forecast turns short (rates wander with the
+    /// machine's load), and a line when it turns back.
+    fn forecast_limit(&mut self, env_steps: u64, env_steps_per_s: f64) {
+        let Some(limit) = self.wall_time_limit else {
+            return;
+        };
+        let at_limit = steps_at_limit(
+            env_steps,
+            env_steps_per_s,
+            self.total_steps,
+            self.elapsed(),
+            limit,
+        );
+        match (at_limit, self.short_at_limit) {
+            (Some(stops_at), false) => warn!(
+                stops_at,
+                budget = self.total_steps,
+                limit_s = limit.as_secs_f64(),
+                rate = format!("{env_steps_per_s:.1}/s"),
+                "at this rate the wall-time limit (run.wall_time_limit_s) ends the run short of \
+                 its budget"
+            ),
+            (None, true) => info!(
+                budget = self.total_steps,
+                "at this rate the run reaches its budget within its wall-time limit"
+            ),
+            _ => {}
+        }
+        self.short_at_limit = at_limit.is_some();
     }
 
     /// A `train` record. `env_wait_share` comes from the actors: the share of their time
@@ -269,6 +329,40 @@ mod tests {
         // No time passed: no division by zero.
         let third = window.advance(start + Duration::from_secs(40), 1600, total);
         assert!(third.env_steps_per_s.is_finite());
+    }
+
+    #[test]
+    fn the_limit_forecast_says_where_a_run_stops_short_and_nothing_when_it_fits() {
+        let minute = Duration::from_secs(60);
+        // 20 env steps/s with 50 minutes left: 60,000 more.
+        let short = steps_at_limit(30_000, 20.0, 120_000, 10 * minute, 60 * minute);
+        assert_eq!(short, Some(90_000));
+        assert_eq!(
+            steps_at_limit(30_000, 40.0, 120_000, 10 * minute, 60 * minute),
+            None
+        );
+        // Past the limit, or with no rate yet, the run stays where it is.
+        assert_eq!(
+            steps_at_limit(30_000, 20.0, 120_000, 70 * minute, 60 * minute),
+            Some(30_000)
+        );
+        assert_eq!(
+            steps_at_limit(30_000, 0.0, 120_000, Duration::ZERO, 60 * minute),
+            Some(30_000)
+        );
+    }
+
+    #[test]
+    fn the_forecast_turns_short_and_back_with_the_rate() {
+        let mut reporter = Reporter::new(false, 1_000_000, 0, 0, true)
+            .with_wall_time_limit(Some(Duration::from_secs(3600)));
+        reporter.forecast_limit(1000, 1.0);
+        assert!(reporter.short_at_limit);
+        reporter.forecast_limit(2000, 1e6);
+        assert!(!reporter.short_at_limit);
+        let mut unlimited = Reporter::new(false, 1_000_000, 0, 0, true);
+        unlimited.forecast_limit(1000, 1.0);
+        assert!(!unlimited.short_at_limit);
     }
 
     #[test]
