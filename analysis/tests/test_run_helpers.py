@@ -32,16 +32,23 @@ def test_wait_named_waits_for_every_run_and_passes_when_all_succeed(tmp_path):
     assert marker.exists()
 
 
+def tree_with_env_sh(tree):
+    """A tree holding only this checkout's scripts/env.sh; returns the copy's path."""
+    (tree / "scripts").mkdir(parents=True)
+    env_sh = tree / "scripts" / "env.sh"
+    env_sh.write_text((SCRIPTS / "env.sh").read_text())
+    return env_sh
+
+
 def test_env_sh_puts_its_own_trees_env_server_first_on_the_path(tmp_path):
     # A tree set aside (scripts/aside.sh) must serve its own env server, not the one the
     # .venv's editable install points at.
-    (tmp_path / "scripts").mkdir()
-    (tmp_path / "scripts" / "env.sh").write_text((SCRIPTS / "env.sh").read_text())
+    env_sh = tree_with_env_sh(tmp_path)
     result = subprocess.run(
         [
             "bash",
             "-c",
-            f"PYTHONPATH=/elsewhere; source {tmp_path}/scripts/env.sh; echo $PYTHONPATH",
+            f"PYTHONPATH=/elsewhere; source {env_sh}; echo $PYTHONPATH",
         ],
         capture_output=True,
         text=True,
@@ -52,10 +59,7 @@ def test_env_sh_puts_its_own_trees_env_server_first_on_the_path(tmp_path):
 
 def test_env_sh_sourced_again_or_from_another_tree_keeps_one_entry_each_its_own_first(tmp_path):
     trees = [tmp_path / "one", tmp_path / "two"]
-    for tree in trees:
-        (tree / "scripts").mkdir(parents=True)
-        (tree / "scripts" / "env.sh").write_text((SCRIPTS / "env.sh").read_text())
-    one, two = (f"{tree}/scripts/env.sh" for tree in trees)
+    one, two = (tree_with_env_sh(tree) for tree in trees)
     result = subprocess.run(
         [
             "bash",

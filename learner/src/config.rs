@@ -317,6 +317,14 @@ pub struct RunConfig {
     pub precision: crate::platform::Precision,
 }
 
+impl RunConfig {
+    /// `wall_time_limit_s` as a duration (`None`: no limit).
+    pub fn wall_time_limit(&self) -> Option<std::time::Duration> {
+        (self.wall_time_limit_s > 0.0)
+            .then(|| std::time::Duration::from_secs_f64(self.wall_time_limit_s))
+    }
+}
+
 impl Default for RunConfig {
     fn default() -> Self {
         Self {

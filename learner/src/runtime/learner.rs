@@ -128,10 +128,7 @@ impl Learner {
                 sac.updates,
                 reports_success,
             )
-            .with_wall_time_limit(
-                (config.run.wall_time_limit_s > 0.0)
-                    .then(|| Duration::from_secs_f64(config.run.wall_time_limit_s)),
-            ),
+            .with_wall_time_limit(config.run.wall_time_limit()),
             schedule: RunSchedule::new(&config.run, env_steps, Instant::now()),
             connected: BTreeSet::new(),
             config,

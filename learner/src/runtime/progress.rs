@@ -85,7 +85,7 @@ impl StatusWindow {
 /// The env steps a run stands at when its wall-time limit ends it, if it keeps the rate it
 /// has: `None` when the budget (`total`) comes first. Said in the log, so that a run set a
 /// limit too short for its machine shows it early, not at the end.
-pub fn steps_at_limit(
+fn steps_at_limit(
     env_steps: u64,
     env_steps_per_s: f64,
     total: u64,

@@ -99,8 +99,7 @@ impl RunSchedule {
     pub fn new(run: &RunConfig, env_steps: u64, now: Instant) -> Self {
         Self {
             steps: run.steps,
-            wall_time_limit: (run.wall_time_limit_s > 0.0)
-                .then(|| Duration::from_secs_f64(run.wall_time_limit_s)),
+            wall_time_limit: run.wall_time_limit(),
             eval_every: run.eval_every,
             checkpoint_every: run.checkpoint_every,
             next_eval: next_multiple_after(env_steps, run.eval_every),
