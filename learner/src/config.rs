@@ -274,7 +274,8 @@ pub struct RunConfig {
     pub steps: u64,
     /// Seconds of wall time after which the run ends as if it had reached `steps`: final
     /// evaluation, checkpoint (0: no limit). Counted per invocation; `--resume` starts anew.
-    /// The log warns when the status line's rate would reach the limit before `steps`.
+    /// The log warns when the last 10 minutes' env-step rate would reach the limit before
+    /// `steps`.
     pub wall_time_limit_s: f64,
     /// Seed of everything: networks, sampling, exploration, env resets.
     pub seed: u64,

@@ -47,7 +47,11 @@ async fn main() -> anyhow::Result<()> {
         // Colour codes only for a person at a terminal, not in a log file or a pipe.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    match Cli::parse().command {
+    let cli = Cli::parse();
+    // Before the first tensor: it decides whether freed tensors' memory stays in the process.
+    let freed_memory = vacm::platform::FreedMemory::apply_from_env()?;
+    tracing::debug!(freed_memory = freed_memory.name(), "allocator");
+    match cli.command {
         Command::Config => cmd::config::run(),
         Command::Bench(args) => cmd::bench::run(args).await?,
         Command::Eval(args) => {

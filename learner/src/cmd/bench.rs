@@ -16,8 +16,13 @@
 //! 4. Batch scaling, for SAC and VACM: one update at k x 256 samples (k = 1, 2, 4) and
 //!    its samples per second over k = 1, the most that stacking k seeds in one process
 //!    could gain (the same arithmetic in fewer, larger operations, with shared weights).
-//! 5. End to end: a short training run on W local workers x K envs, with env steps/s and
-//!    the shares of wall time the learner waited for envs and the envs for the learner.
+//! 5. End to end: a short training run of `--e2e-model` on W local workers x K envs, with
+//!    env steps/s, the shares of wall time the learner waited for envs and the envs for the
+//!    learner, and the learner process's CPU time per update, the kernel's share of it and
+//!    its minor page faults per update (getrusage over the run; the workers are other
+//!    processes). How freed memory is kept (`VACM_MALLOC`, `platform::FreedMemory`) moves
+//!    the last two: run the section under each setting, alternately
+//!    (`scripts/bench_allocator.sh`), for their ratio.
 //! 6. The stored replay (`RUN/replay/`), for each `--replay-transitions` N: a VACM-sized
 //!    replay filled to N transitions of 80-step episodes, each appended to the store as the
 //!    learner does (ms per episode, on the update thread); then a checkpoint's share of the
@@ -33,7 +38,10 @@
 //! `levers.MODEL.LEVER.{update_ms,cost_matmul_gflop}` (LEVER: all_off, burn_in (memory
 //! models), delayed_actor, bfloat16, defaults), `precision` (the defaults' one on
 //! this machine), `batch_scaling.MODEL.xK.{update_ms,samples_per_s_gain}`,
-//! `replay_store.N.{append_ms_per_episode,sync_s,restore_s,disk_bytes,raw_bytes}`.
+//! `replay_store.N.{append_ms_per_episode,sync_s,restore_s,disk_bytes,raw_bytes}`,
+//! `freed_memory` (`retain` or `system`), `e2e.{model,env_steps,updates,wall_s,cpu_ms_per_update,
+//! sys_share,minor_faults_per_update,max_rss_mb}` (null when the end-to-end run is
+//! skipped; `max_rss_mb` is the process's peak so far, every earlier section included).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -49,8 +57,8 @@ use crate::algo::replay::fixtures::filled_replay;
 use crate::algo::replay::Replay;
 use crate::algo::sac::Sac;
 use crate::config::{Config, ModelKind};
-use crate::error::Result;
-use crate::platform::{cpu_name, has_amx_bf16, Precision};
+use crate::error::{LearnerError, Result};
+use crate::platform::{cpu_name, has_amx_bf16, FreedMemory, Precision, FREED_MEMORY_VAR};
 use crate::rng::{stream, Purpose, Rng};
 use crate::runtime::replay_store::ReplayStore;
 use crate::runtime::run_dir::RunDir;
@@ -60,6 +68,8 @@ use crate::runtime::train::{self, TrainOptions};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Sections {
     All,
+    /// Section 5 alone (`--e2e-steps` must be above 0).
+    EndToEnd,
     /// Section 6 alone.
     ReplayStore,
 }
@@ -72,6 +82,9 @@ pub struct BenchArgs {
     /// Env steps of the end-to-end run (0: skip it).
     #[arg(long, default_value_t = 3000)]
     pub e2e_steps: u64,
+    /// The model the end-to-end run trains.
+    #[arg(long, value_enum, default_value_t = ModelKind::Vacm)]
+    pub e2e_model: ModelKind,
     /// Workers and envs per worker of the end-to-end run.
     #[arg(long, default_value_t = 2)]
     pub workers: usize,
@@ -308,6 +321,38 @@ struct Figures {
     env_steps_per_s: Option<f64>,
     updates_per_s: Option<f64>,
     replay_store: BTreeMap<usize, StoreFigures>,
+    freed_memory: &'static str,
+    e2e: Option<EndToEndFigures>,
+}
+
+#[derive(Debug, Serialize)]
+struct EndToEndFigures {
+    model: &'static str,
+    env_steps: u64,
+    updates: u64,
+    wall_s: f64,
+    cpu_ms_per_update: f64,
+    sys_share: f64,
+    minor_faults_per_update: f64,
+    max_rss_mb: f64,
+}
+
+/// This process's CPU seconds (user, kernel), minor page faults and peak resident size
+/// (MB) so far, every thread included.
+fn process_usage() -> (f64, f64, f64, f64) {
+    // SAFETY: getrusage writes only into the struct it is given.
+    let usage = unsafe {
+        let mut usage: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_SELF, &mut usage);
+        usage
+    };
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    (
+        seconds(usage.ru_utime),
+        seconds(usage.ru_stime),
+        usage.ru_minflt as f64,
+        usage.ru_maxrss as f64 / 1024.0,
+    )
 }
 
 #[derive(Debug, Serialize)]
@@ -344,23 +389,33 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         threads: tch::get_num_threads(),
         cpu: cpu_name(),
         precision: Precision::Auto.resolve(tch::Device::Cpu).name(),
+        freed_memory: FreedMemory::apply_from_env()?.name(),
         ..Default::default()
     };
     println!(
-        "vacm bench ({}), torch threads {}, {}",
-        figures.code_version, figures.threads, figures.cpu
+        "vacm bench ({}), torch threads {}, {}, freed memory: {} ({FREED_MEMORY_VAR})",
+        figures.code_version, figures.threads, figures.cpu, figures.freed_memory
     );
-    if args.only == Sections::All {
-        matmul_rates(&args, &mut figures);
-        update_costs(&args, &mut figures);
-        levers(&args, &mut figures);
-        threads(&args);
-        batch_scaling(&args, &mut figures);
-        if args.e2e_steps > 0 {
-            end_to_end(&args, &mut figures).await?;
+    match args.only {
+        Sections::All => {
+            matmul_rates(&args, &mut figures);
+            update_costs(&args, &mut figures);
+            levers(&args, &mut figures);
+            threads(&args);
+            batch_scaling(&args, &mut figures);
+            if args.e2e_steps > 0 {
+                end_to_end(&args, &mut figures).await?;
+            }
+            replay_store_costs(&args, &mut figures)?;
         }
+        Sections::EndToEnd if args.e2e_steps == 0 => {
+            return Err(LearnerError::Config(
+                "--only end-to-end needs --e2e-steps above 0".into(),
+            ));
+        }
+        Sections::EndToEnd => end_to_end(&args, &mut figures).await?,
+        Sections::ReplayStore => replay_store_costs(&args, &mut figures)?,
     }
-    replay_store_costs(&args, &mut figures)?;
     if let Some(path) = &args.json {
         std::fs::write(
             path,
@@ -593,11 +648,16 @@ fn batch_scaling(args: &BenchArgs, figures: &mut Figures) {
 /// Section 5: A short training run on local workers: env steps and updates per second.
 async fn end_to_end(args: &BenchArgs, figures: &mut Figures) -> Result<()> {
     println!(
-        "5. end to end: {} x {} envs of {}, {} env steps",
-        args.workers, args.envs_per_worker, args.env, args.e2e_steps
+        "5. end to end: {} on {} x {} envs of {}, {} env steps",
+        args.e2e_model.name(),
+        args.workers,
+        args.envs_per_worker,
+        args.env,
+        args.e2e_steps
     );
     let out = std::env::temp_dir().join(format!("vacm-bench-{}", std::process::id()));
     let mut config = Config::default();
+    config.model.kind = args.e2e_model;
     config.run.env = args.env.clone();
     config.run.workers = args.workers;
     config.run.envs_per_worker = args.envs_per_worker;
@@ -606,6 +666,7 @@ async fn end_to_end(args: &BenchArgs, figures: &mut Figures) -> Result<()> {
     config.run.eval_episodes = 0;
     config.sac.warmup_steps = args.e2e_steps / 3;
     let started = Instant::now();
+    let (user_before, sys_before, faults_before, _) = process_usage();
     let run = RunDir::new(&out);
     let summary = train::train(
         config,
@@ -618,6 +679,7 @@ async fn end_to_end(args: &BenchArgs, figures: &mut Figures) -> Result<()> {
     )
     .await?;
     let wall = started.elapsed().as_secs_f64();
+    let (user_after, sys_after, faults_after, max_rss_mb) = process_usage();
     let last_train = std::fs::read_to_string(run.metrics())?
         .lines()
         .filter_map(|l| serde_json::from_str::<Value>(l).ok())
@@ -631,6 +693,26 @@ async fn end_to_end(args: &BenchArgs, figures: &mut Figures) -> Result<()> {
     );
     figures.env_steps_per_s = Some(env_rate);
     figures.updates_per_s = Some(update_rate);
+    let (user, sys) = (user_after - user_before, sys_after - sys_before);
+    let updates = summary.updates.max(1) as f64;
+    let e2e = EndToEndFigures {
+        model: args.e2e_model.name(),
+        env_steps: summary.env_steps,
+        updates: summary.updates,
+        wall_s: wall,
+        cpu_ms_per_update: 1000.0 * (user + sys) / updates,
+        sys_share: sys / (user + sys).max(f64::MIN_POSITIVE),
+        minor_faults_per_update: (faults_after - faults_before) / updates,
+        max_rss_mb,
+    };
+    println!(
+        "   learner process: {:.1} CPU ms per update ({:.0}% in the kernel), {:.0} minor page faults per update, peak resident {:.0} MB",
+        e2e.cpu_ms_per_update,
+        100.0 * e2e.sys_share,
+        e2e.minor_faults_per_update,
+        e2e.max_rss_mb
+    );
+    figures.e2e = Some(e2e);
     if let Some(t) = last_train {
         println!(
             "   learner waited for envs {:.0}% of wall time; envs waited for the learner {:.0}% of acting time",
