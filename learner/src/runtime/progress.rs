@@ -82,6 +82,43 @@ impl StatusWindow {
     }
 }
 
+/// How far back the wall-time forecast's rate looks. A status line's 30-s rate swung from
+/// 9 to 40 env steps/s on a shared machine (another process's build, the hypervisor's
+/// steal), and a forecast from it turned short and back ten times in one run.
+pub const FORECAST_WINDOW: Duration = Duration::from_secs(600);
+
+/// The env-step rate over the last [`FORECAST_WINDOW`] of status lines (over all of them
+/// until that much has passed), for the wall-time forecast.
+#[derive(Clone, Debug)]
+pub struct RateHistory {
+    samples: VecDeque<(Instant, u64)>,
+}
+
+impl RateHistory {
+    pub fn new(at: Instant, env_steps: u64) -> Self {
+        Self {
+            samples: VecDeque::from([(at, env_steps)]),
+        }
+    }
+
+    /// Adds a status line's count and returns the rate over the window that ends at it.
+    pub fn push(&mut self, at: Instant, env_steps: u64) -> f64 {
+        self.samples.push_back((at, env_steps));
+        // Keep the newest sample at or before the window's start, so the rate spans it all.
+        while self.samples.len() > 2
+            && at.saturating_duration_since(self.samples[1].0) >= FORECAST_WINDOW
+        {
+            self.samples.pop_front();
+        }
+        let (first_at, first_steps) = self.samples[0];
+        let wall = at
+            .saturating_duration_since(first_at)
+            .as_secs_f64()
+            .max(1e-9);
+        env_steps.saturating_sub(first_steps) as f64 / wall
+    }
+}
+
 /// The env steps a run stands at when its wall-time limit ends it, if it keeps the rate it
 /// has: `None` when the budget (`total`) comes first. Said in the log, so that a run set a
 /// limit too short for its machine shows it early, not at the end.
@@ -107,9 +144,11 @@ pub struct Reporter {
     /// Time the learner waited for data.
     waited: Duration,
     window: StatusWindow,
+    /// The forecast's rate.
+    history: RateHistory,
     /// `run.wall_time_limit_s`, counted from this invocation's start.
     wall_time_limit: Option<Duration>,
-    /// Whether the last status line's rate ran out of wall time before the budget.
+    /// Whether the last forecast ran out of wall time before the budget.
     short_at_limit: bool,
     pub recent: RecentSuccess,
     /// Whether `recent` averages successes (the env reports them) or episode returns.
@@ -146,6 +185,7 @@ impl Reporter {
             total_steps,
             waited: Duration::ZERO,
             window: StatusWindow::new(started, env_steps),
+            history: RateHistory::new(started, env_steps),
             wall_time_limit: None,
             short_at_limit: false,
             recent: RecentSuccess::default(),
@@ -192,9 +232,9 @@ impl Reporter {
 
     /// One status line in the log: the env-step rate since the last one, and the ETA at it.
     pub fn status(&mut self, env_steps: u64, updates: u64) {
-        let rates = self
-            .window
-            .advance(Instant::now(), env_steps, self.total_steps);
+        let now = Instant::now();
+        let rates = self.window.advance(now, env_steps, self.total_steps);
+        let forecast_rate = self.history.push(now, env_steps);
         let recent = recent_score(self.recent.mean());
         let rate = format!("{:.1}/s", rates.env_steps_per_s);
         let eta_s = rates.eta_s as u64;
@@ -211,12 +251,12 @@ impl Reporter {
                 "status"
             );
         }
-        self.forecast_limit(env_steps, rates.env_steps_per_s);
+        self.forecast_limit(env_steps, forecast_rate);
     }
 
-    /// A warning when the status rate would leave the run short of its budget at its
-    /// wall-time limit, once each time the forecast turns short (rates wander with the
-    /// machine's load), and a line when it turns back.
+    /// A warning when the last 10 minutes' rate ([`FORECAST_WINDOW`]) would leave the run
+    /// short of its budget at its wall-time limit, once each time the forecast turns short
+    /// (rates wander with the machine's load), and a line when it turns back.
     fn forecast_limit(&mut self, env_steps: u64, env_steps_per_s: f64) {
         let Some(limit) = self.wall_time_limit else {
             return;
@@ -233,7 +273,7 @@ impl Reporter {
                 stops_at,
                 budget = self.total_steps,
                 limit_s = limit.as_secs_f64(),
-                rate = format!("{env_steps_per_s:.1}/s"),
+                rate_10min = format!("{env_steps_per_s:.1}/s"),
                 "at this rate the wall-time limit (run.wall_time_limit_s) ends the run short of \
                  its budget"
             ),
@@ -350,6 +390,27 @@ mod tests {
             steps_at_limit(30_000, 0.0, 120_000, Duration::ZERO, 60 * minute),
             Some(30_000)
         );
+    }
+
+    #[test]
+    fn the_forecast_rate_spans_the_last_ten_minutes() {
+        let start = Instant::now();
+        let mut history = RateHistory::new(start, 0);
+        let at = |s: u64| start + Duration::from_secs(s);
+        // Before ten minutes: the rate since the start.
+        assert_eq!(history.push(at(30), 300), 10.0);
+        // 30-s windows alternating 10 and 30 env steps/s read as their mean, 20.
+        let mut steps = 300;
+        let mut rate = 0.0;
+        for i in 1..40u64 {
+            steps += if i % 2 == 0 { 300 } else { 900 };
+            rate = history.push(at(30 + 30 * i), steps);
+        }
+        assert!((rate - 20.0).abs() < 1.0, "{rate}");
+        // A stall longer than the window: the rate falls to the stall's, 0.
+        assert_eq!(history.push(at(30 + 30 * 40 + 700), steps), 0.0);
+        // A repeated instant divides by nothing.
+        assert!(history.push(at(30 + 30 * 40 + 700), steps).is_finite());
     }
 
     #[test]
