@@ -192,3 +192,42 @@ def test_a_lever_is_judged_against_the_defaults_final_policies(tmp_path):
     assert rule["broken"] == [] and rule["verdict"] == "rejected"
     with pytest.raises(ValueError, match="not base"):
         br.budget_rules(table, out, seeds, lever="base")
+
+
+def selected_rows(label, seed, version, steps, value):
+    """The rows select_policy.sh appends after a run's budget.sh rows."""
+    setting = f"{label}-budget120k-selected"
+    return "".join(
+        f"sac,{seed},{setting}{suffix},{steps},{v:.4f},{int(v >= 0.9)},{version}\n"
+        for suffix, v in (("", value + 0.01), ("-noise1e-4", value))
+    )
+
+
+def test_a_lever_can_be_judged_on_its_selected_policies(tmp_path):
+    seeds = [100, 101]
+    # Defaults 0.96 and 0.89; the lever's final policies 0.94 and 0.96, its chosen ones
+    # 0.97 and 0.955: on its final policies a gain of 0, on the chosen ones 1.
+    body = (
+        rows_of(100, "v1", 0.88, 0.96)
+        + rows_of(101, "v1", 0.60, 0.89)
+        + lever_rows("sel", 100, "v2", 0.90, 0.94)
+        + selected_rows("sel", 100, "v2", 110004, 0.97)
+        + lever_rows("sel", 101, "v2", 0.90, 0.96)
+    )
+    table = write_table(tmp_path / "s.csv", body)
+    out = tmp_path / "rules.png"
+    final = br.budget_rules(table, out, seeds, lever="sel")["lever_rule"]
+    assert (final["gain"], final["missing"], final["lever_policy"]) == (0, [], "online")
+    # Seed 101's run has no choice yet: missing on the selected side, not scored as final
+    # (it can add one gain at most, short of the margin of two).
+    chosen = br.budget_rules(table, out, seeds, lever="sel", lever_policy="selected")
+    rule = chosen["lever_rule"]
+    assert (rule["gain"], rule["missing"], rule["best_gain"]) == (0, [101], 1)
+    assert "selected policies" in rule["rule"]
+    table = write_table(tmp_path / "s.csv", body + selected_rows("sel", 101, "v2", 120004, 0.955))
+    rule = br.budget_rules(table, out, seeds, lever="sel", lever_policy="selected")["lever_rule"]
+    assert (rule["gain"], rule["missing"], rule["lever"]["confirm"]["k"]) == (1, [], 2)
+    rows = list(csv.DictReader(out.with_suffix(".csv").open()))
+    assert [r["sel_budget_selected"] for r in rows] == ["0.97", "0.955"]
+    with pytest.raises(ValueError, match="lever-policy"):
+        br.budget_rules(table, out, seeds, lever="sel", lever_policy="best")

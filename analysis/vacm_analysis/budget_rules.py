@@ -22,7 +22,10 @@ The rules, as written down before the runs (docs/experiments.md):
   passed 0.9 below 0.9.
 - **A lever** (``--lever LABEL``, runs of ``LABEL=... scripts/budget.sh``) is adopted if its
   final policies at B reach 0.95 on at least two more seeds than the defaults' final
-  policies at B, and none that the defaults pass at 0.9 ends below 0.9.
+  policies at B, and none that the defaults pass at 0.9 ends below 0.9. With
+  ``--lever-policy selected`` the lever's side is the policy ``scripts/select_policy.sh``
+  chose among each run's last checkpoints (rows ``LABEL-budgetBk-selected``), against the
+  same defaults' final policies.
 
 A rule over seeds that have not all run says ``undecided``, with the seeds it still needs,
 unless a break has already come or those seeds can no longer lift the gain to the margin
@@ -44,6 +47,10 @@ PASS_BAR = 0.9
 CONFIRM_BAR = 0.95
 MARGIN = 2
 JUDGED = "-noise1e-4"
+# A run's scored policies and their settings' suffixes: its online weights, the running
+# average of them (``sac.policy_average``) and the checkpoint ``scripts/select_policy.sh``
+# chose on episodes of its own (at B only).
+POLICIES = {"online": "", "averaged": "-averaged", "selected": "-selected"}
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -105,7 +112,7 @@ def budget_run_history(
     ours = {
         f"{name}{policy}{judged}"
         for name in (screen_setting, final_setting)
-        for policy in ("", "-averaged")
+        for policy in POLICIES.values()
         for judged in ("", JUDGED)
     }
     groups: list[tuple[int, str, dict[str, float], dict[str, int]]] = []
@@ -132,7 +139,7 @@ def budget_run_history(
             "budget_env_steps": steps.get(final_setting),
         }
         for budget_name, setting in (("screen", screen_setting), ("budget", final_setting)):
-            for policy, suffix in (("online", ""), ("averaged", "-averaged")):
+            for policy, suffix in POLICIES.items():
                 run[f"{budget_name}_{policy}"] = scores.get(f"{setting}{suffix}{JUDGED}")
                 run[f"{budget_name}_{policy}_one_episode"] = scores.get(f"{setting}{suffix}")
         runs.setdefault(seed, []).append(run)
@@ -222,23 +229,29 @@ def average_rule(runs: dict[int, dict], seeds: list[int], at: str = "budget") ->
     }
 
 
-def lever_rule(runs: dict[int, dict], lever_runs: dict[int, dict], seeds: list[int]) -> dict:
-    """A lever's rule: its runs' final policies at B against the defaults' (RUNS), seed by
+def lever_rule(
+    runs: dict[int, dict], lever_runs: dict[int, dict], seeds: list[int], policy: str = "online"
+) -> dict:
+    """A lever's rule: its runs' POLICY at B (``online``: the final one; ``selected``: the one
+    chosen among its last checkpoints) against the defaults' final policies (RUNS), seed by
     seed; the two sets of runs need not have run side by side (both end at B env steps)."""
     # A seed the lever has not run yet keeps the defaults' score: it bounds what it can add.
     paired = {
         s: {
             "defaults": runs[s]["budget_online"],
-            "lever": lever_runs[s]["budget_online"] if s in lever_runs else None,
+            "lever": lever_runs[s][f"budget_{policy}"] if s in lever_runs else None,
         }
         for s in seeds
         if s in runs
     }
     compared = _compare(paired, seeds, "defaults", "lever")
     defaults, lever = compared.pop("scores")
+    which = "final" if policy == "online" else policy
     return {
-        "rule": f"the lever's final policies reach {CONFIRM_BAR} on >= {MARGIN} more seeds than "
-        f"the defaults'; none that the defaults pass at {PASS_BAR} ends below {PASS_BAR}",
+        "rule": f"the lever's {which} policies reach {CONFIRM_BAR} on >= {MARGIN} more seeds "
+        f"than the defaults' final ones; none that the defaults pass at {PASS_BAR} ends below "
+        f"{PASS_BAR}",
+        "lever_policy": policy,
         **compared,
         "defaults": rates(defaults),
         "lever": rates(lever),
@@ -252,10 +265,13 @@ def budget_rules(
     model: str = "sac",
     budget: int = 120_000,
     lever: str | None = None,
+    lever_policy: str = "online",
 ) -> dict:
     """Reads TABLE, writes OUT (PNG), OUT.csv (a row per seed) and OUT.json (the verdicts);
-    with LEVER (a ``scripts/budget.sh`` LABEL), also the lever's rule, its runs drawn at
-    the right of the figure."""
+    with LEVER (a ``scripts/budget.sh`` LABEL), also the lever's rule on its runs'
+    LEVER_POLICY (``online`` or ``selected``), drawn at the right of the figure."""
+    if lever_policy not in ("online", "selected"):
+        raise ValueError(f"--lever-policy is online or selected, not {lever_policy!r}")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -282,12 +298,13 @@ def budget_rules(
             raise ValueError("--lever names a lever's label, not base (the defaults)")
         lever_runs = budget_runs(rows, model, seeds, budget, lever)
         summary["lever"] = lever
-        summary["lever_rule"] = lever_rule(runs, lever_runs, seeds)
+        summary["lever_rule"] = lever_rule(runs, lever_runs, seeds, lever_policy)
     out = Path(out)
     per_seed = [runs[s] for s in seeds if s in runs]
     for row in per_seed:
         if lever is not None:
-            row[f"{lever}_budget_online"] = lever_runs.get(row["seed"], {}).get("budget_online")
+            key = f"budget_{lever_policy}"
+            row[f"{lever}_{key}"] = lever_runs.get(row["seed"], {}).get(key)
     write_csv(out.with_suffix(".csv"), per_seed)
     out.with_suffix(".json").write_text(json.dumps(summary, indent=2))
 
@@ -310,7 +327,7 @@ def budget_rules(
         if seed in lever_runs:
             ax.plot(
                 [1, 2],
-                [run["budget_online"], lever_runs[seed]["budget_online"]],
+                [run["budget_online"], lever_runs[seed][f"budget_{lever_policy}"]],
                 "o:",
                 color=colour,
             )
@@ -319,7 +336,8 @@ def budget_rules(
     screen_steps = max((r["screen_env_steps"] or 0) for r in runs.values())
     ticks = [f"{screen_steps // 1000}k (snapshot)", f"{budget // 1000}k (final)"]
     if lever is not None:
-        ticks.append(f"{lever}, {budget // 1000}k (final)")
+        which = "final" if lever_policy == "online" else lever_policy
+        ticks.append(f"{lever}, {budget // 1000}k ({which})")
     ax.set_xticks(range(len(ticks)), ticks)
     ax.set_xlim(-0.3, len(ticks) - 0.7)
     ax.set_ylabel("base success, mean of 16 noisy episodes")
@@ -353,10 +371,22 @@ def add_parser(commands) -> None:
     parser.add_argument(
         "--lever", metavar="LABEL", help="also a lever's rule: its runs' scripts/budget.sh LABEL"
     )
+    parser.add_argument(
+        "--lever-policy",
+        choices=("online", "selected"),
+        default="online",
+        help="the lever's policy: its final one, or the one scripts/select_policy.sh chose",
+    )
 
     def handle(args) -> None:
         summary = budget_rules(
-            args.table, args.out, parse_seeds(args.seeds), args.model, args.budget, args.lever
+            args.table,
+            args.out,
+            parse_seeds(args.seeds),
+            args.model,
+            args.budget,
+            args.lever,
+            args.lever_policy,
         )
         print(json.dumps(summary, indent=2))
         print(f"written to {args.out}")

@@ -1,0 +1,73 @@
+#!/usr/bin/env bash
+# The policy a finished budget run is scored by, chosen among its last checkpoints on
+# episodes of its own (docs/decisions.md, `annealsel`): each candidate (the first kept
+# checkpoint at or past each of SELECT_AT's env steps, and the final policy) plays 16 base
+# episodes under action noise 1e-4 from reset seeds 5,000,000 on (`vacm eval --first-seed`,
+# a stream no score reads); the highest mean is chosen (ties to the later), and only the
+# choice is then scored on the held-out stream, as budget.sh scores every policy. Appends
+# two rows to docs/experiments/screening.csv (or $TABLE): `LABEL-budgetBk-selected` and its
+# `-noise1e-4`, at the chosen checkpoint's env steps, which `budget-rules --lever LABEL
+# --lever-policy selected` reads. Run it right after budget.sh scored the same run, so its
+# rows join that run's block.
+#   LABEL=annealsel scripts/select_policy.sh 103
+#   SELECT_AT="90000 100000 110000" (the default; the final policy is always a candidate)
+# The run must keep its checkpoints (budget.sh's runs do). MODEL, STEPS, LABEL, TABLE and
+# VACM_BIN as for budget.sh.
+set -euo pipefail
+{
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$root"
+source scripts/env.sh
+[ $# -ge 1 ] || { echo "usage: scripts/select_policy.sh SEED [SEED ...]" >&2; exit 2; }
+model=${MODEL:-sac}
+steps=${STEPS:-120000}
+bin=${VACM_BIN:-target/release/vacm}
+label=${LABEL:?LABEL names the runs (budget.sh LABEL) whose policy is chosen}
+select_at=${SELECT_AT:-90000 100000 110000}
+table=${TABLE:-docs/experiments/screening.csv}
+[ -f "$table" ] || { echo "$table: no table (budget.sh scores the run first)" >&2; exit 1; }
+validation=(--scenarios base --action-noise 1e-4 --episodes 16 --first-seed 5000000)
+noisy=(--scenarios base --action-noise 1e-4 --episodes "${NOISY_EPISODES:-16}")
+for seed in "$@"; do
+  run=runs/evidence-$model
+  [ "$seed" = 0 ] || run+="-seed$seed"
+  run+=-$label
+  [ -f "$run/summary.json" ] || { echo "$run: no summary.json (has the run ended?)" >&2; exit 1; }
+  final=$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["env_steps"])' "$run/summary.json")
+  [ "$final" -ge "$steps" ] || { echo "$run: stopped at $final env steps, short of $steps" >&2; exit 1; }
+  candidates=()
+  for at in $select_at; do
+    snapshot=$(ls "$run/snapshots" | sort -n | awk -v s="$at" '$1 >= s { print; exit }')
+    [ -n "$snapshot" ] || { echo "$run: no kept checkpoint at or past $at env steps" >&2; exit 1; }
+    [ "$snapshot" -lt "$final" ] || continue # the final policy is the last candidate
+    out=$run/eval/validation-snapshot-$snapshot.json
+    "$bin" eval --run "$run" --snapshot "$snapshot" "${validation[@]}" --out "$out" >/dev/null
+    candidates+=("$snapshot=$out")
+  done
+  out=$run/eval/validation-last.json
+  "$bin" eval --run "$run" --policy last "${validation[@]}" --out "$out" >/dev/null
+  candidates+=("$final=$out")
+  chosen=$(.venv/bin/python -m vacm_analysis select-policy "${candidates[@]}" --out "$run/eval/selection.json")
+  if [ "$chosen" = "$final" ]; then
+    policy=(--policy last) name=last
+  else
+    policy=(--snapshot "$chosen") name=snapshot-$chosen
+  fi
+  # The held-out scores: budget.sh made them for the final policy already.
+  [ -f "$run/eval/$name.json" ] || "$bin" eval --run "$run" "${policy[@]}" --scenarios base --episodes 1 >/dev/null
+  [ -f "$run/eval/$name-noise1e-4.json" ] || "$bin" eval --run "$run" "${policy[@]}" "${noisy[@]}" >/dev/null
+  python3 - "$run" "$model" "$seed" "$chosen" "$steps" "$label" "$name" >>"$table" <<'EOF'
+import json, sys
+run, model, seed, chosen, budget, label, name = sys.argv[1:]
+summary = json.load(open(f"{run}/summary.json"))
+version = summary["best_eval"]["code_version"] if summary.get("best_eval") else ""
+setting = f"{label}-budget{int(budget) // 1000}k-selected"
+for suffix in ("", "-noise1e-4"):
+    value = json.load(open(f"{run}/eval/{name}{suffix}.json"))["scenarios"]["base"]["success_mean"]
+    print(f"{model},{seed},{setting}{suffix},{chosen},{value:.4f},{int(value >= 0.9)},{version}")
+EOF
+  echo "$run: chose $name ($run/eval/selection.json)"
+done
+tail -n 2 "$table"
+exit
+}
