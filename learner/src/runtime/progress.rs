@@ -58,64 +58,47 @@ impl Rates {
     }
 }
 
-/// The env-step rate between two status lines, which the status line's ETA uses: the rate
-/// since the start counts the warm-up's random steps, which come without updates and run
-/// several times faster, so an ETA from it said half the time left early in a run.
-#[derive(Clone, Copy, Debug)]
-pub struct StatusWindow {
-    at: Instant,
-    env_steps: u64,
-}
-
-impl StatusWindow {
-    pub fn new(at: Instant, env_steps: u64) -> Self {
-        Self { at, env_steps }
-    }
-
-    /// The env-step rate and ETA since the last call (or the start; `updates_per_s` is not
-    /// tracked here and reads 0), and moves the window on.
-    pub fn advance(&mut self, at: Instant, env_steps: u64, total: u64) -> Rates {
-        let wall = at.saturating_duration_since(self.at);
-        let rates = Rates::new((self.env_steps, env_steps), (0, 0), total, wall);
-        *self = Self::new(at, env_steps);
-        rates
-    }
-}
-
 /// How far back the wall-time forecast's rate looks. A status line's 30-s rate swung from
 /// 9 to 40 env steps/s on a shared machine (another process's build, the hypervisor's
 /// steal), and a forecast from it turned short and back ten times in one run.
 pub const FORECAST_WINDOW: Duration = Duration::from_secs(600);
 
-/// The env-step rate over the last [`FORECAST_WINDOW`] of status lines (over all of them
-/// until that much has passed), for the wall-time forecast.
+/// The env-step rate over the status lines of the last `span` (over all of them until that
+/// much has passed). A zero span is the rate since the previous line, which the status
+/// line's ETA uses: the rate since the start counts the warm-up's random steps, which come
+/// without updates and run several times faster, so an ETA from it said half the time left
+/// early in a run. [`FORECAST_WINDOW`] is the wall-time forecast's.
 #[derive(Clone, Debug)]
-pub struct RateHistory {
+pub struct RateWindow {
+    span: Duration,
     samples: VecDeque<(Instant, u64)>,
 }
 
-impl RateHistory {
-    pub fn new(at: Instant, env_steps: u64) -> Self {
+impl RateWindow {
+    pub fn new(span: Duration, at: Instant, env_steps: u64) -> Self {
         Self {
+            span,
             samples: VecDeque::from([(at, env_steps)]),
         }
     }
 
-    /// Adds a status line's count and returns the rate over the window that ends at it.
-    pub fn push(&mut self, at: Instant, env_steps: u64) -> f64 {
+    /// Adds a status line's count and returns the env-step rate over the window that ends
+    /// at it, with the ETA to `total` at that rate (`updates_per_s` is not tracked here and
+    /// reads 0).
+    pub fn advance(&mut self, at: Instant, env_steps: u64, total: u64) -> Rates {
         self.samples.push_back((at, env_steps));
         // Keep the newest sample at or before the window's start, so the rate spans it all.
-        while self.samples.len() > 2
-            && at.saturating_duration_since(self.samples[1].0) >= FORECAST_WINDOW
+        while self.samples.len() > 2 && at.saturating_duration_since(self.samples[1].0) >= self.span
         {
             self.samples.pop_front();
         }
         let (first_at, first_steps) = self.samples[0];
-        let wall = at
-            .saturating_duration_since(first_at)
-            .as_secs_f64()
-            .max(1e-9);
-        env_steps.saturating_sub(first_steps) as f64 / wall
+        Rates::new(
+            (first_steps, env_steps),
+            (0, 0),
+            total,
+            at.saturating_duration_since(first_at),
+        )
     }
 }
 
@@ -143,9 +126,10 @@ pub struct Reporter {
     total_steps: u64,
     /// Time the learner waited for data.
     waited: Duration,
-    window: StatusWindow,
-    /// The forecast's rate.
-    history: RateHistory,
+    /// The status line's rate: since the previous line.
+    window: RateWindow,
+    /// The forecast's rate: over the last [`FORECAST_WINDOW`].
+    forecast_window: RateWindow,
     /// `run.wall_time_limit_s`, counted from this invocation's start.
     wall_time_limit: Option<Duration>,
     /// Whether the last forecast ran out of wall time before the budget.
@@ -184,8 +168,8 @@ impl Reporter {
             start_updates: updates,
             total_steps,
             waited: Duration::ZERO,
-            window: StatusWindow::new(started, env_steps),
-            history: RateHistory::new(started, env_steps),
+            window: RateWindow::new(Duration::ZERO, started, env_steps),
+            forecast_window: RateWindow::new(FORECAST_WINDOW, started, env_steps),
             wall_time_limit: None,
             short_at_limit: false,
             recent: RecentSuccess::default(),
@@ -234,7 +218,10 @@ impl Reporter {
     pub fn status(&mut self, env_steps: u64, updates: u64) {
         let now = Instant::now();
         let rates = self.window.advance(now, env_steps, self.total_steps);
-        let forecast_rate = self.history.push(now, env_steps);
+        let forecast_rate = self
+            .forecast_window
+            .advance(now, env_steps, self.total_steps)
+            .env_steps_per_s;
         let recent = recent_score(self.recent.mean());
         let rate = format!("{:.1}/s", rates.env_steps_per_s);
         let eta_s = rates.eta_s as u64;
@@ -358,7 +345,7 @@ mod tests {
     #[test]
     fn the_status_rate_counts_only_the_last_interval() {
         let start = Instant::now();
-        let mut window = StatusWindow::new(start, 0);
+        let mut window = RateWindow::new(Duration::ZERO, start, 0);
         // A fast warm-up, then a slower stretch: the second rate is the slow one alone.
         let total = 3600;
         let first = window.advance(start + Duration::from_secs(10), 1000, total);
@@ -395,22 +382,23 @@ mod tests {
     #[test]
     fn the_forecast_rate_spans_the_last_ten_minutes() {
         let start = Instant::now();
-        let mut history = RateHistory::new(start, 0);
+        let mut history = RateWindow::new(FORECAST_WINDOW, start, 0);
         let at = |s: u64| start + Duration::from_secs(s);
+        let mut push = |at: Instant, steps: u64| history.advance(at, steps, 0).env_steps_per_s;
         // Before ten minutes: the rate since the start.
-        assert_eq!(history.push(at(30), 300), 10.0);
+        assert_eq!(push(at(30), 300), 10.0);
         // 30-s windows alternating 10 and 30 env steps/s read as their mean, 20.
         let mut steps = 300;
         let mut rate = 0.0;
         for i in 1..40u64 {
             steps += if i % 2 == 0 { 300 } else { 900 };
-            rate = history.push(at(30 + 30 * i), steps);
+            rate = push(at(30 + 30 * i), steps);
         }
         assert!((rate - 20.0).abs() < 1.0, "{rate}");
         // A stall longer than the window: the rate falls to the stall's, 0.
-        assert_eq!(history.push(at(30 + 30 * 40 + 700), steps), 0.0);
+        assert_eq!(push(at(30 + 30 * 40 + 700), steps), 0.0);
         // A repeated instant divides by nothing.
-        assert!(history.push(at(30 + 30 * 40 + 700), steps).is_finite());
+        assert!(push(at(30 + 30 * 40 + 700), steps).is_finite());
     }
 
     #[test]
