@@ -58,12 +58,8 @@ fi
 table=${TABLE:-docs/experiments/screening.csv}
 [ -f "$table" ] || echo "model,seed,setting,env_steps,final_base_success,passes,code_version" >"$table"
 for seed in "$@"; do
-  run=runs/evidence-$model
-  [ "$seed" = 0 ] || run+="-seed$seed"
-  run+=-$label
-  # The first checkpoint copy at or past SCREEN (checkpoints land a few env steps past
-  # their multiple: one batch of the worker's envs).
-  snapshot=$(ls "$run/snapshots" | sort -n | awk -v s="$screen" '$1 >= s { print; exit }')
+  run=$(evidence_run "$model" "$seed" "-$label")
+  snapshot=$(first_snapshot_at "$run" "$screen")
   [ -n "$snapshot" ] || { echo "$run: no snapshot at or past $screen env steps" >&2; exit 1; }
   noisy=(--action-noise 1e-4 --episodes "${NOISY_EPISODES:-16}")
   policies=("--snapshot $snapshot" "--policy last")

@@ -31,9 +31,7 @@ named=()
 for spec in ${RUNS:-sac:0 vacm:0}; do
   model=${spec%%:*}
   seed=${spec#*:}
-  run=runs/evidence-$model
-  [ "$seed" = 0 ] || run+="-seed$seed"
-  run+=${SUFFIX:-}
+  run=$(evidence_run "$model" "$seed" "${SUFFIX:-}")
   common=(--set run.wall_time_limit_s="$limit")
   if [ -f "$run/checkpoint/state.json" ]; then
     args=(train --resume "$run" "${common[@]}")

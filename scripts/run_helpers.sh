@@ -36,3 +36,17 @@ wait_named() {
   [ "$interrupted" = 0 ] || return 130
   return "$failed"
 }
+
+# The folder scripts/evidence.sh trains MODEL's run of SEED into, with SUFFIX (e.g.
+# `-anneal`) after it: runs/evidence-MODEL-seedSEED-anneal (seed 0 has no -seedN).
+evidence_run() {
+  local run=runs/evidence-$1
+  [ "$2" = 0 ] || run+="-seed$2"
+  echo "$run${3:-}"
+}
+
+# The first kept checkpoint copy of RUN at or past STEPS env steps (checkpoints land a few
+# env steps past their multiple: one batch of the worker's envs); empty if none.
+first_snapshot_at() {
+  ls "$1/snapshots" | sort -n | awk -v s="$2" '$1 >= s { print; exit }'
+}

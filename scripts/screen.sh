@@ -40,9 +40,7 @@ wait_named TERM defaults="$defaults" "${suffix#-}=$with_lever"
 table=${TABLE:-docs/experiments/screening.csv}
 [ -f "$table" ] || echo "model,seed,setting,env_steps,final_base_success,passes,code_version" >"$table"
 for setting in defaults "${suffix#-}"; do
-  run=runs/evidence-$model  # as evidence.sh names it: seed 0 has no -seedN
-  [ "$seed" = 0 ] || run+="-seed$seed"
-  run+="-$setting"
+  run=$(evidence_run "$model" "$seed" "-$setting")
   "$bin" eval --run "$run" --policy last --scenarios base --episodes 1 >/dev/null
   "$bin" eval --run "$run" --policy last --scenarios base --action-noise 1e-4 \
     --episodes "${NOISY_EPISODES:-16}" >/dev/null

@@ -18,6 +18,7 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 source scripts/env.sh
+source scripts/run_helpers.sh
 [ $# -ge 1 ] || { echo "usage: scripts/select_policy.sh SEED [SEED ...]" >&2; exit 2; }
 model=${MODEL:-sac}
 steps=${STEPS:-120000}
@@ -29,15 +30,13 @@ table=${TABLE:-docs/experiments/screening.csv}
 validation=(--scenarios base --action-noise 1e-4 --episodes 16 --first-seed 5000000)
 noisy=(--scenarios base --action-noise 1e-4 --episodes "${NOISY_EPISODES:-16}")
 for seed in "$@"; do
-  run=runs/evidence-$model
-  [ "$seed" = 0 ] || run+="-seed$seed"
-  run+=-$label
+  run=$(evidence_run "$model" "$seed" "-$label")
   [ -f "$run/summary.json" ] || { echo "$run: no summary.json (has the run ended?)" >&2; exit 1; }
   final=$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["env_steps"])' "$run/summary.json")
   [ "$final" -ge "$steps" ] || { echo "$run: stopped at $final env steps, short of $steps" >&2; exit 1; }
   candidates=()
   for at in $select_at; do
-    snapshot=$(ls "$run/snapshots" | sort -n | awk -v s="$at" '$1 >= s { print; exit }')
+    snapshot=$(first_snapshot_at "$run" "$at")
     [ -n "$snapshot" ] || { echo "$run: no kept checkpoint at or past $at env steps" >&2; exit 1; }
     [ "$snapshot" -lt "$final" ] || continue # the final policy is the last candidate
     out=$run/eval/validation-snapshot-$snapshot.json

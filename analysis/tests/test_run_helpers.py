@@ -99,3 +99,24 @@ def test_wait_named_waits_out_an_interrupt_and_reports_no_run_that_exited_cleanl
     )
     assert result.stderr == ""
     assert result.stdout.strip() == "rc=130"
+
+
+def test_evidence_run_names_the_folder_evidence_sh_trains_into():
+    result = run_bash('evidence_run sac 0; evidence_run sac 103 -anneal; evidence_run vacm 7 ""')
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == [
+        "runs/evidence-sac",
+        "runs/evidence-sac-seed103-anneal",
+        "runs/evidence-vacm-seed7",
+    ]
+
+
+def test_first_snapshot_at_takes_the_first_kept_checkpoint_at_or_past_the_steps(tmp_path):
+    for steps in (5004, 90004, 100004, 65004, 120004):
+        (tmp_path / "snapshots" / str(steps)).mkdir(parents=True)
+    result = run_bash(
+        f"first_snapshot_at {tmp_path} 70000; first_snapshot_at {tmp_path} 90004; "
+        f"first_snapshot_at {tmp_path} 100005; echo end; first_snapshot_at {tmp_path} 130000"
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["90004", "90004", "120004", "end"]
