@@ -53,6 +53,12 @@ JUDGED = "-noise1e-4"
 POLICIES = {"online": "", "averaged": "-averaged", "selected": "-selected"}
 
 
+def policy_word(policy: str) -> str:
+    """How the verdicts and the figure name a lever's POLICY: its online policy at B is its
+    final one."""
+    return "final" if policy == "online" else policy
+
+
 def parse_seeds(text: str) -> list[int]:
     """``100-105`` or ``100,102,104`` (or both, comma-separated) as a list of seeds."""
     seeds: list[int] = []
@@ -246,11 +252,10 @@ def lever_rule(
     }
     compared = _compare(paired, seeds, "defaults", "lever")
     defaults, lever = compared.pop("scores")
-    which = "final" if policy == "online" else policy
     return {
-        "rule": f"the lever's {which} policies reach {CONFIRM_BAR} on >= {MARGIN} more seeds "
-        f"than the defaults' final ones; none that the defaults pass at {PASS_BAR} ends below "
-        f"{PASS_BAR}",
+        "rule": f"the lever's {policy_word(policy)} policies reach {CONFIRM_BAR} on >= {MARGIN} "
+        f"more seeds than the defaults' final ones; none that the defaults pass at {PASS_BAR} "
+        f"ends below {PASS_BAR}",
         "lever_policy": policy,
         **compared,
         "defaults": rates(defaults),
@@ -336,8 +341,7 @@ def budget_rules(
     screen_steps = max((r["screen_env_steps"] or 0) for r in runs.values())
     ticks = [f"{screen_steps // 1000}k (snapshot)", f"{budget // 1000}k (final)"]
     if lever is not None:
-        which = "final" if lever_policy == "online" else lever_policy
-        ticks.append(f"{lever}, {budget // 1000}k ({which})")
+        ticks.append(f"{lever}, {budget // 1000}k ({policy_word(lever_policy)})")
     ax.set_xticks(range(len(ticks)), ticks)
     ax.set_xlim(-0.3, len(ticks) - 0.7)
     ax.set_ylabel("base success, mean of 16 noisy episodes")
