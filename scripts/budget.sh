@@ -56,7 +56,12 @@ if [ -z "${SCORE_ONLY:-}" ]; then
     EXTRA="--set run.precision=float32 ${EXTRA:-}" scripts/evidence.sh "${LIMIT:-36000}"
 fi
 table=${TABLE:-docs/experiments/screening.csv}
-[ -f "$table" ] || echo "model,seed,setting,env_steps,final_base_success,passes,code_version" >"$table"
+# SETTING ENV_STEPS EVAL_NAME: one scored policy's two rows (its episode, its noisy mean),
+# for the run and seed of the loop below.
+row() {
+  .venv/bin/python -m vacm_analysis screening-row "$run" "$3" --table "$table" \
+    --model "$model" --seed "$seed" --setting "$1" --env-steps "$2" >/dev/null
+}
 for seed in "$@"; do
   run=$(evidence_run "$model" "$seed" "-$label")
   snapshot=$(first_snapshot_at "$run" "$screen")
@@ -73,32 +78,21 @@ for seed in "$@"; do
     # shellcheck disable=SC2086
     "$bin" eval --run "$run" $policy --scenarios base "${noisy[@]}" ${SCORE_EXTRA:-} >/dev/null
   done
-  python3 - "$run" "$model" "$seed" "$snapshot" "$steps" "$label" >>"$table" <<'EOF'
-import json, os, sys
-run, model, seed, snapshot, budget, label = sys.argv[1:]
-summary = json.load(open(f"{run}/summary.json"))
-version = summary["best_eval"]["code_version"] if summary.get("best_eval") else ""
-def score(name):
-    return json.load(open(f"{run}/eval/{name}.json"))["scenarios"]["base"]["success_mean"]
-averaged = os.path.exists(f"{run}/eval/averaged.json")
-def row(setting, steps, name):
-    for suffix in ("", "-noise1e-4"):
-        value = score(name + suffix)
-        print(f"{model},{seed},{setting}{suffix},{steps},{value:.4f},{int(value >= 0.9)},{version}")
-row(label, snapshot, f"snapshot-{snapshot}")
-if averaged:
-    row(f"{label}-averaged", snapshot, f"snapshot-{snapshot}-averaged")
-if summary["env_steps"] >= int(budget):
-    final = f"budget{int(budget) // 1000}k"
-    if label != "base":
-        final = f"{label}-{final}"
-    row(final, summary["env_steps"], "last")
-    if averaged:
-        row(f"{final}-averaged", summary["env_steps"], "averaged")
-else:
-    print(f"{run}: stopped at {summary['env_steps']} env steps, short of {budget}: no budget row",
-          file=sys.stderr)
-EOF
+  row "$label" "$snapshot" "snapshot-$snapshot"
+  if keeps_policy_average "$run"; then
+    row "$label-averaged" "$snapshot" "snapshot-$snapshot-averaged"
+  fi
+  reached=$(run_env_steps "$run")
+  if [ "$reached" -ge "$steps" ]; then
+    final=budget$((steps / 1000))k
+    [ "$label" = base ] || final=$label-$final
+    row "$final" "$reached" last
+    if keeps_policy_average "$run"; then
+      row "$final-averaged" "$reached" averaged
+    fi
+  else
+    echo "$run: stopped at $reached env steps, short of $steps: no budget row" >&2
+  fi
 done
 tail -n 4 "$table"
 exit

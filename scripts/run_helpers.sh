@@ -6,6 +6,11 @@ keeps_policy_average() {
   python3 -c 'import sys, tomllib; sys.exit(tomllib.load(open(sys.argv[1], "rb"))["sac"].get("policy_average", 0) <= 0)' "$1/config.toml"
 }
 
+# The env steps RUN (a run folder) ended at, from its summary.json (written when it stops).
+run_env_steps() {
+  python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["env_steps"])' "$1/summary.json"
+}
+
 # Waits for every background run named by NAME=PID (arguments after SIGNAL) and reports
 # each that failed by its name on stderr. A bare `wait PID...` returns only the last PID's
 # status, so a run that crashed beside one that finished would pass unseen. An INT or TERM

@@ -38,7 +38,6 @@ with_lever=$!
 # turns TERM into its runs' SIGINT).
 wait_named TERM defaults="$defaults" "${suffix#-}=$with_lever"
 table=${TABLE:-docs/experiments/screening.csv}
-[ -f "$table" ] || echo "model,seed,setting,env_steps,final_base_success,passes,code_version" >"$table"
 for setting in defaults "${suffix#-}"; do
   run=$(evidence_run "$model" "$seed" "-$setting")
   "$bin" eval --run "$run" --policy last --scenarios base --episodes 1 >/dev/null
@@ -47,16 +46,8 @@ for setting in defaults "${suffix#-}"; do
   # The table's name for today's defaults is "base", whatever the folder is called.
   label=$setting
   [ "$label" != defaults ] || label=base
-  python3 - "$run" "$model" "$seed" "$label" >>"$table" <<'EOF'
-import json, sys
-run, model, seed, setting = sys.argv[1:]
-summary = json.load(open(f"{run}/summary.json"))
-version = summary["best_eval"]["code_version"] if summary.get("best_eval") else ""
-for name, suffix in (("last", ""), ("last-noise1e-4", "-noise1e-4")):
-    score = json.load(open(f"{run}/eval/{name}.json"))["scenarios"]["base"]["success_mean"]
-    print(f"{model},{seed},{setting}{suffix},{summary['env_steps']},{score:.4f},"
-          f"{int(score >= 0.9)},{version}")
-EOF
+  .venv/bin/python -m vacm_analysis screening-row "$run" last --table "$table" --model "$model" \
+    --seed "$seed" --setting "$label" >/dev/null
 done
 tail -n 4 "$table"
 exit

@@ -32,7 +32,7 @@ noisy=(--scenarios base --action-noise 1e-4 --episodes "${NOISY_EPISODES:-16}")
 for seed in "$@"; do
   run=$(evidence_run "$model" "$seed" "-$label")
   [ -f "$run/summary.json" ] || { echo "$run: no summary.json (has the run ended?)" >&2; exit 1; }
-  final=$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["env_steps"])' "$run/summary.json")
+  final=$(run_env_steps "$run")
   [ "$final" -ge "$steps" ] || { echo "$run: stopped at $final env steps, short of $steps" >&2; exit 1; }
   candidates=()
   for at in $select_at; do
@@ -55,16 +55,8 @@ for seed in "$@"; do
   # The held-out scores: budget.sh made them for the final policy already.
   [ -f "$run/eval/$name.json" ] || "$bin" eval --run "$run" "${policy[@]}" --scenarios base --episodes 1 >/dev/null
   [ -f "$run/eval/$name-noise1e-4.json" ] || "$bin" eval --run "$run" "${policy[@]}" "${noisy[@]}" >/dev/null
-  python3 - "$run" "$model" "$seed" "$chosen" "$steps" "$label" "$name" >>"$table" <<'EOF'
-import json, sys
-run, model, seed, chosen, budget, label, name = sys.argv[1:]
-summary = json.load(open(f"{run}/summary.json"))
-version = summary["best_eval"]["code_version"] if summary.get("best_eval") else ""
-setting = f"{label}-budget{int(budget) // 1000}k-selected"
-for suffix in ("", "-noise1e-4"):
-    value = json.load(open(f"{run}/eval/{name}{suffix}.json"))["scenarios"]["base"]["success_mean"]
-    print(f"{model},{seed},{setting}{suffix},{chosen},{value:.4f},{int(value >= 0.9)},{version}")
-EOF
+  .venv/bin/python -m vacm_analysis screening-row "$run" "$name" --table "$table" --model "$model" \
+    --seed "$seed" --setting "$label-budget$((steps / 1000))k-selected" --env-steps "$chosen" >/dev/null
   echo "$run: chose $name ($run/eval/selection.json)"
 done
 tail -n 2 "$table"

@@ -231,3 +231,57 @@ def test_a_lever_can_be_judged_on_its_selected_policies(tmp_path):
     assert [r["sel_budget_selected"] for r in rows] == ["0.97", "0.955"]
     with pytest.raises(ValueError, match="lever-policy"):
         br.budget_rules(table, out, seeds, lever="sel", lever_policy="best")
+
+
+def scored_run(tmp_path, scores, version="abc123", env_steps=120004):
+    """A run folder with a summary and one evaluation per NAME: SCORE of SCORES."""
+    run = tmp_path / "run"
+    (run / "eval").mkdir(parents=True)
+    (run / "summary.json").write_text(
+        json.dumps({"env_steps": env_steps, "best_eval": {"code_version": version}})
+    )
+    for name, score in scores.items():
+        (run / "eval" / f"{name}.json").write_text(
+            json.dumps({"scenarios": {"base": {"success_mean": score, "episodes": 16}}})
+        )
+    return run
+
+
+def test_screening_row_appends_a_policys_two_rows_under_a_new_header(tmp_path, capsys):
+    run = scored_run(tmp_path, {"last": 0.96, "last-noise1e-4": 0.9412})
+    table = tmp_path / "t.csv"
+    args = ["--model", "sac", "--seed", "104", "--setting", "annealsel-budget120k"]
+    cli.main(["screening-row", str(run), "last", "--table", str(table), *args])
+    cli.main(["screening-row", str(run), "last", "--table", str(table), *args, "--env-steps", "7"])
+    lines = table.read_text().splitlines()
+    assert lines[0] + "\n" == HEADER
+    assert lines[1:] == [
+        "sac,104,annealsel-budget120k,120004,0.9600,1,abc123",
+        "sac,104,annealsel-budget120k-noise1e-4,120004,0.9412,1,abc123",
+        "sac,104,annealsel-budget120k,7,0.9600,1,abc123",
+        "sac,104,annealsel-budget120k-noise1e-4,7,0.9412,1,abc123",
+    ]
+    assert "annealsel-budget120k-noise1e-4,7,0.9412" in capsys.readouterr().out
+    # What it wrote is what the rules read.
+    rows = br.read_table(table)
+    assert [r["final_base_success"] for r in rows] == ["0.9600", "0.9412", "0.9600", "0.9412"]
+
+
+def test_screening_row_refuses_a_missing_evaluation_and_a_foreign_table(tmp_path):
+    run = scored_run(tmp_path, {"last": 0.5})  # no noisy evaluation
+    table = tmp_path / "t.csv"
+    with pytest.raises(ValueError, match="last-noise1e-4.json: no such evaluation"):
+        br.score_rows(run, "last", "sac", 1, "base", 10)
+    (run / "eval" / "last-noise1e-4.json").write_text(json.dumps({"scenarios": {}}))
+    with pytest.raises(ValueError, match="no 'base' scenario"):
+        br.score_rows(run, "last", "sac", 1, "base", 10)
+    table.write_text("model,seed,score\nsac,1,0.5\n")
+    with pytest.raises(ValueError, match="columns"):
+        br.append_rows(table, [])
+    assert table.read_text() == "model,seed,score\nsac,1,0.5\n"  # nothing written
+
+
+def test_a_run_without_evaluations_records_no_code_version(tmp_path):
+    run = scored_run(tmp_path, {})
+    (run / "summary.json").write_text(json.dumps({"env_steps": 5, "best_eval": None}))
+    assert br.run_code_version(run) == ""

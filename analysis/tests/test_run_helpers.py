@@ -1,7 +1,10 @@
 """scripts/run_helpers.sh: the shell helpers the run scripts share."""
 
+import json
 import pathlib
 import subprocess
+
+import pytest
 
 SCRIPTS = pathlib.Path(__file__).resolve().parents[2] / "scripts"
 HELPERS = SCRIPTS / "run_helpers.sh"
@@ -120,3 +123,92 @@ def test_first_snapshot_at_takes_the_first_kept_checkpoint_at_or_past_the_steps(
     )
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == ["90004", "90004", "120004", "end"]
+
+
+FAKE_VACM = r"""#!/usr/bin/env bash
+# `vacm eval` as the scoring scripts call it: writes RUN/eval/NAME.json, NAME as vacm names
+# it (last / snapshot-N, then -noise1e-4), or --out. Scores encode the policy and stream so
+# that a row shows where it came from: held-out 0.9 + steps/1e7, validation 0.5 + steps/1e7
+# and 0.3 more at $PEAK's steps (the noisy mean 0.001 below the one episode).
+set -euo pipefail
+[ "$1" = eval ] || exit 9
+shift
+run= name=last steps= noise= out= first=
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --run) run=$2; shift 2 ;;
+    --snapshot) name=snapshot-$2 steps=$2; shift 2 ;;
+    --policy) shift 2 ;;
+    --action-noise) noise=-noise$2; shift 2 ;;
+    --first-seed) first=$2; shift 2 ;;
+    --out) out=$2; shift 2 ;;
+    *) shift ;;
+  esac
+done
+if [ -z "$steps" ]; then
+  steps=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["env_steps"])' \
+    "$run/summary.json")
+fi
+base=0.9
+[ -z "$first" ] || base=0.5
+[ -z "$first" ] || [ "$steps" != "${PEAK:-}" ] || base=0.8
+score=$(python3 -c "print($base + $steps / 1e7 - (0.001 if '$noise' else 0))")
+mkdir -p "$run/eval"
+echo "{\"scenarios\": {\"base\": {\"success_mean\": $score, \"episodes\": 16}}}" \
+  >"${out:-$run/eval/$name$noise.json}"
+"""
+
+
+def scoring_tree(tmp_path):
+    """A tree with the scoring scripts, this checkout's .venv, a fake vacm and one finished
+    run of sac seed 104 labelled `lever`, with checkpoints kept."""
+    tree = tmp_path / "tree"
+    (tree / "scripts").mkdir(parents=True)
+    for name in ("budget.sh", "select_policy.sh", "run_helpers.sh", "env.sh"):
+        (tree / "scripts" / name).write_text((SCRIPTS / name).read_text())
+    (tree / ".venv").symlink_to(SCRIPTS.parent / ".venv")
+    fake = tree / "vacm"
+    fake.write_text(FAKE_VACM)
+    fake.chmod(0o755)
+    run = tree / "runs" / "evidence-sac-seed104-lever"
+    for steps in (60004, 70004, 90004, 100004, 110004, 120004):
+        (run / "snapshots" / str(steps)).mkdir(parents=True)
+    (run / "summary.json").write_text('{"env_steps": 120004, "best_eval": {"code_version": "v9"}}')
+    (run / "config.toml").write_text("[sac]\npolicy_average = 0.0\n")
+    return tree, run
+
+
+@pytest.mark.parametrize(
+    "peak, chosen",
+    [
+        # Validation scores rise with the steps: the final policy is chosen.
+        ("", ["120004,0.9120", "120004,0.9110"]),
+        # One checkpoint validates best: it is chosen, and scored on the held-out stream.
+        ("100004", ["100004,0.9100", "100004,0.9090"]),
+    ],
+)
+def test_budget_and_select_policy_write_the_rows_the_rules_read(tmp_path, peak, chosen):
+    tree, run = scoring_tree(tmp_path)
+    env = {"PATH": "/usr/bin:/bin", "VACM_BIN": str(tree / "vacm"), "PEAK": peak}
+    for script, extra in (("budget.sh", {"SCORE_ONLY": "1"}), ("select_policy.sh", {})):
+        result = subprocess.run(
+            ["bash", str(tree / "scripts" / script), "104"],
+            env={**env, **extra, "LABEL": "lever"},
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert result.returncode == 0, result.stderr
+    lines = (tree / "docs" / "experiments" / "screening.csv").read_text().splitlines()
+    assert lines == [
+        "model,seed,setting,env_steps,final_base_success,passes,code_version",
+        "sac,104,lever,70004,0.9070,1,v9",
+        "sac,104,lever-noise1e-4,70004,0.9060,1,v9",
+        "sac,104,lever-budget120k,120004,0.9120,1,v9",
+        "sac,104,lever-budget120k-noise1e-4,120004,0.9110,1,v9",
+        f"sac,104,lever-budget120k-selected,{chosen[0]},1,v9",
+        f"sac,104,lever-budget120k-selected-noise1e-4,{chosen[1]},1,v9",
+    ]
+    selection = json.loads((run / "eval" / "selection.json").read_text())
+    assert selection["chosen_env_steps"] == int(chosen[0].split(",")[0])
+    assert (run / "eval" / "validation-snapshot-90004.json").exists()

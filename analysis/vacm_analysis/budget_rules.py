@@ -76,12 +76,74 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+COLUMNS = ["model", "seed", "setting", "env_steps", "final_base_success", "passes", "code_version"]
+SCORED = "base"
+
+
+def run_code_version(run: Path) -> str:
+    """The code version RUN's learner recorded (its evaluations carry it), or "" where none
+    ran."""
+    summary = json.loads((Path(run) / "summary.json").read_text())
+    best = summary.get("best_eval") or {}
+    return best.get("code_version", "")
+
+
+def score_rows(
+    run: Path, eval_name: str, model: str, seed: int, setting: str, env_steps: int
+) -> list[dict]:
+    """The two rows one scored policy of RUN gives the table: SETTING from its one
+    deterministic episode (``eval/EVAL_NAME.json``) and SETTING``-noise1e-4`` from its noisy
+    mean (``eval/EVAL_NAME-noise1e-4.json``), at ENV_STEPS (the policy's, not the run's)."""
+    version = run_code_version(run)
+    rows = []
+    for suffix in ("", JUDGED):
+        path = Path(run) / "eval" / f"{eval_name}{suffix}.json"
+        if not path.exists():
+            raise ValueError(f"{path}: no such evaluation (vacm eval writes it)")
+        scenarios = json.loads(path.read_text()).get("scenarios", {})
+        if SCORED not in scenarios:
+            raise ValueError(f"{path}: no {SCORED!r} scenario")
+        value = float(scenarios[SCORED]["success_mean"])
+        rows.append(
+            {
+                "model": model,
+                "seed": seed,
+                "setting": f"{setting}{suffix}",
+                "env_steps": env_steps,
+                "final_base_success": f"{value:.4f}",
+                "passes": int(value >= PASS_BAR),
+                "code_version": version,
+            }
+        )
+    return rows
+
+
+def append_rows(table: Path, rows: list[dict]) -> None:
+    """Appends ROWS to TABLE, which gets its header first where it is new; an existing table
+    with other columns is refused, so no row lands under the wrong heading."""
+    table = Path(table)
+    if table.exists() and table.stat().st_size:
+        with table.open() as handle:
+            header = handle.readline().strip().split(",")
+        if header != COLUMNS:
+            raise ValueError(f"{table}: columns {header}, expected {COLUMNS}")
+        new = False
+    else:
+        new = True
+        table.parent.mkdir(parents=True, exist_ok=True)
+    with table.open("a", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=COLUMNS, lineterminator="\n")
+        if new:
+            writer.writeheader()
+        writer.writerows(rows)
+
+
 def read_table(path: Path) -> list[dict]:
     """The screening table's rows, in file order."""
     path = Path(path)
     with path.open() as handle:
         rows = list(csv.DictReader(handle))
-    needed = {"model", "seed", "setting", "env_steps", "final_base_success", "code_version"}
+    needed = set(COLUMNS) - {"passes"}
     if rows and not needed <= set(rows[0]):
         raise ValueError(f"{path}: expected columns {sorted(needed)}, found {sorted(rows[0])}")
     return rows
@@ -394,5 +456,39 @@ def add_parser(commands) -> None:
         )
         print(json.dumps(summary, indent=2))
         print(f"written to {args.out}")
+
+    parser.set_defaults(handler=handle)
+    add_row_parser(commands)
+
+
+def add_row_parser(commands) -> None:
+    parser = commands.add_parser(
+        "screening-row",
+        help="appends one scored policy's two rows to the screening table",
+        description="Appends the two rows one scored policy of a run gives the screening table "
+        "(its one deterministic episode and its noisy mean): the writer of the rows "
+        "budget-rules and confirmation read, for scripts/budget.sh, screen.sh and "
+        "select_policy.sh.",
+    )
+    parser.add_argument("run", type=Path, help="the run folder (summary.json, eval/)")
+    parser.add_argument(
+        "eval_name", help="the evaluation's name in RUN/eval: last, snapshot-70004, averaged"
+    )
+    parser.add_argument("--table", type=Path, required=True, help="the screening table (CSV)")
+    parser.add_argument("--model", required=True)
+    parser.add_argument("--seed", type=int, required=True)
+    parser.add_argument("--setting", required=True, help="e.g. base, budget120k, pink-budget120k")
+    parser.add_argument(
+        "--env-steps", type=int, help="the policy's env steps (default: the run's final)"
+    )
+
+    def handle(args) -> None:
+        steps = args.env_steps
+        if steps is None:
+            steps = json.loads((args.run / "summary.json").read_text())["env_steps"]
+        rows = score_rows(args.run, args.eval_name, args.model, args.seed, args.setting, steps)
+        append_rows(args.table, rows)
+        for row in rows:
+            print(",".join(str(row[c]) for c in COLUMNS))
 
     parser.set_defaults(handler=handle)

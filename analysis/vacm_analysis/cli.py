@@ -5,7 +5,7 @@
 (:mod:`vacm_analysis.saliency_parts`), ``milestones`` (:mod:`vacm_analysis.milestones`),
 ``score-noise`` (:mod:`vacm_analysis.score_noise`), ``snapshot-scores``
 (:mod:`vacm_analysis.snapshot_scores`), ``severity`` (:mod:`vacm_analysis.severity`),
-``budget-rules`` (:mod:`vacm_analysis.budget_rules`), ``confirmation``
+``budget-rules`` and ``screening-row`` (:mod:`vacm_analysis.budget_rules`), ``confirmation``
 (:mod:`vacm_analysis.confirmation`), ``exploration`` (:mod:`vacm_analysis.exploration`) and
 ``select-policy`` (:mod:`vacm_analysis.selection`).
 
