@@ -2,7 +2,7 @@
 
     .venv/bin/python scripts/adam_fixture.py
 
-The learner's own Adam (learner/src/sac.rs) must follow the same trajectory (a unit test
+The learner's own Adam (learner/src/algo/adam.rs) must follow the same trajectory (a unit test
 reads this file). The problem: x (3,) and w (2, 2) from fixed values, loss
 sum(c * x^2) + sum((w - t)^4), 12 steps of lr 0.05 with torch's default betas and eps.
 """

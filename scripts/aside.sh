@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # A copy of the committed tree set aside for long runs: HEAD's files, this checkout's
 # built learner and links to its .venv (and .venv-dmc), in DIR. Run the experiment scripts
-# from there (cd DIR && scripts/budget.sh ...; also screen.sh, evidence.sh, dmc_check.sh;
-# not setup.sh or what calls it, main.sh and reproduce.sh, which would build the learner
-# again in DIR) and no edit or rebuild here can reach them: bash reads a script as it runs
-# it, a rebuild replaces target/release/vacm, and the env workers import the env server
-# that scripts/env.sh puts first on PYTHONPATH, DIR's (the .venv's editable install would
-# otherwise give them this checkout's). The analysis package still comes from this
-# checkout, and the venvs are shared: run scripts/setup_dmc.sh here before dmc_check.sh
-# there. Runs land in DIR/runs, rows in DIR/docs/experiments/; copy the rows back when the
+# from there (cd DIR && scripts/budget.sh ...; also select_policy.sh, screen.sh,
+# evidence.sh, dmc_check.sh; not setup.sh or what calls it, main.sh and reproduce.sh, which
+# would build the learner again in DIR) and no edit or rebuild here can reach them: bash
+# reads a script as it runs it, a rebuild replaces target/release/vacm, and the env workers
+# and the row writer import the env server and the analysis package that scripts/env.sh
+# puts first on PYTHONPATH, DIR's (the .venv's editable installs would otherwise give them
+# this checkout's). The venvs themselves are shared: run scripts/setup_dmc.sh here before
+# dmc_check.sh there. Runs land in DIR/runs, rows in DIR/docs/experiments/; copy the rows back when the
 # runs end.
 #   scripts/aside.sh /work/x          # refuses a DIR that exists (it may hold runs)
 set -euo pipefail

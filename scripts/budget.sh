@@ -8,7 +8,7 @@
 # row for each to docs/experiments/screening.csv (or $TABLE): setting `base` at SCREEN,
 # `budgetBk` at B; a run stopped short of B (its wall-time limit) gets no B row. A lever
 # gets its own LABEL (LABEL=pink EXTRA="--set sac.noise_color=1"): its runs land in
-# runs/evidence-sac-seedSEED-LABEL and its rows are `LABEL` and `LABEL-budgetBk`. A lever
+# runs/evidence-MODEL-seedSEED-LABEL and its rows are `LABEL` and `LABEL-budgetBk`. A lever
 # that changes only training's env (LABEL=randstart EXTRA="--env-option valve_start=random")
 # is still scored on the task's own env: SCORE_EXTRA (SCORE_EXTRA="--env-option
 # valve_start=fixed") goes to every `vacm eval`, whose options win over the run's. A run with
@@ -24,7 +24,10 @@
 #   scripts/aside.sh /work/x && cd /work/x && scripts/budget.sh 104   # stricter: the whole
 #                                               # tree aside, so edits here cannot reach it
 #   TABLE=docs/experiments/confirmation.csv scripts/budget.sh 200 201   # the confirmation
-# Runs land in runs/evidence-sac-seedSEED-LABEL (as scripts/evidence.sh names them; a
+# MODEL (default sac) picks the model (MODEL=vacm for the confirmation's VACM runs). Every
+# run is trained in float32 (`run.precision=float32`), whatever the CPU, so that runs on
+# AMX machines and on the others compare; `vacm train`'s own default is `auto`.
+# Runs land in runs/evidence-MODEL-seedSEED-LABEL (as scripts/evidence.sh names them; a
 # LABEL must not be one of scripts/screen.sh's suffixes, whose folders those are too); a run
 # stopped early resumes from its checkpoint when run again, and scoring it again appends
 # its rows again, the same run (budget-rules counts a seed's last run, confirmation its

@@ -15,6 +15,8 @@ first_on() {
 }
 first_on PATH "$root/.venv/bin"
 export VACM_PYTHON="$root/.venv/bin/python"
-# This tree's env server before the editable install's: a tree set aside for long runs
-# (scripts/aside.sh) then serves its own copy, which no edit here can change.
+# This tree's env server and analysis package before the editable installs': a tree set
+# aside for long runs (scripts/aside.sh) then serves and scores with its own copies (the
+# screening table's rows are written by the analysis package), which no edit here can change.
+first_on PYTHONPATH "$root/analysis"
 first_on PYTHONPATH "$root/envserver"

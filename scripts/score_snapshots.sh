@@ -2,8 +2,8 @@
 # A run's online policy beside its running average (`sac.policy_average`) at every kept
 # checkpoint (`run.keep_checkpoints`): each snapshot scored on one deterministic base
 # episode, online and averaged (`vacm eval --snapshot N [--averaged]`), and, for snapshots
-# from NOISY_AFTER env steps on, as the mean of NOISY_EPISODES (16) base episodes at action
-# noise 1e-4; then drawn and summarised (`python -m vacm_analysis snapshot-scores`).
+# from NOISY_AFTER env steps on (unset: none), as the mean of NOISY_EPISODES (16) base
+# episodes at action noise 1e-4; then drawn and summarised (`python -m vacm_analysis snapshot-scores`).
 #   scripts/score_snapshots.sh runs/evidence-sac-seed100-base runs/evidence-sac-seed101-base
 #   OUT=docs/experiments/NAME AFTER=40000 NOISY_AFTER=40000 scripts/score_snapshots.sh RUN...
 #   SCORE_EXTRA="--env-option valve_start=fixed" scripts/score_snapshots.sh RUN   # a run that

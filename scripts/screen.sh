@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
 # One paired screening seed: today's defaults and the same seed with one lever, side by
 # side on this machine (each 1 worker x 4 envs, 1 torch thread, so a noisy machine slows
-# both alike), each stopped by its budget and scored on its final policy (`vacm eval
-# --policy last`): one deterministic base episode, and the judged score, the mean of
-# NOISY_EPISODES (16) base episodes at `--action-noise 1e-4`. Appends both rows per run
-# (settings SETTING and SETTING-noise1e-4) to docs/experiments/screening.csv (or $TABLE;
-# the rule and its seeds: docs/experiments.md).
+# both alike), each stopped by its budget (STEPS, default 120k) or by a 10-hour wall-time
+# limit, and scored on its final policy (`vacm eval --policy last`): one deterministic base
+# episode, and the judged score, the mean of NOISY_EPISODES (16) base episodes at
+# `--action-noise 1e-4`. Appends both rows per run (settings SETTING and
+# SETTING-noise1e-4, SETTING `base` for the defaults and the suffix without its dash for
+# the lever, at the env steps the run reached) to docs/experiments/screening.csv (or
+# $TABLE; the rule and its seeds: docs/experiments.md). Its `base` rows are final
+# policies at STEPS, where budget.sh's `base` rows are 70k snapshots; budget-rules counts
+# only runs that also have `budgetBk` rows, so no rule of its reads these.
 #   scripts/screen.sh 102 "sac.alpha_floor=0.05" -af05   # model sac, 120k env steps (the budget)
 #   MODEL=vacm STEPS=70000 scripts/screen.sh 200 "sac.reset_every=20000" -reset20k
 #   VACM_BIN=/path/to/a-copy scripts/screen.sh ...   # a build copied aside (a rebuild

@@ -11,8 +11,8 @@
 # rows join that run's block.
 #   LABEL=annealsel scripts/select_policy.sh 103
 #   SELECT_AT="90000 100000 110000" (the default; the final policy is always a candidate)
-# The run must keep its checkpoints (budget.sh's runs do). MODEL, STEPS, LABEL, TABLE and
-# VACM_BIN as for budget.sh.
+# The run must keep its checkpoints (budget.sh's runs do). MODEL, STEPS, LABEL, TABLE,
+# VACM_BIN and SCORE_EXTRA (given to every `vacm eval`, validation's too) as for budget.sh.
 set -euo pipefail
 {
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -40,11 +40,13 @@ for seed in "$@"; do
     [ -n "$snapshot" ] || { echo "$run: no kept checkpoint at or past $at env steps" >&2; exit 1; }
     [ "$snapshot" -lt "$final" ] || continue # the final policy is the last candidate
     out=$run/eval/validation-snapshot-$snapshot.json
-    "$bin" eval --run "$run" --snapshot "$snapshot" "${validation[@]}" --out "$out" >/dev/null
+    # shellcheck disable=SC2086
+    "$bin" eval --run "$run" --snapshot "$snapshot" "${validation[@]}" ${SCORE_EXTRA:-} --out "$out" >/dev/null
     candidates+=("$snapshot=$out")
   done
   out=$run/eval/validation-last.json
-  "$bin" eval --run "$run" --policy last "${validation[@]}" --out "$out" >/dev/null
+  # shellcheck disable=SC2086
+  "$bin" eval --run "$run" --policy last "${validation[@]}" ${SCORE_EXTRA:-} --out "$out" >/dev/null
   candidates+=("$final=$out")
   chosen=$(.venv/bin/python -m vacm_analysis select-policy "${candidates[@]}" --out "$run/eval/selection.json")
   if [ "$chosen" = "$final" ]; then
@@ -53,8 +55,12 @@ for seed in "$@"; do
     policy=(--snapshot "$chosen") name=snapshot-$chosen
   fi
   # The held-out scores: budget.sh made them for the final policy already.
-  [ -f "$run/eval/$name.json" ] || "$bin" eval --run "$run" "${policy[@]}" --scenarios base --episodes 1 >/dev/null
-  [ -f "$run/eval/$name-noise1e-4.json" ] || "$bin" eval --run "$run" "${policy[@]}" "${noisy[@]}" >/dev/null
+  # shellcheck disable=SC2086
+  [ -f "$run/eval/$name.json" ] ||
+    "$bin" eval --run "$run" "${policy[@]}" --scenarios base --episodes 1 ${SCORE_EXTRA:-} >/dev/null
+  # shellcheck disable=SC2086
+  [ -f "$run/eval/$name-noise1e-4.json" ] ||
+    "$bin" eval --run "$run" "${policy[@]}" "${noisy[@]}" ${SCORE_EXTRA:-} >/dev/null
   .venv/bin/python -m vacm_analysis screening-row "$run" "$name" --table "$table" --model "$model" \
     --seed "$seed" --setting "$label-budget$((steps / 1000))k-selected" --env-steps "$chosen" >/dev/null
   echo "$run: chose $name ($run/eval/selection.json)"

@@ -43,9 +43,9 @@ def tree_with_env_sh(tree):
     return env_sh
 
 
-def test_env_sh_puts_its_own_trees_env_server_first_on_the_path(tmp_path):
-    # A tree set aside (scripts/aside.sh) must serve its own env server, not the one the
-    # .venv's editable install points at.
+def test_env_sh_puts_its_own_trees_packages_first_on_the_path(tmp_path):
+    # A tree set aside (scripts/aside.sh) must serve its own env server and write its rows
+    # with its own analysis package, not the ones the .venv's editable installs point at.
     env_sh = tree_with_env_sh(tmp_path)
     result = subprocess.run(
         [
@@ -57,7 +57,7 @@ def test_env_sh_puts_its_own_trees_env_server_first_on_the_path(tmp_path):
         text=True,
         timeout=30,
     )
-    assert result.stdout.strip() == f"{tmp_path}/envserver:/elsewhere"
+    assert result.stdout.strip() == f"{tmp_path}/envserver:{tmp_path}/analysis:/elsewhere"
 
 
 def test_env_sh_sourced_again_or_from_another_tree_keeps_one_entry_each_its_own_first(tmp_path):
@@ -76,7 +76,8 @@ def test_env_sh_sourced_again_or_from_another_tree_keeps_one_entry_each_its_own_
     )
     assert result.returncode == 0, result.stderr
     pythonpath, path = result.stdout.split()
-    assert pythonpath == f"{trees[0]}/envserver:{trees[1]}/envserver:/a:/b"
+    one_path, two_path = (f"{tree}/envserver:{tree}/analysis" for tree in trees)
+    assert pythonpath == f"{one_path}:{two_path}:/a:/b"
     entries = path.split(":")
     assert entries[:2] == [f"{trees[0]}/.venv/bin", f"{trees[1]}/.venv/bin"]
     assert [entries.count(entry) for entry in entries[:2]] == [1, 1]

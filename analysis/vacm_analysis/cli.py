@@ -1,4 +1,4 @@
-"""``python -m vacm_analysis COMMAND ...``: ``curves`` (:mod:`vacm_analysis.curves`),
+"""``python -m vacm_analysis COMMAND ...``: ``curves`` and ``gaps`` (:mod:`vacm_analysis.curves`),
 ``table1`` (:mod:`vacm_analysis.table1`), ``report`` (:mod:`vacm_analysis.report`),
 ``diagnosis`` (:mod:`vacm_analysis.diagnosis`), ``calibration``
 (:mod:`vacm_analysis.calibration`), ``saliency-parts``

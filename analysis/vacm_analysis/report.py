@@ -22,7 +22,7 @@ from pathlib import Path
 
 from vacm_analysis.table1 import MODEL_NAMES, MODELS, SCENARIO_NAMES, SCENARIOS, notes
 
-# The paper's Table I (mean +- std over 10 seeds), as DESIGN.md transcribes it. VACM's base
+# The paper's Table I (mean +- std over 10 seeds), as docs/design.md transcribes it. VACM's base
 # std is printed as 0.14 in the paper, which cannot be right for a mean of 0.980 between
 # stds of 0.004-0.006; it is shown as printed.
 PAPER_TABLE1 = {

@@ -5,7 +5,7 @@
 
 In one run, on the states of a scripted-gait episode:
 (a) ms per control step of the 40 physics substeps alone, (b) ms per 32x32 render with
-DESIGN.md's settings only, (c) ms per render with the project's settings (frustum culling),
+docs/design.md's settings only, (c) ms per render with the project's settings (frustum culling),
 (d) ms per whole ``env.step``; then steps/s of K = 1, 2, 4 envs, stepped in one process
 (``SyncVectorEnv``) and one process per env (``AsyncVectorEnv``). Targets: (c) at least 3x
 faster than (b); (d) within 1.2x of (a) + (c).
@@ -40,7 +40,7 @@ def bench_parts(steps: int) -> dict[str, float]:
     """Median ms of (a)-(d) over ``steps`` control steps of gait episodes.
 
     Two envs take the same actions: one at the project's render quality (timed for (d), and
-    its state copied for (a)), one at DESIGN.md's quality; their physics is identical, so
+    its state copied for (a)), one at docs/design.md's quality; their physics is identical, so
     (b) and (c) render the same state.
     """
     fast = gym.make(VALVE_SCREW_ID, action_mode="robel")
@@ -189,7 +189,7 @@ def main(argv: list[str] | None = None) -> None:
     speedup = parts["design"] / parts["fast"]
     overhead = parts["step"] / (parts["physics"] + parts["fast"])
     print(f"(a) physics, {FRAME_SKIP} substeps        {parts['physics']:7.2f} ms/step")
-    print(f"(b) render 32x32, DESIGN.md settings {parts['design']:7.2f} ms")
+    print(f"(b) render 32x32, docs/design.md settings {parts['design']:7.2f} ms")
     print(
         f"(c) render 32x32, project settings   {parts['fast']:7.2f} ms   "
         f"{speedup:.1f}x faster than (b) (target >= 3x: {'met' if speedup >= 3 else 'MISSED'})"

@@ -10,7 +10,7 @@ GAIT_AMPLITUDES = (0.48, 0.4, -0.5)
 
 
 def gait_joint_targets(step: int) -> np.ndarray:
-    """DESIGN.md's open-loop scripted gait: all fingers alike, a 12-step cycle.
+    """The open-loop scripted gait (docs/design.md): all fingers alike, a 12-step cycle.
 
     j0 = 0.48 sin(phi), j1 = 0.4 cos(phi), j2 = -0.5 cos(phi), phi = 2 pi step / 12.
     Turns the valve at about the target's pace (success rate ~0.89). The bottom joint moves

@@ -9,7 +9,7 @@ Quality levels (``quality=``):
 
 - ``"full"``: the scene as its MJCF asks (shadows, 4x multisampling, reflections). About
   250-400 ms for a 32x32 frame on the software renderer.
-- ``"design"``: DESIGN.md's settings, shadows, multisampling and reflections off (~17 ms).
+- ``"design"``: docs/design.md's settings, shadows, multisampling and reflections off (~17 ms).
 - ``"fast"`` (default): ``"design"`` plus two savings. View-volume culling: each frame,
   every geom and site whose bounding sphere lies wholly outside the camera's view volume
   (its four sides, and its near and far clipping planes) is left out of the scene; those

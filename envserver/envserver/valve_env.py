@@ -310,18 +310,18 @@ class ValveScrewEnv(gym.Env):
     ## Scripted episodes
 
     ``reset(seed=..., options={"scripted_episodes": K})`` makes this env's next K episodes
-    (this one and the K - 1 unseeded resets after it, a worker's autoresets) play DESIGN.md's
-    open-loop gait (:func:`envserver.policies.gait_joint_targets`) in place of the actions
-    sent, with Gaussian noise of ``scripted_noise`` half-ranges of the action per dimension
-    (default 0: the gait itself, which turns the valve 4.18 rad in 80 steps; even 0.02 stops
-    it below 2.5 rad in 8 of 12 seeds), clipped to the action space, from a generator seeded
-    by the reset's seed. Every step of such an episode reports the action it executed as
-    ``info["executed_action"]`` (``info_keys.EXECUTED_ACTION``; float32, the action's
-    shape), which the service sends as ``StepResult.executed_actions``, so that a learner's
-    replay holds what was played. A seeded reset without the option plays none: an
-    evaluation's resets never carry it. It puts episodes that turn the valve past where early
-    policies stop into a learner's replay (docs/decisions.md); the scene, rewards and frames
-    are those of any episode.
+    (this one and the K - 1 unseeded resets after it, a worker's autoresets) play the
+    open-loop gait of docs/design.md (:func:`envserver.policies.gait_joint_targets`) in
+    place of the actions sent, with Gaussian noise of ``scripted_noise`` half-ranges of the
+    action per dimension (default 0: the gait itself, which turns the valve 4.18 rad in 80
+    steps; even 0.02 stops it below 2.5 rad in 8 of 12 seeds), clipped to the action space,
+    from a generator seeded by the reset's seed. Every step of such an episode reports the
+    action it executed as ``info["executed_action"]`` (``info_keys.EXECUTED_ACTION``;
+    float32, the action's shape), which the service sends as
+    ``StepResult.executed_actions``, so that a learner's replay holds what was played. A
+    seeded reset without the option plays none: an evaluation's resets never carry it. It
+    puts episodes that turn the valve past where early policies stop into a learner's replay
+    (docs/decisions.md); the scene, rewards and frames are those of any episode.
 
     ## Episode end
 

@@ -447,7 +447,7 @@ def test_random_valve_start_keeps_the_visual_changes(make_env):
 @pytest.mark.parametrize("action_mode", ["paper", "robel"])
 def test_reference_policies_score_as_measured(make_env, action_mode):
     """Physics regression: the zero action never moves the valve; the scripted gait turns
-    it at about the target's pace in either action mode (DESIGN.md: 0.418 and 0.890)."""
+    it at about the target's pace in either action mode (docs/design.md: 0.418 and 0.890)."""
     env = make_env(action_mode=action_mode)
     env.reset(seed=0)
     gait = [env.step(gait_action(env, t))[4]["success"] for t in range(EPISODE_STEPS)]

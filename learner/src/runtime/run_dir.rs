@@ -10,7 +10,8 @@
 //! RUN/best/              the weights of the best in-run evaluation (selected on it)
 //! RUN/last/              the weights the run ended with (its last checkpoint's networks)
 //! RUN/snapshots/STEPS/   a copy of every checkpoint, with `run.keep_checkpoints`
-//! RUN/eval/WEIGHTS.json  `vacm eval`'s results (and .csv), WEIGHTS = best | last
+//! RUN/eval/NAME.json     `vacm eval`'s results (and .csv): NAME = best | last |
+//!                        snapshot-STEPS | averaged, then -noiseSIGMA under action noise
 //! RUN/saliency/          `vacm saliency --run`'s strip, GIF and maps
 //! RUN/workers/, RUN/eval/workers/, RUN/saliency-workers/   local workers' logs
 //! ```
