@@ -41,7 +41,7 @@ import csv
 import json
 from pathlib import Path
 
-from vacm_analysis.tables import wilson, write_csv
+from vacm_analysis.tables import read_evaluation, wilson, write_csv
 
 PASS_BAR = 0.9
 CONFIRM_BAR = 0.95
@@ -97,13 +97,8 @@ def score_rows(
     version = run_code_version(run)
     rows = []
     for suffix in ("", JUDGED):
-        path = Path(run) / "eval" / f"{eval_name}{suffix}.json"
-        if not path.exists():
-            raise ValueError(f"{path}: no such evaluation (vacm eval writes it)")
-        scenarios = json.loads(path.read_text()).get("scenarios", {})
-        if SCORED not in scenarios:
-            raise ValueError(f"{path}: no {SCORED!r} scenario")
-        value = float(scenarios[SCORED]["success_mean"])
+        _, scored = read_evaluation(Path(run) / "eval" / f"{eval_name}{suffix}.json", SCORED)
+        value = float(scored["success_mean"])
         rows.append(
             {
                 "model": model,

@@ -20,6 +20,8 @@ import json
 import math
 from pathlib import Path
 
+from vacm_analysis.tables import read_evaluation
+
 SCENARIO = "base"
 
 
@@ -28,11 +30,8 @@ def read_candidate(spec: str) -> dict:
     steps, sep, path = spec.partition("=")
     if not sep or not steps.isdigit():
         raise ValueError(f"candidate {spec!r} is not ENV_STEPS=EVAL.json")
-    result = json.loads(Path(path).read_text())
-    scenarios = result.get("scenarios", {})
-    if SCENARIO not in scenarios:
-        raise ValueError(f"{path}: no {SCENARIO!r} scenario")
-    mean = float(scenarios[SCENARIO]["success_mean"])
+    result, scored = read_evaluation(Path(path), SCENARIO)
+    mean = float(scored["success_mean"])
     if not math.isfinite(mean):
         raise ValueError(f"{path}: success_mean is {mean}")
     return {
@@ -41,7 +40,7 @@ def read_candidate(spec: str) -> dict:
         "policy": result.get("policy"),
         "action_noise": result.get("action_noise"),
         "seed_range": result.get("seed_range"),
-        "episodes": int(scenarios[SCENARIO]["episodes"]),
+        "episodes": int(scored["episodes"]),
         "validation_success": mean,
     }
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vacm_analysis.tables import write_csv
+from vacm_analysis.tables import read_evaluation, write_csv
 
 FAMILIES = ("env_dynamics", "object_change")
 FAMILY_TITLES = {"env_dynamics": "Environmental dynamics", "object_change": "Object change"}
@@ -49,12 +49,7 @@ def read_result(path: Path) -> dict:
     """One result: its run (the folder it lies in), model, family, member and score."""
     path = Path(path)
     family, member = parse_member(path)
-    summary = json.loads(path.read_text())
-    scenario = "base" if family == "base" else family
-    try:
-        result = summary["scenarios"][scenario]
-    except KeyError:
-        raise ValueError(f"{path}: no {scenario!r} scenario in it") from None
+    summary, result = read_evaluation(path, "base" if family == "base" else family)
     return {
         "run": path.parent.name,
         "model": summary.get("model", ""),

@@ -1,4 +1,5 @@
-"""What every command writes beside its figure: its rows as CSV, and the rates it reports.
+"""What every command writes beside its figure: its rows as CSV, and the rates it reports;
+and how each reads a ``vacm eval`` result.
 
 Each figure's plotted data goes to a CSV next to it, so that a later reader can re-analyse
 without the runs; the writers here keep those files alike (a header from the first row's
@@ -8,8 +9,22 @@ keys, missing cells empty).
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
+
+
+def read_evaluation(path: Path, scenario: str) -> tuple[dict, dict]:
+    """A ``vacm eval`` result (``RUN/eval/NAME.json``) and its SCENARIO's entry (episodes,
+    ``success_mean``, ``success_std``); a missing file or scenario is named."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such evaluation (vacm eval writes it)")
+    result = json.loads(path.read_text())
+    scenarios = result.get("scenarios", {})
+    if scenario not in scenarios:
+        raise ValueError(f"{path}: no {scenario!r} scenario")
+    return result, scenarios[scenario]
 
 
 def write_csv(path: Path, rows: list[dict], fieldnames: list[str] | None = None) -> Path:
