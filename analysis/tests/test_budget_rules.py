@@ -285,3 +285,14 @@ def test_a_run_without_evaluations_records_no_code_version(tmp_path):
     run = scored_run(tmp_path, {})
     (run / "summary.json").write_text(json.dumps({"env_steps": 5, "best_eval": None}))
     assert br.run_code_version(run) == ""
+
+
+def test_screening_row_names_a_run_without_a_summary_and_writes_nothing(tmp_path, capsys):
+    run = scored_run(tmp_path, {"last": 0.96, "last-noise1e-4": 0.95})
+    (run / "summary.json").unlink()
+    table = tmp_path / "t.csv"
+    args = ["--model", "sac", "--seed", "1", "--setting", "base"]
+    with pytest.raises(SystemExit):
+        cli.main(["screening-row", str(run), "last", "--table", str(table), *args])
+    assert "summary.json: no summary (has the run ended?)" in capsys.readouterr().err
+    assert not table.exists()

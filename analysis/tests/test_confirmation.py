@@ -109,3 +109,45 @@ def test_the_plan_refuses_a_seed_twice_and_strips_names():
     assert cf.parse_plan(" vacm : 200-201") == {"vacm": [200, 201]}
     with pytest.raises(ValueError, match="twice"):
         cf.parse_plan("sac:200,200")
+
+
+def selected_rows(model, seed, chosen, steps=110004, version="abc1234"):
+    """The two rows select_policy.sh writes for a run labelled `sel`: its chosen policy."""
+    return "".join(
+        f"{model},{seed},sel-budget120k-selected{suffix},{steps},{v:.4f},1,{version}\n"
+        for suffix, v in (("", chosen + 0.01), ("-noise1e-4", chosen))
+    )
+
+
+def labelled(rows, label="sel"):
+    """run_rows' rows as a lever's: settings LABEL and LABEL-budget120k."""
+    return "".join(
+        line.replace(",base", f",{label}", 1).replace(",budget120k", f",{label}-budget120k", 1)
+        for line in rows.splitlines(keepends=True)
+    )
+
+
+def test_a_lever_is_confirmed_on_its_chosen_policy_once_chosen(tmp_path, capsys):
+    plan = {"sac": [200, 201]}
+    # Seed 200's final policy misses, its choice passes; 201 has ended, not yet chosen.
+    body = labelled(run_rows("sac", 200, 0.94)) + selected_rows("sac", 200, 0.955)
+    body += labelled(run_rows("sac", 201, 0.97))
+    result = cf.confirm(table_rows(body), plan, 120_000, label="sel", policy="selected")
+    assert result["verdict"] == "under way" and result["still_to_run"] == {"sac": [201]}
+    assert [(r["seed"], r["final"]) for r in result["runs"]] == [(200, 0.955)]
+    assert result["policy"] == "selected" and result["label"] == "sel"
+    # Judged on the final policy, the same rows fail; the defaults' runs are not these.
+    final = cf.confirm(table_rows(body), plan, 120_000, label="sel")
+    assert final["verdict"] == "not met" and final["failed"] == [("sac", 200)]
+    assert cf.confirm(table_rows(body), plan, 120_000)["still_to_run"] == {"sac": [200, 201]}
+    table = tmp_path / "t.csv"
+    table.write_text(HEADER + body + selected_rows("sac", 201, 0.9))
+    cli.main(
+        ["confirmation", str(table), "--plan", "sac:200-201", "--out", str(tmp_path / "c.png")]
+        + ["--label", "sel", "--policy", "selected"]
+    )
+    assert "verdict: not met" in capsys.readouterr().out
+    written = json.loads((tmp_path / "c.json").read_text())
+    assert written["failed"] == [["sac", 201]]
+    with pytest.raises(ValueError, match="unknown policy"):
+        cf.confirm(table_rows(body), plan, 120_000, policy="best")

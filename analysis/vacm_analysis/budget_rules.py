@@ -41,7 +41,7 @@ import csv
 import json
 from pathlib import Path
 
-from vacm_analysis.tables import read_evaluation, wilson, write_csv
+from vacm_analysis.tables import read_evaluation, read_summary, wilson, write_csv
 
 PASS_BAR = 0.9
 CONFIRM_BAR = 0.95
@@ -83,8 +83,7 @@ SCORED = "base"
 def run_code_version(run: Path) -> str:
     """The code version RUN's learner recorded (its evaluations carry it), or "" where none
     ran."""
-    summary = json.loads((Path(run) / "summary.json").read_text())
-    best = summary.get("best_eval") or {}
+    best = read_summary(run).get("best_eval") or {}
     return best.get("code_version", "")
 
 
@@ -480,7 +479,7 @@ def add_row_parser(commands) -> None:
     def handle(args) -> None:
         steps = args.env_steps
         if steps is None:
-            steps = json.loads((args.run / "summary.json").read_text())["env_steps"]
+            steps = read_summary(args.run)["env_steps"]
         rows = score_rows(args.run, args.eval_name, args.model, args.seed, args.setting, steps)
         append_rows(args.table, rows)
         for row in rows:

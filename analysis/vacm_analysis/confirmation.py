@@ -3,11 +3,16 @@
     python -m vacm_analysis confirmation docs/experiments/confirmation.csv \
         --out docs/experiments/confirmation.png
     python -m vacm_analysis confirmation TABLE --plan sac:200-207,vacm:200-207 --out F.png
+    python -m vacm_analysis confirmation TABLE --label annealsel --policy selected --out F.png
 
 Reads the rows ``scripts/budget.sh`` appends (its ``TABLE``) for the planned runs, by
 default SAC and VACM on seeds 200-207 and the Vision and Cognition Models on 200-203, and
 judges each run's final policy at the budget (setting ``budgetBk``) on the mean of its 16
-noisy base episodes (``-noise1e-4``), the one deterministic episode carried beside it.
+noisy base episodes (``-noise1e-4``), the one deterministic episode carried beside it. A
+setting confirmed by its flags rather than as the defaults names its runs' LABEL
+(``budget.sh``'s: settings ``LABEL-budgetBk``), and ``--policy selected`` judges the policy
+``scripts/select_policy.sh`` chose among the run's last checkpoints (``...-selected``): a
+finished run whose choice is not yet scored is still to come, not a failure.
 
 The target, as written down before the runs (docs/experiments.md): **every** planned run
 reaches base success 0.95 with its final policy, within the budget, with no reruns. So one
@@ -30,8 +35,10 @@ from pathlib import Path
 from vacm_analysis.budget_rules import (
     CONFIRM_BAR,
     PASS_BAR,
+    POLICIES,
     budget_run_history,
     parse_seeds,
+    policy_word,
     rates,
     read_table,
 )
@@ -68,22 +75,31 @@ def parse_plan(text: str) -> dict[str, list[int]]:
     return plan
 
 
-def confirm(rows: list[dict], plan: dict[str, list[int]], budget: int) -> dict:
-    """The verdict over PLAN's runs in ROWS (the table's rows) at BUDGET env steps."""
+def confirm(
+    rows: list[dict],
+    plan: dict[str, list[int]],
+    budget: int,
+    label: str = "base",
+    policy: str = "online",
+) -> dict:
+    """The verdict over PLAN's runs in ROWS (the table's rows) at BUDGET env steps: runs
+    labelled LABEL, each judged on its POLICY (``online``: the final one; ``selected``)."""
+    if policy not in POLICIES:
+        raise ValueError(f"unknown policy {policy!r} (policies: {list(POLICIES)})")
     finished: list[dict] = []
     still_to_run: dict[str, list[int]] = {}
     reruns: list[tuple[str, int]] = []
     per_model: dict[str, dict] = {}
     for model, seeds in plan.items():
-        history = budget_run_history(rows, model, seeds, budget)
+        history = budget_run_history(rows, model, seeds, budget, label)
         judged = []
         for seed in seeds:
             runs = history.get(seed, [])
-            if not runs:
-                still_to_run.setdefault(model, []).append(seed)
-                continue
             # No reruns: the first run of a seed counts. A run scored again repeats its
             # code version and env steps; another run of the seed is named, not used.
+            if not runs or runs[0][f"budget_{policy}"] is None:
+                still_to_run.setdefault(model, []).append(seed)
+                continue
             run = runs[0]
             if len({(r["code_version"], r["budget_env_steps"]) for r in runs}) > 1:
                 reruns.append((model, seed))
@@ -92,13 +108,13 @@ def confirm(rows: list[dict], plan: dict[str, list[int]], budget: int) -> dict:
                     "model": model,
                     "seed": seed,
                     "code_version": run["code_version"],
-                    "final": run["budget_online"],
-                    "final_one_episode": run["budget_online_one_episode"],
+                    "final": run[f"budget_{policy}"],
+                    "final_one_episode": run[f"budget_{policy}_one_episode"],
                     "screen_snapshot": run["screen_online"],
-                    "reaches_0.95": run["budget_online"] >= CONFIRM_BAR,
+                    "reaches_0.95": run[f"budget_{policy}"] >= CONFIRM_BAR,
                 }
             )
-            judged.append(run["budget_online"])
+            judged.append(run[f"budget_{policy}"])
         per_model[model] = {
             "planned": len(seeds),
             "finished": len(judged),
@@ -118,8 +134,11 @@ def confirm(rows: list[dict], plan: dict[str, list[int]], budget: int) -> dict:
         return "under way" if still_to_run else "met"
 
     return {
-        "target": f"every planned run's final policy at {budget // 1000}k reaches {CONFIRM_BAR}"
-        " (judged on the mean of 16 base episodes at action noise 1e-4), no reruns",
+        "target": f"every planned run's {policy_word(policy)} policy at {budget // 1000}k"
+        f" reaches {CONFIRM_BAR} (judged on the mean of 16 base episodes at action noise"
+        " 1e-4), no reruns",
+        "label": label,
+        "policy": policy_word(policy),
         "verdict": verdict(failed),
         "failed": failed,
         "verdict_one_episode": verdict(failed_one_episode),
@@ -131,14 +150,22 @@ def confirm(rows: list[dict], plan: dict[str, list[int]], budget: int) -> dict:
     }
 
 
-def confirmation(table: Path, out: Path, plan: dict[str, list[int]], budget: int) -> dict:
-    """Reads TABLE, writes OUT (PNG), OUT.csv (a row per finished run) and OUT.json."""
+def confirmation(
+    table: Path,
+    out: Path,
+    plan: dict[str, list[int]],
+    budget: int,
+    label: str = "base",
+    policy: str = "online",
+) -> dict:
+    """Reads TABLE, writes OUT (PNG), OUT.csv (a row per finished run; ``final`` holds the
+    judged policy's score) and OUT.json."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    result = confirm(read_table(table), plan, budget)
+    result = confirm(read_table(table), plan, budget, label, policy)
     out = Path(out)
     columns = ["model", "seed", "code_version", "final", "final_one_episode", "screen_snapshot"]
     write_csv(out.with_suffix(".csv"), result["runs"], columns + ["reaches_0.95"])
@@ -166,9 +193,9 @@ def confirmation(table: Path, out: Path, plan: dict[str, list[int]], budget: int
         ax.axhline(bar, color="grey", ls=":", lw=0.8)
     ax.set_xticks(range(len(models)), models)
     ax.set_xlim(-0.6, len(models) - 0.4)
-    ax.set_ylabel(f"base success of the final policy at {budget // 1000}k")
+    ax.set_ylabel(f"base success of the {result['policy']} policy at {budget // 1000}k")
     ax.set_title(
-        f"Confirmation: {result['verdict']} (filled: mean of 16 noisy episodes; "
+        f"Confirmation of {label}: {result['verdict']} (filled: mean of 16 noisy episodes; "
         "hollow: one episode)",
         fontsize=9,
     )
@@ -188,9 +215,21 @@ def add_parser(commands) -> None:
     parser.add_argument("--out", type=Path, required=True, help="the figure (PNG)")
     parser.add_argument("--plan", default=DEFAULT_PLAN, help="MODEL:SEEDS,... (seeds as 200-207)")
     parser.add_argument("--budget", type=int, default=120_000, help="the budget in env steps")
+    parser.add_argument(
+        "--label", default="base", help="the runs' LABEL (budget.sh's; base: the defaults)"
+    )
+    parser.add_argument(
+        "--policy",
+        default="final",
+        choices=["final", "selected"],
+        help="the judged policy: the final one, or select_policy.sh's choice",
+    )
 
     def handle(args) -> None:
-        result = confirmation(args.table, args.out, parse_plan(args.plan), args.budget)
+        policy = "online" if args.policy == "final" else args.policy
+        result = confirmation(
+            args.table, args.out, parse_plan(args.plan), args.budget, args.label, policy
+        )
         for model, counts in result["per_model"].items():
             confirm_rate, pass_rate = counts["confirm"], counts["pass"]
             print(

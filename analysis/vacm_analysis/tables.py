@@ -27,6 +27,15 @@ def read_evaluation(path: Path, scenario: str) -> tuple[dict, dict]:
     return result, scenarios[scenario]
 
 
+def read_summary(run: Path) -> dict:
+    """A finished run's ``RUN/summary.json`` (the learner writes it as training ends); a run
+    without one is named."""
+    path = Path(run) / "summary.json"
+    if not path.is_file():
+        raise ValueError(f"{path}: no summary (has the run ended?)")
+    return json.loads(path.read_text())
+
+
 def write_csv(path: Path, rows: list[dict], fieldnames: list[str] | None = None) -> Path:
     """Writes ROWS (dicts) to PATH with a header; columns are FIELDNAMES or the first row's
     keys, in order, and a row without a column leaves its cell empty. Returns PATH."""
