@@ -7,8 +7,8 @@
 # choice is then scored on the held-out stream, as budget.sh scores every policy. Appends
 # two rows to docs/experiments/screening.csv (or $TABLE): `LABEL-budgetBk-selected` and its
 # `-noise1e-4`, at the chosen checkpoint's env steps, which `budget-rules --lever LABEL
-# --lever-policy selected` reads. Run it right after budget.sh scored the same run, so its
-# rows join that run's block.
+# --lever-policy selected` reads (they join the latest scored run of their seed and code
+# version without a choice, so `budget.sh 100 101` then `select_policy.sh 100 101` works).
 #   LABEL=annealsel scripts/select_policy.sh 103
 #   SELECT_AT="90000 100000 110000" (the default; the final policy is always a candidate)
 # The run must keep its checkpoints (budget.sh's runs do). MODEL, STEPS, LABEL, TABLE,

@@ -296,3 +296,26 @@ def test_screening_row_names_a_run_without_a_summary_and_writes_nothing(tmp_path
         cli.main(["screening-row", str(run), "last", "--table", str(table), *args])
     assert "summary.json: no summary (has the run ended?)" in capsys.readouterr().err
     assert not table.exists()
+
+
+def test_chosen_rows_written_after_both_runs_blocks_join_their_own_runs(tmp_path):
+    # `budget.sh 100 101` then `select_policy.sh 100 101`: both blocks, then both choices.
+    body = (
+        lever_rows("sel", 100, "v2", 0.90, 0.94)
+        + lever_rows("sel", 101, "v2", 0.90, 0.93)
+        + selected_rows("sel", 100, "v2", 110004, 0.97)
+        + selected_rows("sel", 101, "v2", 110004, 0.955)
+    )
+    runs = br.budget_run_history(
+        br.read_table(write_table(tmp_path / "s.csv", body)), "sac", [100, 101], 120_000, "sel"
+    )
+    assert [(s, len(r), r[0]["budget_selected"]) for s, r in sorted(runs.items())] == [
+        (100, 1, 0.97),
+        (101, 1, 0.955),
+    ]
+    # A second run of seed 100 at the same commit takes the choice written after it.
+    body += lever_rows("sel", 100, "v2", 0.91, 0.92) + selected_rows("sel", 100, "v2", 100004, 0.96)
+    runs = br.budget_run_history(
+        br.read_table(write_table(tmp_path / "s.csv", body)), "sac", [100], 120_000, "sel"
+    )
+    assert [r["budget_selected"] for r in runs[100]] == [0.97, 0.96]

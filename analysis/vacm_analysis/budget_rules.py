@@ -177,15 +177,27 @@ def budget_run_history(
         for policy in POLICIES.values()
         for judged in ("", JUDGED)
     }
+    # A chosen policy's rows (select_policy.sh) come after its run's block, but not always
+    # right after it: `budget.sh 100 101` then `select_policy.sh 100 101` writes both runs'
+    # blocks first. They join the latest run of their seed and code version without them.
+    chosen = {f"{final_setting}{POLICIES['selected']}{judged}" for judged in ("", JUDGED)}
     groups: list[tuple[int, str, dict[str, float], dict[str, int]]] = []
     for row in rows:
         if row["model"] != model or row["setting"] not in ours:
             continue
         seed, version, setting = int(row["seed"]), row["code_version"], row["setting"]
-        if not groups or groups[-1][:2] != (seed, version) or setting in groups[-1][2]:
-            groups.append((seed, version, {}, {}))
-        groups[-1][2][setting] = float(row["final_base_success"])
-        groups[-1][3][setting] = int(row["env_steps"])
+        owner = None
+        if setting in chosen:
+            owner = next(
+                (g for g in reversed(groups) if g[:2] == (seed, version) and setting not in g[2]),
+                None,
+            )
+        if owner is None:
+            if not groups or groups[-1][:2] != (seed, version) or setting in groups[-1][2]:
+                groups.append((seed, version, {}, {}))
+            owner = groups[-1]
+        owner[2][setting] = float(row["final_base_success"])
+        owner[3][setting] = int(row["env_steps"])
     runs: dict[int, list[dict]] = {}
     for seed, version, scores, steps in groups:
         if (
