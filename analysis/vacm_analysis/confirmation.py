@@ -101,6 +101,7 @@ def confirm(
                 still_to_run.setdefault(model, []).append(seed)
                 continue
             run = runs[0]
+            score = run[f"budget_{policy}"]
             if len({(r["code_version"], r["budget_env_steps"]) for r in runs}) > 1:
                 reruns.append((model, seed))
             finished.append(
@@ -108,13 +109,13 @@ def confirm(
                     "model": model,
                     "seed": seed,
                     "code_version": run["code_version"],
-                    "final": run[f"budget_{policy}"],
+                    "final": score,
                     "final_one_episode": run[f"budget_{policy}_one_episode"],
                     "screen_snapshot": run["screen_online"],
-                    "reaches_0.95": run[f"budget_{policy}"] >= CONFIRM_BAR,
+                    "reaches_0.95": score >= CONFIRM_BAR,
                 }
             )
-            judged.append(run[f"budget_{policy}"])
+            judged.append(score)
         per_model[model] = {
             "planned": len(seeds),
             "finished": len(judged),
@@ -220,15 +221,15 @@ def add_parser(commands) -> None:
     )
     parser.add_argument(
         "--policy",
-        default="final",
-        choices=["final", "selected"],
-        help="the judged policy: the final one, or select_policy.sh's choice",
+        default="online",
+        choices=("online", "selected"),
+        help="the judged policy: online, the final one; or selected, select_policy.sh's "
+        "choice (budget-rules --lever-policy's names)",
     )
 
     def handle(args) -> None:
-        policy = "online" if args.policy == "final" else args.policy
         result = confirmation(
-            args.table, args.out, parse_plan(args.plan), args.budget, args.label, policy
+            args.table, args.out, parse_plan(args.plan), args.budget, args.label, args.policy
         )
         for model, counts in result["per_model"].items():
             confirm_rate, pass_rate = counts["confirm"], counts["pass"]
