@@ -11,7 +11,7 @@
 #
 # Settings, read here and only here (defaults: the main job, scripts/main.sh):
 #   VACM_MODEL            sac | vision | cognition | vacm       (vacm)
-#   VACM_STEPS            env steps to train for                 (200000)
+#   VACM_STEPS            env steps to train for                 (120000)
 #   VACM_SEED             seed of the run                        (0)
 #   VACM_RUN              run folder name in the volume          (compose)
 #   VACM_ENV              gymnasium id the workers host          (vacm/ValveScrew-v0)
@@ -70,7 +70,7 @@ services:
       - --model
       - ${VACM_MODEL:-vacm}
       - --steps
-      - ${VACM_STEPS:-200000}
+      - ${VACM_STEPS:-120000}
       - --seed
       - ${VACM_SEED:-0}
       - --env-addr

@@ -9,7 +9,7 @@
 #   SUFFIX=-target EXTRA="--set sac.target_representation=true" RUNS=vacm:0 scripts/evidence.sh
 #                                      # a variant: options appended to a new run's flags
 #   ACTION_MODE=robel SUFFIX=-robel scripts/evidence.sh   # ROBEL's 9-D action (default: paper)
-#   STEPS=70000 scripts/evidence.sh    # a new run's budget in env steps (default 200000)
+#   STEPS=70000 scripts/evidence.sh    # a new run's budget in env steps (default 120000)
 #   VACM_BIN=/tmp/vacm-old scripts/evidence.sh   # another build of the learner (a copy made
 #                                      # before a rebuild, so a build can't change a run)
 # Runs land in runs/evidence-MODEL[-seedN]SUFFIX (seed 0 has no -seedN); each keeps its best
@@ -36,7 +36,7 @@ for spec in ${RUNS:-sac:0 vacm:0}; do
   if [ -f "$run/checkpoint/state.json" ]; then
     args=(train --resume "$run" "${common[@]}")
   else
-    args=(train --model "$model" --seed "$seed" --steps "${STEPS:-200000}" --workers 1 --envs-per-worker 4
+    args=(train --model "$model" --seed "$seed" --steps "${STEPS:-120000}" --workers 1 --envs-per-worker 4
       --out "$run" --env-option action_mode="${ACTION_MODE:-paper}"
       --set run.torch_threads=1 --set run.eval_every=5000 --set run.eval_episodes=4
       --set run.checkpoint_every=5000 --set run.keep_checkpoints=true ${EXTRA:-} "${common[@]}")

@@ -141,6 +141,12 @@ fn trains_and_reads_pixels(model: &str) {
             "--train-reset-option",
             "scenario=base",
         ]
+    } else if model == "vision" {
+        // The env declares its training resets' options; the learner sends them unasked.
+        &[
+            "--env-option",
+            r#"training_reset_options={"scenario": "base"}"#,
+        ]
     } else {
         &[]
     };
@@ -171,9 +177,18 @@ fn trains_and_reads_pixels(model: &str) {
     // The run recorded what it needs to be reproduced.
     let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
     assert!(config.contains(&format!("kind = \"{model}\"")) && config.contains("seed = 1"));
-    if model == "sac" {
-        assert!(config.contains(r#"eval_reset_options = ["scenario=base"]"#));
-        assert!(config.contains(r#"train_reset_options = ["scenario=base"]"#));
+    // The options the training resets carried: the run's own (SAC's), which win over the
+    // env's for their key, else the env's declared ones, joined under them.
+    let recorded: toml::Value = toml::from_str(&config).unwrap();
+    let train_options = recorded["run"]["train_reset_options"].as_array().unwrap();
+    let train_options: Vec<&str> = train_options.iter().map(|o| o.as_str().unwrap()).collect();
+    match model {
+        "sac" => {
+            assert!(config.contains(r#"eval_reset_options = ["scenario=base"]"#));
+            assert_eq!(train_options, ["scenario=base"]);
+        }
+        "vision" => assert_eq!(train_options, [r#"scenario="base""#]),
+        _ => assert!(train_options.is_empty(), "{train_options:?}"),
     }
     let run: Value = serde_json::from_str(
         std::fs::read_to_string(out.join("runs.jsonl"))
@@ -189,6 +204,7 @@ fn trains_and_reads_pixels(model: &str) {
     evaluates_on_held_out_seeds(model, &out);
     if model == "sac" {
         scores_an_average_and_a_shorter_budget(&out);
+        chooses_a_policy_on_validation_episodes(&out);
         diagnoses_several_episodes_under_other_env_options(&out);
     }
     explains_an_episode(model, &out);
@@ -555,6 +571,71 @@ fn diagnoses_explored_episodes(out: &Path) {
         "pink",
     ]);
     assert!(refusal(&refused).contains("expected white, ar1=RHO, color=BETA or run"));
+}
+
+/// `vacm select`: every candidate played on the validation stream, the best chosen, and
+/// only the choice scored on the held-out one.
+fn chooses_a_policy_on_validation_episodes(out: &Path) {
+    let run = out.to_str().unwrap();
+    let output = vacm(&[
+        "select",
+        "--run",
+        run,
+        "--before",
+        "1500,500",
+        "--episodes",
+        "4",
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let read = |name: &str| -> Value {
+        let path = out.join(format!("eval/{name}.json"));
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+    };
+    let selection = read("selection");
+    let candidates = selection["candidates"].as_array().unwrap();
+    // The first checkpoints at or past 1000 and 2000 env steps, then the final policy.
+    assert_eq!(candidates.len(), 3, "{selection}");
+    let steps: Vec<u64> = candidates
+        .iter()
+        .map(|c| c["env_steps"].as_u64().unwrap())
+        .collect();
+    assert!(
+        steps[0] >= 1000 && steps[1] >= 2000 && steps[1] < steps[2],
+        "{steps:?}"
+    );
+    assert_eq!(candidates[2]["policy"], "last");
+    let best = candidates
+        .iter()
+        .map(|c| c["validation_success"].as_f64().unwrap())
+        .fold(f64::MIN, f64::max);
+    let chosen = candidates
+        .iter()
+        .find(|c| c["env_steps"] == selection["chosen_env_steps"])
+        .unwrap();
+    assert_eq!(chosen["validation_success"].as_f64(), Some(best));
+    // Each candidate's episodes came from the validation stream, under the noise.
+    let validation = read(&format!(
+        "validation-{}",
+        candidates[0]["policy"].as_str().unwrap()
+    ));
+    assert_eq!(validation["seed_range"], "5000000 onwards (--first-seed)");
+    assert_eq!(validation["action_noise"], 1e-4);
+    // The choice alone is scored on the held-out stream: one deterministic episode (a
+    // batch of K = 4) and the noisy ones, filed as `selected`, each naming the weights.
+    for (scored, noise) in [("selected", 0.0), ("selected-noise1e-4", 1e-4)] {
+        let result = read(scored);
+        assert!(result["seed_range"]
+            .as_str()
+            .unwrap()
+            .starts_with("held-out"));
+        assert_eq!(result["policy"], chosen["policy"], "{result}");
+        assert_eq!(result["action_noise"], noise, "{result}");
+        assert_eq!(result["scenarios"]["base"]["episodes"], 4);
+    }
 }
 
 fn scores_an_average_and_a_shorter_budget(out: &Path) {

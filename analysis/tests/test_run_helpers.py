@@ -130,8 +130,25 @@ FAKE_VACM = r"""#!/usr/bin/env bash
 # `vacm eval` as the scoring scripts call it: writes RUN/eval/NAME.json, NAME as vacm names
 # it (last / snapshot-N, then -noise1e-4), or --out. Scores encode the policy and stream so
 # that a row shows where it came from: held-out 0.9 + steps/1e7, validation 0.5 + steps/1e7
-# and 0.3 more at $PEAK's steps (the noisy mean 0.001 below the one episode).
+# and 0.3 more at $PEAK's steps (the noisy mean 0.001 below the one episode). `vacm select`
+# (the learner's tests check its choice) as select_policy.sh reads it: it chooses $PEAK's
+# checkpoint, else the final policy, and files that one's held-out scores as `selected`.
 set -euo pipefail
+if [ "$1" = select ]; then
+  [ "$2" = --run ] || exit 9
+  run=$3 final=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["env_steps"])' \
+    "$3/summary.json")
+  chosen=${PEAK:-$final}
+  mkdir -p "$run/eval"
+  for steps in 90004 100004 110004; do echo '{}' >"$run/eval/validation-snapshot-$steps.json"; done
+  echo "{\"chosen_env_steps\": $chosen}" >"$run/eval/selection.json"
+  for noise in "" -noise1e-4; do
+    score=$(python3 -c "print(0.9 + $chosen / 1e7 - (0.001 if '$noise' else 0))")
+    echo "{\"scenarios\": {\"base\": {\"success_mean\": $score, \"episodes\": 16}}}" \
+      >"$run/eval/selected$noise.json"
+  done
+  exit 0
+fi
 [ "$1" = eval ] || exit 9
 shift
 run= name=last steps= noise= out= first=

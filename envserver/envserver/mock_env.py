@@ -82,6 +82,9 @@ class MockEnv(gym.Env):
     - ``step_delay``: seconds each step sleeps (to test slow workers); default 0.
     - ``fail_at_step``: step number at which ``step`` raises ``RuntimeError`` (to test env
       failures); default never.
+    - ``training_reset_options``: a dict this env declares as its training resets' options
+      (``metadata["training_reset_options"]``, to test a learner's use of them); default
+      none.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "scenarios": SCENARIOS}
@@ -94,8 +97,12 @@ class MockEnv(gym.Env):
         fail_at_step: int | None = None,
         render_mode: str | None = None,
         observation: str = "dict",
+        training_reset_options: dict[str, Any] | None = None,
     ) -> None:
         check_scenario(scenario)
+        if training_reset_options:
+            # The instance's own metadata: the class's stays as declared.
+            self.metadata = {**self.metadata, "training_reset_options": training_reset_options}
         if observation not in OBSERVATIONS:
             raise ValueError(f"unknown observation {observation!r}; expected one of {OBSERVATIONS}")
         if int(episode_steps) < 1:

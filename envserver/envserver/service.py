@@ -93,6 +93,21 @@ def _scalar_info(info: dict[str, Any]) -> dict[str, float]:
     }
 
 
+def _training_reset_options(metadata: dict[str, Any]) -> dict[str, Any]:
+    """The env's declared training reset options (``metadata["training_reset_options"]``),
+    SpaceError where they are not a JSON object with string keys."""
+    options = metadata.get("training_reset_options") or {}
+    try:
+        if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
+            raise TypeError("not a dict with string keys")
+        json.dumps(options)
+    except (TypeError, ValueError) as error:
+        raise SpaceError(
+            f"metadata training_reset_options {options!r} is not a JSON object: {error}"
+        ) from None
+    return dict(options)
+
+
 class SessionAbort(Exception):
     """Ends a Session with a gRPC status."""
 
@@ -154,6 +169,7 @@ class EnvService(pb_grpc.EnvServiceServicer):
                 f"critic_info_keys {undeclared} are not numeric scalars of the env's info "
                 f"(it has {self.info_keys})"
             )
+        self.training_reset_options = _training_reset_options(first.unwrapped.metadata)
         self._session_lock = threading.Lock()
         self._env_lock = threading.Lock()
         self._shutting_down = threading.Event()
@@ -185,6 +201,9 @@ class EnvService(pb_grpc.EnvServiceServicer):
             env_kwargs_json=json.dumps(self.env_kwargs, sort_keys=True),
             info_keys=self.info_keys,
             critic_info_keys=self.critic_info_keys,
+            training_reset_options_json=json.dumps(self.training_reset_options, sort_keys=True)
+            if self.training_reset_options
+            else "",
         )
 
     def GetSpec(self, request, context):  # noqa: N802 (gRPC's method name)

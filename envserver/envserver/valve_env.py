@@ -322,6 +322,8 @@ class ValveScrewEnv(gym.Env):
     seeded reset without the option plays none: an evaluation's resets never carry it. It
     puts episodes that turn the valve past where early policies stop into a learner's replay
     (docs/decisions.md); the scene, rewards and frames are those of any episode.
+    ``metadata["training_reset_options"]`` asks a learner for ``scripted_episodes=1`` on its
+    training resets (``Spec.training_reset_options_json``).
 
     ## Episode end
 
@@ -370,6 +372,9 @@ class ValveScrewEnv(gym.Env):
         "scenarios": SCENARIOS,
         "critic_info_keys": CRITIC_INFO_KEYS,
         "segment_parts": SEGMENT_PARTS,
+        # What a learner's training resets carry unless it says otherwise: one scripted
+        # episode an env after each (docs/decisions.md, `annealsel`).
+        "training_reset_options": {"scripted_episodes": 1},
     }
 
     def __init__(

@@ -216,6 +216,8 @@ def test_spec_describes_the_worker(worker):
     # The env declares its privileged state, in the critic's order; all are info scalars.
     assert list(spec.critic_info_keys) == list(CRITIC_INFO_KEYS)
     assert set(spec.critic_info_keys) <= set(spec.info_keys)
+    # Its training resets' options too, so that a learner need not name them.
+    assert json.loads(spec.training_reset_options_json) == {"scripted_episodes": 1}
     assert spec.server_version
 
 
@@ -230,6 +232,11 @@ def test_serves_other_gymnasium_ids(worker):
     gym.register("test/Undeclared-v0", entry_point=lambda: UndeclaredCriticKey())
     with pytest.raises(SpaceError, match="hidden_state"):
         EnvService("test/Undeclared-v0", 1)
+    # Nor training reset options; declared ones that are not a JSON object are refused.
+    assert EnvService("Pendulum-v1", 1).spec().training_reset_options_json == ""
+    gym.register("test/BadTrainingOptions-v0", entry_point=lambda: BadTrainingOptions())
+    with pytest.raises(SpaceError, match="training_reset_options"):
+        EnvService("test/BadTrainingOptions-v0", 1)
 
 
 def test_a_float64_action_space_is_served_as_float32(worker):
@@ -279,6 +286,12 @@ class UndeclaredCriticKey(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         return np.zeros(2, np.float32), {"angle": 0.0}
+
+
+class BadTrainingOptions(UndeclaredCriticKey):
+    """Declares training reset options that no JSON object can carry."""
+
+    metadata = {"training_reset_options": {"episodes": {1, 2}}}
 
 
 BAD_REQUESTS = [

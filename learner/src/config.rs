@@ -189,15 +189,19 @@ pub struct SacConfig {
     /// A reset (`reset_every`) leaves the average alone. 0: none (the default until
     /// evidence adopts it).
     pub policy_average: f64,
-    /// The env step from which the actor's and the critic's learning rates fall linearly,
-    /// to `lr_anneal_to` of `actor_lr` and `critic_lr` at the run's budget (`run.steps`),
-    /// so that the policy a run ends with has settled rather than being caught mid-swing
-    /// (the temperature's rate stays; `critic_lr` is also the encoder's, the memory's and
-    /// the auxiliary head's; a training aid, not in the paper). 0: never (the default
-    /// until evidence adopts it). The schedule is read from the config at every update, so
-    /// a resume that raises `run.steps` stretches it, and the rates climb back.
+    /// The share of the run's budget (`run.steps`) from which the actor's and the critic's
+    /// learning rates fall linearly, to `lr_anneal_to` of `actor_lr` and `critic_lr` at the
+    /// budget's end, so that the policy a run ends with has settled rather than being
+    /// caught mid-swing (the temperature's rate stays; `critic_lr` is also the encoder's,
+    /// the memory's and the auxiliary head's; a training aid, not in the paper; adopted by
+    /// the screen in docs/decisions.md, `annealsel`: 0.5 of 120k). In [0, 1]; 1: never.
+    /// The schedule is read from the config at every update, so a resume that raises
+    /// `run.steps` stretches it, and the rates climb back.
+    pub lr_anneal_start: f64,
+    /// The anneal's start as an absolute env step, in place of `lr_anneal_start` (0: the
+    /// share decides), as the screening's runs set it (`sac.lr_anneal_from=60000`).
     pub lr_anneal_from: u64,
-    /// With `lr_anneal_from`: the share of the learning rates left at `run.steps`, in (0, 1].
+    /// The share of the learning rates left at `run.steps`, in (0, 1] (1: no anneal).
     pub lr_anneal_to: f64,
 }
 
@@ -233,6 +237,7 @@ impl Default for SacConfig {
             reset_every: 0,
             reset_representation: false,
             policy_average: 0.0,
+            lr_anneal_start: 0.5,
             lr_anneal_from: 0,
             lr_anneal_to: 0.1,
         }
@@ -268,9 +273,16 @@ pub struct RunConfig {
     /// autoresets hold them in between. `scripted_episodes=1` has the valve env play its
     /// scripted gait in each env's first episode after such a reset (off: docs/decisions.md);
     /// the replay stores the actions an env reports it executed. The env must accept them: it
-    /// is asked once, at start.
+    /// is asked once, at start. The options the env declares for training
+    /// (`Spec.training_reset_options_json`; the valve env's: `scripted_episodes=1`) join them
+    /// at start, unless `env_train_reset_options` is off; an entry here wins over the env's
+    /// for its key (`scripted_episodes=0`: none scripted). The run's `config.toml` records
+    /// the joined list.
     pub train_reset_options: Vec<String>,
-    /// Total env steps.
+    /// Send the training reset options the env declares, under `train_reset_options`.
+    pub env_train_reset_options: bool,
+    /// Total env steps: the run's budget (120k: the budget the screening adopted,
+    /// docs/decisions.md; `sac.lr_anneal_start` is a share of it).
     pub steps: u64,
     /// Seconds of wall time after which the run ends as if it had reached `steps`: final
     /// evaluation, checkpoint (0: no limit). Counted per invocation; `--resume` starts anew.
@@ -336,7 +348,8 @@ impl Default for RunConfig {
             env_options: vec![],
             eval_reset_options: vec![],
             train_reset_options: vec![],
-            steps: 200_000,
+            env_train_reset_options: true,
+            steps: 120_000,
             wall_time_limit_s: 0.0,
             seed: 0,
             weight_sync_every: 10,
@@ -396,15 +409,28 @@ impl Config {
         }
     }
 
+    /// The env step the learning rates' anneal starts at (`sac.lr_anneal_from`, else
+    /// `sac.lr_anneal_start` of `run.steps`), `None` for a run that never anneals.
+    pub fn lr_anneal_begins(&self) -> Option<u64> {
+        if self.sac.lr_anneal_from > 0 {
+            return Some(self.sac.lr_anneal_from);
+        }
+        (self.sac.lr_anneal_start < 1.0 && self.sac.lr_anneal_to < 1.0)
+            .then(|| (self.sac.lr_anneal_start * self.run.steps as f64).round() as u64)
+    }
+
     /// The share of `actor_lr` and `critic_lr` that updates at `env_steps` use
-    /// (`sac.lr_anneal_from`): 1 before the anneal, then linear to `lr_anneal_to` at
+    /// (`sac.lr_anneal_start`): 1 before the anneal, then linear to `lr_anneal_to` at
     /// `run.steps`, and that share past it.
     pub fn lr_scale(&self, env_steps: u64) -> f64 {
-        let from = self.sac.lr_anneal_from;
-        if from == 0 || env_steps <= from {
+        let Some(from) = self.lr_anneal_begins() else {
+            return 1.0;
+        };
+        if env_steps <= from {
             return 1.0;
         }
-        let done = ((env_steps - from) as f64 / (self.run.steps - from) as f64).min(1.0);
+        let span = self.run.steps.saturating_sub(from).max(1);
+        let done = ((env_steps - from) as f64 / span as f64).min(1.0);
         1.0 - done * (1.0 - self.sac.lr_anneal_to)
     }
 
@@ -414,6 +440,12 @@ impl Config {
             return bad(format!(
                 "sac.lr_anneal_to must lie in (0, 1], got {}",
                 self.sac.lr_anneal_to
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.sac.lr_anneal_start) {
+            return bad(format!(
+                "sac.lr_anneal_start must lie in [0, 1] (a share of run.steps), got {}",
+                self.sac.lr_anneal_start
             ));
         }
         if self.sac.lr_anneal_from > 0 && self.sac.lr_anneal_from >= self.run.steps {
@@ -516,9 +548,50 @@ pub fn reset_options_json(options: &[String]) -> Result<String, LearnerError> {
     Ok(serde_json::Value::Object(object).to_string())
 }
 
+/// `options` (KEY=VALUE) with each of `declared`'s entries whose key they lack appended
+/// as KEY=JSON: the run's own options win key by key, and joining twice changes nothing
+/// (a resumed run's recorded list already holds the env's).
+pub fn join_reset_options(
+    options: &[String],
+    declared: &serde_json::Map<String, serde_json::Value>,
+) -> Vec<String> {
+    let keys: Vec<&str> = options
+        .iter()
+        .map(|option| {
+            option
+                .split_once('=')
+                .map_or(option.as_str(), |(key, _)| key)
+        })
+        .collect();
+    let mut joined = options.to_vec();
+    for (key, value) in declared {
+        if !keys.contains(&key.as_str()) {
+            joined.push(format!("{key}={value}"));
+        }
+    }
+    joined
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_runs_own_reset_options_win_over_the_envs() {
+        let declared = serde_json::json!({"scripted_episodes": 1, "tag": "warm"});
+        let declared = declared.as_object().unwrap();
+        let joined = join_reset_options(&["scripted_episodes=0".into()], declared);
+        assert_eq!(joined, ["scripted_episodes=0", "tag=\"warm\""]);
+        // What a resumed run reads back: joining again adds nothing.
+        assert_eq!(join_reset_options(&joined, declared), joined);
+        let parsed: serde_json::Value =
+            serde_json::from_str(&reset_options_json(&joined).unwrap()).unwrap();
+        assert_eq!(
+            parsed,
+            serde_json::json!({"scripted_episodes": 0, "tag": "warm"})
+        );
+        assert!(join_reset_options(&[], &serde_json::Map::new()).is_empty());
+    }
 
     #[test]
     fn reset_options_become_one_json_object() {
@@ -544,8 +617,29 @@ mod tests {
     #[test]
     fn the_learning_rates_anneal_linearly_from_their_step_to_the_budget() {
         let mut config = Config::default();
+        // The default: from half the budget, as the screening's `sac.lr_anneal_from=60000`
+        // of 120k, which the share follows when the budget changes.
+        assert_eq!(config.run.steps, 120_000);
+        assert_eq!(config.lr_anneal_begins(), Some(60_000));
+        assert!((config.lr_scale(90_000) - 0.55).abs() < 1e-12);
+        config.run.steps = 200_000;
+        assert_eq!(config.lr_anneal_begins(), Some(100_000));
+        config.sac.lr_anneal_start = 1.0;
+        assert_eq!(config.lr_scale(199_000), 1.0, "a share of 1: never");
+        config.sac.lr_anneal_start = 0.5;
+        config.sac.lr_anneal_to = 1.0;
+        assert_eq!(config.lr_anneal_begins(), None, "a floor of 1: never");
+        for bad in [-0.1, 1.5, f64::NAN] {
+            config.sac.lr_anneal_start = bad;
+            assert!(config
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("lr_anneal_start"));
+        }
+        config.sac.lr_anneal_start = 1.0;
+        // An absolute step wins over the share.
         config.run.steps = 120_000;
-        assert_eq!(config.lr_scale(119_000), 1.0, "off by default");
         config.sac.lr_anneal_from = 60_000;
         config.sac.lr_anneal_to = 0.1;
         config.validate().unwrap();

@@ -33,6 +33,9 @@ enum Command {
     /// (actions and their saturation, Q against observed returns, the auxiliary head's
     /// error, dormant units), for one set of weights or every kept checkpoint.
     Diagnose(cmd::diagnose::DiagnoseArgs),
+    /// The policy a finished run is scored by, chosen among its last kept checkpoints on
+    /// validation episodes of its own, then scored on held-out ones.
+    Select(cmd::select::SelectArgs),
     /// Print the default config (every hyperparameter) as TOML.
     Config,
 }
@@ -65,6 +68,9 @@ async fn main() -> anyhow::Result<()> {
         Command::Train(args) => cmd::train::run(*args).await?,
         Command::Diagnose(args) => {
             cmd::diagnose::run(args).await?;
+        }
+        Command::Select(args) => {
+            cmd::select::run(args).await?;
         }
     }
     Ok(())

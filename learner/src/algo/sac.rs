@@ -82,7 +82,7 @@ pub struct UpdateStats {
     pub critic_grad_norm: f64,
     /// Mean squared error of the auxiliary head (0 without it).
     pub auxiliary_loss: f64,
-    /// The share of `actor_lr` and `critic_lr` the update used (`sac.lr_anneal_from`).
+    /// The share of `actor_lr` and `critic_lr` the update used (`sac.lr_anneal_start`).
     pub lr_scale: f64,
 }
 

@@ -90,7 +90,7 @@ pub struct EvalArgs {
 
 impl EvalArgs {
     /// The results' name: the policy's label, and the noise where there is any.
-    fn label(&self) -> String {
+    pub fn label(&self) -> String {
         let policy = self.chosen_policy().label();
         if self.action_noise > 0.0 {
             // No dot in the name: the files are NAME.json and NAME.csv (1e-4, 2p5e-4).

@@ -7,6 +7,7 @@ pub mod eval;
 pub mod report;
 pub mod reproduce;
 pub mod saliency;
+pub mod select;
 pub mod train;
 
 use std::time::Duration;

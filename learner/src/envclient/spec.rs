@@ -35,6 +35,8 @@ pub struct WorkerSpec {
     pub info_keys: Vec<String>,
     /// The info scalars that form the env's privileged state, in the critic's order.
     pub critic_info_keys: Vec<String>,
+    /// The reset options the env asks training resets to carry (`run.train_reset_options`).
+    pub training_reset_options: serde_json::Map<String, serde_json::Value>,
 }
 
 impl WorkerSpec {
@@ -117,6 +119,17 @@ impl WorkerSpec {
                 spec.info_keys
             )));
         }
+        let training_reset_options = match spec.training_reset_options_json.as_str() {
+            "" => serde_json::Map::new(),
+            text => match serde_json::from_str(text) {
+                Ok(serde_json::Value::Object(options)) => options,
+                _ => {
+                    return Err(bad(format!(
+                        "training reset options {text:?} are not a JSON object"
+                    )))
+                }
+            },
+        };
         Ok(Self {
             env_id: spec.env_id,
             num_envs: spec.num_envs as usize,
@@ -128,6 +141,7 @@ impl WorkerSpec {
             scenarios: spec.scenarios,
             info_keys: spec.info_keys,
             critic_info_keys: spec.critic_info_keys,
+            training_reset_options,
         })
     }
 
@@ -169,6 +183,7 @@ impl WorkerSpec {
             scenarios: vec![],
             info_keys: vec![],
             critic_info_keys: vec![],
+            training_reset_options: serde_json::Map::new(),
         }
     }
 
@@ -264,5 +279,23 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(error.contains("angle"), "{error}");
+        let mut not_an_object = spec(vec![entry("", DtypeFloat32, &[3])]);
+        not_an_object.training_reset_options_json = "[1]".into();
+        let error = WorkerSpec::from_proto(not_an_object, "w")
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("training reset options"), "{error}");
+    }
+
+    #[test]
+    fn declared_training_reset_options_are_read() {
+        use proto::DType::*;
+        let mut declared = spec(vec![entry("", DtypeFloat32, &[3])]);
+        declared.training_reset_options_json = r#"{"scripted_episodes": 1}"#.into();
+        let declared = WorkerSpec::from_proto(declared, "w").unwrap();
+        assert_eq!(
+            serde_json::Value::Object(declared.training_reset_options),
+            serde_json::json!({"scripted_episodes": 1})
+        );
     }
 }

@@ -12,7 +12,7 @@
 //!   `actor_loss`, `alpha`, `alpha_loss`, `q_mean`, `entropy` (of the policy, nats),
 //!   `critic_grad_norm` (before the clip at `sac.grad_clip`), `auxiliary_loss` (MSE of the
 //!   privileged-state head, `sac.auxiliary_weight`), `lr_scale` (the share of `actor_lr`
-//!   and `critic_lr` in use, `sac.lr_anneal_from`), `env_steps_per_s`, `updates_per_s`,
+//!   and `critic_lr` in use, `sac.lr_anneal_start`), `env_steps_per_s`, `updates_per_s`,
 //!   `learner_wait_share` (of wall time the learner waited for data), `env_wait_share` (of
 //!   actor time the envs waited for the learner), `replay` (transitions held).
 //! - `eval` (`EvalRecord`): `env_steps`, `success_mean`, `success_std`, `episodes`

@@ -17,7 +17,7 @@ use tracing::{info, warn};
 use crate::algo::networks::Networks;
 use crate::algo::replay::{Layout, Replay};
 use crate::algo::sac::Sac;
-use crate::config::{reset_options_json, Config};
+use crate::config::{join_reset_options, reset_options_json, Config};
 use crate::envclient::{EnvClient, WorkerSpec};
 use crate::error::{LearnerError, Result};
 use crate::rng::{stream, Purpose};
@@ -208,6 +208,30 @@ async fn first_spec(addresses: &[String], deadline: Duration) -> Result<(&str, W
     Err(last.unwrap_or_else(|| LearnerError::Config("no env worker address".into())))
 }
 
+/// `config` with the training reset options the env declares joined under its own
+/// (`run.env_train_reset_options`), recorded in the run's `config.toml` where they add any.
+fn with_env_training_resets(config: &Config, spec: &WorkerSpec, run: &RunDir) -> Result<Config> {
+    if !config.run.env_train_reset_options {
+        return Ok(config.clone());
+    }
+    let joined = join_reset_options(
+        &config.run.train_reset_options,
+        &spec.training_reset_options,
+    );
+    if joined == config.run.train_reset_options {
+        return Ok(config.clone());
+    }
+    let mut config = config.clone();
+    config.run.train_reset_options = joined;
+    info!(
+        env = %spec.env_id,
+        options = ?config.run.train_reset_options,
+        "training resets carry the env's declared options (run.env_train_reset_options=false: none)"
+    );
+    run.write_config(&config)?;
+    Ok(config)
+}
+
 /// Asks the worker at `address` (the first that answered) to reset its envs once with
 /// `run.eval_reset_options`, and once with `run.train_reset_options`, so that options the
 /// env refuses end the run at its start, with the env's reason, instead of dropping the
@@ -254,6 +278,7 @@ async fn run_with_workers(
     let deadline = Duration::from_secs_f64(config.run.worker_deadline_s);
     // The first worker's spec sets the sizes; the others must match it.
     let (answered, spec) = first_spec(addresses, deadline).await?;
+    let config = &with_env_training_resets(config, &spec, &options.run)?;
     let (dims, privileged) = dims_of(&spec, config)?;
     check_reset_options(config, answered, deadline).await?;
     info!(env = %spec.env_id, workers = addresses.len(), k = spec.num_envs, ?dims, "env workers ready");

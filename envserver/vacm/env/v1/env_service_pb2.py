@@ -24,15 +24,15 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1dvacm/env/v1/env_service.proto\x12\x0bvacm.env.v1\"H\n\x06Tensor\x12!\n\x05\x64type\x18\x01 \x01(\x0e\x32\x12.vacm.env.v1.DType\x12\r\n\x05shape\x18\x02 \x03(\x03\x12\x0c\n\x04\x64\x61ta\x18\x03 \x01(\x0c\"@\n\x0bNamedTensor\x12\x0c\n\x04name\x18\x01 \x01(\t\x12#\n\x06tensor\x18\x02 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\"\x81\x01\n\x08\x42oxSpace\x12\r\n\x05shape\x18\x01 \x03(\x03\x12!\n\x05\x64type\x18\x02 \x01(\x0e\x32\x12.vacm.env.v1.DType\x12 \n\x03low\x18\x03 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\x12!\n\x04high\x18\x04 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\"C\n\rNamedBoxSpace\x12\x0c\n\x04name\x18\x01 \x01(\t\x12$\n\x05space\x18\x02 \x01(\x0b\x32\x15.vacm.env.v1.BoxSpace\"\x10\n\x0eGetSpecRequest\"\xa6\x02\n\x04Spec\x12\x0e\n\x06\x65nv_id\x18\x01 \x01(\t\x12\x10\n\x08num_envs\x18\x02 \x01(\r\x12/\n\x0bobservation\x18\x03 \x03(\x0b\x32\x1a.vacm.env.v1.NamedBoxSpace\x12%\n\x06\x61\x63tion\x18\x04 \x01(\x0b\x32\x15.vacm.env.v1.BoxSpace\x12\x19\n\x11max_episode_steps\x18\x05 \x01(\r\x12\x11\n\tscenarios\x18\x06 \x03(\t\x12\x18\n\x10\x64\x65\x66\x61ult_scenario\x18\x07 \x01(\t\x12\x16\n\x0eserver_version\x18\x08 \x01(\t\x12\x17\n\x0f\x65nv_kwargs_json\x18\t \x01(\t\x12\x11\n\tinfo_keys\x18\n \x03(\t\x12\x18\n\x10\x63ritic_info_keys\x18\x0b \x03(\t\"\x83\x01\n\x0eSessionRequest\x12\n\n\x02id\x18\x01 \x01(\x04\x12*\n\x05reset\x18\x02 \x01(\x0b\x32\x19.vacm.env.v1.ResetRequestH\x00\x12(\n\x04step\x18\x03 \x01(\x0b\x32\x18.vacm.env.v1.StepRequestH\x00\x42\t\n\x07requestJ\x04\x08\x04\x10\n\"3\n\x0cResetRequest\x12#\n\x04\x65nvs\x18\x01 \x03(\x0b\x32\x15.vacm.env.v1.EnvReset\"N\n\x08\x45nvReset\x12\x11\n\x04seed\x18\x01 \x01(\x03H\x00\x88\x01\x01\x12\x10\n\x08scenario\x18\x02 \x01(\t\x12\x14\n\x0coptions_json\x18\x03 \x01(\tB\x07\n\x05_seed\"3\n\x0bStepRequest\x12$\n\x07\x61\x63tions\x18\x01 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\"L\n\x0fSessionResponse\x12\n\n\x02id\x18\x01 \x01(\x04\x12\'\n\x06result\x18\x02 \x01(\x0b\x32\x17.vacm.env.v1.StepResultJ\x04\x08\x03\x10\n\"\xf4\x02\n\nStepResult\x12-\n\x0bobservation\x18\x01 \x03(\x0b\x32\x18.vacm.env.v1.NamedTensor\x12#\n\x06reward\x18\x02 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\x12\'\n\nterminated\x18\x03 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\x12&\n\ttruncated\x18\x04 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\x12\x39\n\x12\x66inal_observations\x18\x05 \x03(\x0b\x32\x1d.vacm.env.v1.FinalObservation\x12&\n\x04info\x18\x06 \x03(\x0b\x32\x18.vacm.env.v1.NamedTensor\x12)\n\x08\x66\x61ilures\x18\x07 \x03(\x0b\x32\x17.vacm.env.v1.EnvFailure\x12-\n\x10\x65xecuted_actions\x18\x08 \x01(\x0b\x32\x13.vacm.env.v1.TensorJ\x04\x08\t\x10\x10\"\x82\x01\n\x10\x46inalObservation\x12\x11\n\tenv_index\x18\x01 \x01(\r\x12-\n\x0bobservation\x18\x02 \x03(\x0b\x32\x18.vacm.env.v1.NamedTensor\x12,\n\nreset_info\x18\x03 \x03(\x0b\x32\x18.vacm.env.v1.NamedTensor\"0\n\nEnvFailure\x12\x11\n\tenv_index\x18\x01 \x01(\r\x12\x0f\n\x07message\x18\x02 \x01(\t*\x87\x01\n\x05\x44Type\x12\x15\n\x11\x44TYPE_UNSPECIFIED\x10\x00\x12\x0f\n\x0b\x44TYPE_UINT8\x10\x01\x12\x11\n\rDTYPE_FLOAT32\x10\x02\x12\x11\n\rDTYPE_FLOAT64\x10\x03\x12\x0f\n\x0b\x44TYPE_INT32\x10\x04\x12\x0f\n\x0b\x44TYPE_INT64\x10\x05\x12\x0e\n\nDTYPE_BOOL\x10\x06\x32\x91\x01\n\nEnvService\x12\x39\n\x07GetSpec\x12\x1b.vacm.env.v1.GetSpecRequest\x1a\x11.vacm.env.v1.Spec\x12H\n\x07Session\x12\x1b.vacm.env.v1.SessionRequest\x1a\x1c.vacm.env.v1.SessionResponse(\x01\x30\x01\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1dvacm/env/v1/env_service.proto\x12\x0bvacm.env.v1\"H\n\x06Tensor\x12!\n\x05\x64type\x18\x01 \x01(\x0e\x32\x12.vacm.env.v1.DType\x12\r\n\x05shape\x18\x02 \x03(\x03\x12\x0c\n\x04\x64\x61ta\x18\x03 \x01(\x0c\"@\n\x0bNamedTensor\x12\x0c\n\x04name\x18\x01 \x01(\t\x12#\n\x06tensor\x18\x02 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\"\x81\x01\n\x08\x42oxSpace\x12\r\n\x05shape\x18\x01 \x03(\x03\x12!\n\x05\x64type\x18\x02 \x01(\x0e\x32\x12.vacm.env.v1.DType\x12 \n\x03low\x18\x03 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\x12!\n\x04high\x18\x04 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\"C\n\rNamedBoxSpace\x12\x0c\n\x04name\x18\x01 \x01(\t\x12$\n\x05space\x18\x02 \x01(\x0b\x32\x15.vacm.env.v1.BoxSpace\"\x10\n\x0eGetSpecRequest\"\xcb\x02\n\x04Spec\x12\x0e\n\x06\x65nv_id\x18\x01 \x01(\t\x12\x10\n\x08num_envs\x18\x02 \x01(\r\x12/\n\x0bobservation\x18\x03 \x03(\x0b\x32\x1a.vacm.env.v1.NamedBoxSpace\x12%\n\x06\x61\x63tion\x18\x04 \x01(\x0b\x32\x15.vacm.env.v1.BoxSpace\x12\x19\n\x11max_episode_steps\x18\x05 \x01(\r\x12\x11\n\tscenarios\x18\x06 \x03(\t\x12\x18\n\x10\x64\x65\x66\x61ult_scenario\x18\x07 \x01(\t\x12\x16\n\x0eserver_version\x18\x08 \x01(\t\x12\x17\n\x0f\x65nv_kwargs_json\x18\t \x01(\t\x12\x11\n\tinfo_keys\x18\n \x03(\t\x12\x18\n\x10\x63ritic_info_keys\x18\x0b \x03(\t\x12#\n\x1btraining_reset_options_json\x18\x0c \x01(\t\"\x83\x01\n\x0eSessionRequest\x12\n\n\x02id\x18\x01 \x01(\x04\x12*\n\x05reset\x18\x02 \x01(\x0b\x32\x19.vacm.env.v1.ResetRequestH\x00\x12(\n\x04step\x18\x03 \x01(\x0b\x32\x18.vacm.env.v1.StepRequestH\x00\x42\t\n\x07requestJ\x04\x08\x04\x10\n\"3\n\x0cResetRequest\x12#\n\x04\x65nvs\x18\x01 \x03(\x0b\x32\x15.vacm.env.v1.EnvReset\"N\n\x08\x45nvReset\x12\x11\n\x04seed\x18\x01 \x01(\x03H\x00\x88\x01\x01\x12\x10\n\x08scenario\x18\x02 \x01(\t\x12\x14\n\x0coptions_json\x18\x03 \x01(\tB\x07\n\x05_seed\"3\n\x0bStepRequest\x12$\n\x07\x61\x63tions\x18\x01 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\"L\n\x0fSessionResponse\x12\n\n\x02id\x18\x01 \x01(\x04\x12\'\n\x06result\x18\x02 \x01(\x0b\x32\x17.vacm.env.v1.StepResultJ\x04\x08\x03\x10\n\"\xf4\x02\n\nStepResult\x12-\n\x0bobservation\x18\x01 \x03(\x0b\x32\x18.vacm.env.v1.NamedTensor\x12#\n\x06reward\x18\x02 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\x12\'\n\nterminated\x18\x03 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\x12&\n\ttruncated\x18\x04 \x01(\x0b\x32\x13.vacm.env.v1.Tensor\x12\x39\n\x12\x66inal_observations\x18\x05 \x03(\x0b\x32\x1d.vacm.env.v1.FinalObservation\x12&\n\x04info\x18\x06 \x03(\x0b\x32\x18.vacm.env.v1.NamedTensor\x12)\n\x08\x66\x61ilures\x18\x07 \x03(\x0b\x32\x17.vacm.env.v1.EnvFailure\x12-\n\x10\x65xecuted_actions\x18\x08 \x01(\x0b\x32\x13.vacm.env.v1.TensorJ\x04\x08\t\x10\x10\"\x82\x01\n\x10\x46inalObservation\x12\x11\n\tenv_index\x18\x01 \x01(\r\x12-\n\x0bobservation\x18\x02 \x03(\x0b\x32\x18.vacm.env.v1.NamedTensor\x12,\n\nreset_info\x18\x03 \x03(\x0b\x32\x18.vacm.env.v1.NamedTensor\"0\n\nEnvFailure\x12\x11\n\tenv_index\x18\x01 \x01(\r\x12\x0f\n\x07message\x18\x02 \x01(\t*\x87\x01\n\x05\x44Type\x12\x15\n\x11\x44TYPE_UNSPECIFIED\x10\x00\x12\x0f\n\x0b\x44TYPE_UINT8\x10\x01\x12\x11\n\rDTYPE_FLOAT32\x10\x02\x12\x11\n\rDTYPE_FLOAT64\x10\x03\x12\x0f\n\x0b\x44TYPE_INT32\x10\x04\x12\x0f\n\x0b\x44TYPE_INT64\x10\x05\x12\x0e\n\nDTYPE_BOOL\x10\x06\x32\x91\x01\n\nEnvService\x12\x39\n\x07GetSpec\x12\x1b.vacm.env.v1.GetSpecRequest\x1a\x11.vacm.env.v1.Spec\x12H\n\x07Session\x12\x1b.vacm.env.v1.SessionRequest\x1a\x1c.vacm.env.v1.SessionResponse(\x01\x30\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'vacm.env.v1.env_service_pb2', _globals)
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
-  _globals['_DTYPE']._serialized_start=1659
-  _globals['_DTYPE']._serialized_end=1794
+  _globals['_DTYPE']._serialized_start=1696
+  _globals['_DTYPE']._serialized_end=1831
   _globals['_TENSOR']._serialized_start=46
   _globals['_TENSOR']._serialized_end=118
   _globals['_NAMEDTENSOR']._serialized_start=120
@@ -44,23 +44,23 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_GETSPECREQUEST']._serialized_start=387
   _globals['_GETSPECREQUEST']._serialized_end=403
   _globals['_SPEC']._serialized_start=406
-  _globals['_SPEC']._serialized_end=700
-  _globals['_SESSIONREQUEST']._serialized_start=703
-  _globals['_SESSIONREQUEST']._serialized_end=834
-  _globals['_RESETREQUEST']._serialized_start=836
-  _globals['_RESETREQUEST']._serialized_end=887
-  _globals['_ENVRESET']._serialized_start=889
-  _globals['_ENVRESET']._serialized_end=967
-  _globals['_STEPREQUEST']._serialized_start=969
-  _globals['_STEPREQUEST']._serialized_end=1020
-  _globals['_SESSIONRESPONSE']._serialized_start=1022
-  _globals['_SESSIONRESPONSE']._serialized_end=1098
-  _globals['_STEPRESULT']._serialized_start=1101
-  _globals['_STEPRESULT']._serialized_end=1473
-  _globals['_FINALOBSERVATION']._serialized_start=1476
-  _globals['_FINALOBSERVATION']._serialized_end=1606
-  _globals['_ENVFAILURE']._serialized_start=1608
-  _globals['_ENVFAILURE']._serialized_end=1656
-  _globals['_ENVSERVICE']._serialized_start=1797
-  _globals['_ENVSERVICE']._serialized_end=1942
+  _globals['_SPEC']._serialized_end=737
+  _globals['_SESSIONREQUEST']._serialized_start=740
+  _globals['_SESSIONREQUEST']._serialized_end=871
+  _globals['_RESETREQUEST']._serialized_start=873
+  _globals['_RESETREQUEST']._serialized_end=924
+  _globals['_ENVRESET']._serialized_start=926
+  _globals['_ENVRESET']._serialized_end=1004
+  _globals['_STEPREQUEST']._serialized_start=1006
+  _globals['_STEPREQUEST']._serialized_end=1057
+  _globals['_SESSIONRESPONSE']._serialized_start=1059
+  _globals['_SESSIONRESPONSE']._serialized_end=1135
+  _globals['_STEPRESULT']._serialized_start=1138
+  _globals['_STEPRESULT']._serialized_end=1510
+  _globals['_FINALOBSERVATION']._serialized_start=1513
+  _globals['_FINALOBSERVATION']._serialized_end=1643
+  _globals['_ENVFAILURE']._serialized_start=1645
+  _globals['_ENVFAILURE']._serialized_end=1693
+  _globals['_ENVSERVICE']._serialized_start=1834
+  _globals['_ENVSERVICE']._serialized_end=1979
 # @@protoc_insertion_point(module_scope)

@@ -67,7 +67,7 @@ class GetSpecRequest(_message.Message):
     def __init__(self) -> None: ...
 
 class Spec(_message.Message):
-    __slots__ = ("env_id", "num_envs", "observation", "action", "max_episode_steps", "scenarios", "default_scenario", "server_version", "env_kwargs_json", "info_keys", "critic_info_keys")
+    __slots__ = ("env_id", "num_envs", "observation", "action", "max_episode_steps", "scenarios", "default_scenario", "server_version", "env_kwargs_json", "info_keys", "critic_info_keys", "training_reset_options_json")
     ENV_ID_FIELD_NUMBER: _ClassVar[int]
     NUM_ENVS_FIELD_NUMBER: _ClassVar[int]
     OBSERVATION_FIELD_NUMBER: _ClassVar[int]
@@ -79,6 +79,7 @@ class Spec(_message.Message):
     ENV_KWARGS_JSON_FIELD_NUMBER: _ClassVar[int]
     INFO_KEYS_FIELD_NUMBER: _ClassVar[int]
     CRITIC_INFO_KEYS_FIELD_NUMBER: _ClassVar[int]
+    TRAINING_RESET_OPTIONS_JSON_FIELD_NUMBER: _ClassVar[int]
     env_id: str
     num_envs: int
     observation: _containers.RepeatedCompositeFieldContainer[NamedBoxSpace]
@@ -90,7 +91,8 @@ class Spec(_message.Message):
     env_kwargs_json: str
     info_keys: _containers.RepeatedScalarFieldContainer[str]
     critic_info_keys: _containers.RepeatedScalarFieldContainer[str]
-    def __init__(self, env_id: _Optional[str] = ..., num_envs: _Optional[int] = ..., observation: _Optional[_Iterable[_Union[NamedBoxSpace, _Mapping]]] = ..., action: _Optional[_Union[BoxSpace, _Mapping]] = ..., max_episode_steps: _Optional[int] = ..., scenarios: _Optional[_Iterable[str]] = ..., default_scenario: _Optional[str] = ..., server_version: _Optional[str] = ..., env_kwargs_json: _Optional[str] = ..., info_keys: _Optional[_Iterable[str]] = ..., critic_info_keys: _Optional[_Iterable[str]] = ...) -> None: ...
+    training_reset_options_json: str
+    def __init__(self, env_id: _Optional[str] = ..., num_envs: _Optional[int] = ..., observation: _Optional[_Iterable[_Union[NamedBoxSpace, _Mapping]]] = ..., action: _Optional[_Union[BoxSpace, _Mapping]] = ..., max_episode_steps: _Optional[int] = ..., scenarios: _Optional[_Iterable[str]] = ..., default_scenario: _Optional[str] = ..., server_version: _Optional[str] = ..., env_kwargs_json: _Optional[str] = ..., info_keys: _Optional[_Iterable[str]] = ..., critic_info_keys: _Optional[_Iterable[str]] = ..., training_reset_options_json: _Optional[str] = ...) -> None: ...
 
 class SessionRequest(_message.Message):
     __slots__ = ("id", "reset", "step")
