@@ -299,8 +299,14 @@ pub struct RunConfig {
     /// Env steps between checkpoints.
     pub checkpoint_every: u64,
     /// Keep a copy of every checkpoint in `RUN/snapshots/ENV_STEPS/` (3-4 MB each for SAC
-    /// on the valve env), for `vacm diagnose --snapshots` (off: only the latest is kept).
+    /// on the valve env), for `vacm diagnose --snapshots` (off: only the latest is kept,
+    /// and those of `keep_checkpoints_from`).
     pub keep_checkpoints: bool,
+    /// The share of the budget (`run.steps`) from which every checkpoint is kept as
+    /// `keep_checkpoints` keeps them: 0.75 keeps 90k, 100k and 110k of 120k at the default
+    /// `checkpoint_every`, the candidates `vacm select` chooses among (docs/decisions.md,
+    /// `annealsel`). In [0, 1]; 1: none.
+    pub keep_checkpoints_from: f64,
     /// Keep the replay on disk (`RUN/replay/`, appended episode by episode, compressed),
     /// so that `--resume` continues with the replay the run stopped with instead of an
     /// empty one and a fresh warm-up. Costs: README, "Stopping and resuming".
@@ -356,6 +362,7 @@ impl Default for RunConfig {
             max_lead_steps: 2_000,
             checkpoint_every: 10_000,
             keep_checkpoints: false,
+            keep_checkpoints_from: 0.75,
             persist_replay: true,
             eval_every: 10_000,
             eval_episodes: 8,
@@ -409,6 +416,14 @@ impl Config {
         }
     }
 
+    /// Whether the checkpoint at `env_steps` is also kept as a snapshot
+    /// (`run.keep_checkpoints`, `run.keep_checkpoints_from`).
+    pub fn keeps_checkpoint(&self, env_steps: u64) -> bool {
+        self.run.keep_checkpoints
+            || (self.run.keep_checkpoints_from < 1.0
+                && env_steps as f64 >= self.run.keep_checkpoints_from * self.run.steps as f64)
+    }
+
     /// The env step the learning rates' anneal starts at (`sac.lr_anneal_from`, else
     /// `sac.lr_anneal_start` of `run.steps`), `None` for a run that never anneals.
     pub fn lr_anneal_begins(&self) -> Option<u64> {
@@ -440,6 +455,12 @@ impl Config {
             return bad(format!(
                 "sac.lr_anneal_to must lie in (0, 1], got {}",
                 self.sac.lr_anneal_to
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.run.keep_checkpoints_from) {
+            return bad(format!(
+                "run.keep_checkpoints_from must lie in [0, 1] (a share of run.steps), got {}",
+                self.run.keep_checkpoints_from
             ));
         }
         if !(0.0..=1.0).contains(&self.sac.lr_anneal_start) {
@@ -612,6 +633,22 @@ mod tests {
         let mut config = Config::default();
         config.run.eval_reset_options = vec!["no-equals-sign".into()];
         assert!(config.validate().is_err());
+    }
+
+    #[test]
+    fn the_last_quarter_of_the_budget_keeps_its_checkpoints() {
+        let mut config = Config::default();
+        assert!(!config.keeps_checkpoint(89_996) && config.keeps_checkpoint(90_004));
+        config.run.keep_checkpoints_from = 1.0;
+        assert!(!config.keeps_checkpoint(120_004), "1: none");
+        config.run.keep_checkpoints = true;
+        assert!(config.keeps_checkpoint(5_000), "every one");
+        config.run.keep_checkpoints_from = 1.5;
+        assert!(config
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("keep_checkpoints_from"));
     }
 
     #[test]

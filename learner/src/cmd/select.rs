@@ -13,8 +13,9 @@
 //! Writes `RUN/eval/validation-snapshot-STEPS.*` and `validation-last.*` (each candidate's
 //! episodes), `RUN/eval/selection.json` (every candidate's mean and the choice) and the
 //! choice's held-out results (`RUN/eval/selected.*` and `selected-noise1e-4.*`, whose
-//! `policy` names the weights); prints the choice. The run must keep its checkpoints
-//! (`run.keep_checkpoints`) and have reached its budget.
+//! `policy` names the weights); prints the choice. The run must have reached its budget
+//! and kept the candidates' checkpoints (by default it keeps its last quarter's,
+//! `run.keep_checkpoints_from`).
 
 use std::path::{Path, PathBuf};
 
@@ -100,7 +101,8 @@ pub fn candidates(
         let Some(&steps) = kept.iter().find(|&&s| s >= at) else {
             return Err(LearnerError::Config(format!(
                 "no kept checkpoint at or past {at} env steps ({distance} before the budget \
-                 {budget}); kept: {kept:?} (does the run set run.keep_checkpoints?)"
+                 {budget}); kept: {kept:?} (a run keeps those from run.keep_checkpoints_from of its \
+                 budget, or every one with run.keep_checkpoints)"
             )));
         };
         if steps < final_steps && !chosen.iter().any(|(s, _)| *s == steps) {

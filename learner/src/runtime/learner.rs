@@ -453,7 +453,7 @@ impl Learner {
             replay: self.replay.transitions(),
             replay_disk_bytes: self.store.as_ref().map_or(0, ReplayStore::disk_bytes),
         })?;
-        if self.config.run.keep_checkpoints {
+        if self.config.keeps_checkpoint(self.state.counters.env_steps) {
             checkpoint::keep_copy(&self.run, self.state.counters.env_steps)?;
         }
         self.metrics.flush()

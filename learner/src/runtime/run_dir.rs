@@ -9,7 +9,7 @@
 //! RUN/replay/            the replay's episodes, in compressed segments (`replay_store`)
 //! RUN/best/              the weights of the best in-run evaluation (selected on it)
 //! RUN/last/              the weights the run ended with (its last checkpoint's networks)
-//! RUN/snapshots/STEPS/   a copy of every checkpoint, with `run.keep_checkpoints`
+//! RUN/snapshots/STEPS/   checkpoint copies: the last quarter's (`run.keep_checkpoints_from`), or all
 //! RUN/eval/NAME.json     `vacm eval`'s results (and .csv): NAME = best | last |
 //!                        snapshot-STEPS | averaged, then -noiseSIGMA under action noise
 //! RUN/saliency/          `vacm saliency --run`'s strip, GIF and maps
