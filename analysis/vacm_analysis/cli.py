@@ -6,8 +6,8 @@
 ``score-noise`` (:mod:`vacm_analysis.score_noise`), ``snapshot-scores``
 (:mod:`vacm_analysis.snapshot_scores`), ``severity`` (:mod:`vacm_analysis.severity`),
 ``budget-rules`` and ``screening-row`` (:mod:`vacm_analysis.budget_rules`), ``confirmation``
-(:mod:`vacm_analysis.confirmation`), ``exploration`` (:mod:`vacm_analysis.exploration`) and
-``select-policy`` (:mod:`vacm_analysis.selection`).
+(:mod:`vacm_analysis.confirmation`) and ``exploration`` (:mod:`vacm_analysis.exploration`).
+A run's policy is chosen by the learner (``vacm select``), not here.
 
 Each module declares its own subcommand (``add_parser``); only this one gathers them, so
 that none of them imports another's command line.
@@ -28,7 +28,6 @@ from vacm_analysis import (
     report,
     saliency_parts,
     score_noise,
-    selection,
     severity,
     snapshot_scores,
     table1,
@@ -55,7 +54,6 @@ def main(argv: list[str] | None = None) -> None:
     budget_rules.add_parser(commands)
     confirmation.add_parser(commands)
     exploration.add_parser(commands)
-    selection.add_parser(commands)
     args = parser.parse_args(argv)
     try:
         args.handler(args)
