@@ -8,6 +8,7 @@ import pytest
 
 from vacm_analysis import cli
 from vacm_analysis import confirmation as cf
+from vacm_analysis.budget_rules import budget_rules
 
 HEADER = "model,seed,setting,env_steps,final_base_success,passes,code_version\n"
 
@@ -79,6 +80,17 @@ def test_a_run_short_of_the_budget_is_still_to_run(tmp_path):
         written = list(csv.DictReader(handle))
     assert [(r["seed"], r["final"]) for r in written] == [("201", "0.96")]
     assert json.loads(out.with_suffix(".json").read_text())["verdict"] == "under way"
+
+
+def test_the_figure_may_not_write_its_rows_over_the_table(tmp_path):
+    table = tmp_path / "confirmation.csv"
+    kept = HEADER + run_rows("sac", 200, 0.97)
+    table.write_text(kept)
+    with pytest.raises(ValueError, match="the table read"):
+        cf.confirmation(table, tmp_path / "confirmation.png", {"sac": [200]}, 120_000)
+    with pytest.raises(ValueError, match="the table read"):
+        budget_rules(table, tmp_path / "confirmation.png", seeds=[200])
+    assert table.read_text() == kept
 
 
 def test_the_command_prints_the_rates(tmp_path, capsys):

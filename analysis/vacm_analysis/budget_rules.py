@@ -41,7 +41,13 @@ import csv
 import json
 from pathlib import Path
 
-from vacm_analysis.tables import read_evaluation, read_summary, wilson, write_csv
+from vacm_analysis.tables import (
+    read_evaluation,
+    read_summary,
+    refuse_overwriting,
+    wilson,
+    write_csv,
+)
 
 PASS_BAR = 0.9
 CONFIRM_BAR = 0.95
@@ -350,6 +356,7 @@ def budget_rules(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    refuse_overwriting(table, out)
     rows = read_table(table)
     runs = budget_runs(rows, model, seeds, budget)
     if not runs:

@@ -1,7 +1,7 @@
 """The confirmation's verdict: the adopted defaults and budget on seeds no decision saw.
 
     python -m vacm_analysis confirmation docs/experiments/confirmation.csv \
-        --out docs/experiments/confirmation.png
+        --out docs/experiments/confirmation-verdict.png
     python -m vacm_analysis confirmation TABLE --plan sac:200-207,vacm:200-207 --out F.png
     python -m vacm_analysis confirmation TABLE --label annealsel --policy selected --out F.png
 
@@ -42,7 +42,7 @@ from vacm_analysis.budget_rules import (
     rates,
     read_table,
 )
-from vacm_analysis.tables import write_csv
+from vacm_analysis.tables import refuse_overwriting, write_csv
 
 DEFAULT_PLAN = "sac:200-207,vacm:200-207,vision:200-203,cognition:200-203"
 MODELS = ("sac", "vision", "cognition", "vacm")
@@ -166,8 +166,9 @@ def confirmation(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    result = confirm(read_table(table), plan, budget, label, policy)
     out = Path(out)
+    refuse_overwriting(table, out)
+    result = confirm(read_table(table), plan, budget, label, policy)
     columns = ["model", "seed", "code_version", "final", "final_one_episode", "screen_snapshot"]
     write_csv(out.with_suffix(".csv"), result["runs"], columns + ["reaches_0.95"])
     out.with_suffix(".json").write_text(json.dumps(result, indent=2) + "\n")

@@ -36,6 +36,16 @@ def read_summary(run: Path) -> dict:
     return json.loads(path.read_text())
 
 
+def refuse_overwriting(table: Path, out: Path) -> None:
+    """ValueError where a figure OUT's rows (OUT.csv) would go over the TABLE it reads: a
+    table of runs is kept data."""
+    rows = Path(out).with_suffix(".csv")
+    if rows.resolve() == Path(table).resolve():
+        raise ValueError(
+            f"--out {out}: its rows would go to {rows}, the table read; name the figure otherwise"
+        )
+
+
 def write_csv(path: Path, rows: list[dict], fieldnames: list[str] | None = None) -> Path:
     """Writes ROWS (dicts) to PATH with a header; columns are FIELDNAMES or the first row's
     keys, in order, and a row without a column leaves its cell empty. Returns PATH."""
