@@ -175,10 +175,7 @@ pub fn run_state(run: &Path) -> RunState {
     if !checkpoint::has_checkpoint(&RunDir::new(run)) {
         return RunState::New;
     }
-    let done = std::fs::read_to_string(run.join(RunDir::SUMMARY))
-        .ok()
-        .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
-        .and_then(|summary| summary.pointer("/env_steps")?.as_u64());
+    let done = RunDir::new(run).ended_env_steps().ok();
     match (done, configured_steps(run)) {
         (Some(done), Some(wanted)) if done >= wanted => RunState::Finished,
         _ => RunState::Unfinished,

@@ -114,19 +114,6 @@ pub fn candidates(
     Ok(chosen)
 }
 
-/// The env steps a finished run ended at (its `summary.json`).
-fn final_env_steps(run: &RunDir) -> Result<u64> {
-    let path = run.summary();
-    let text = std::fs::read_to_string(&path).map_err(|e| {
-        LearnerError::Config(format!("{}: {e} (has the run ended?)", path.display()))
-    })?;
-    let summary: serde_json::Value = serde_json::from_str(&text)
-        .map_err(|e| LearnerError::Config(format!("{}: {e}", path.display())))?;
-    summary["env_steps"]
-        .as_u64()
-        .ok_or_else(|| LearnerError::Config(format!("{}: no env_steps", path.display())))
-}
-
 fn eval_args(args: &SelectArgs, policy: Policy, out: Option<PathBuf>) -> EvalArgs {
     let (snapshot, averaged, weights) = match policy {
         Policy::Snapshot(steps) => (Some(steps), false, Weights::Last),
@@ -199,7 +186,7 @@ pub async fn run(args: SelectArgs) -> Result<Candidate> {
     }
     let run = RunDir::new(&args.run);
     let config = run.read_config()?;
-    let final_steps = final_env_steps(&run)?;
+    let final_steps = run.ended_env_steps()?;
     if final_steps < config.run.steps {
         return Err(LearnerError::Config(format!(
             "{}: stopped at {final_steps} env steps, short of its budget {} (resume it first)",

@@ -116,6 +116,20 @@ impl RunDir {
         self.root.join(Self::SUMMARY)
     }
 
+    /// The env steps the run ended at (its `summary.json`, written as training ends); an
+    /// error names a missing or unreadable summary.
+    pub fn ended_env_steps(&self) -> Result<u64> {
+        let path = self.summary();
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            LearnerError::Config(format!("{}: {e} (has the run ended?)", path.display()))
+        })?;
+        let summary: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| LearnerError::Config(format!("{}: {e}", path.display())))?;
+        summary["env_steps"]
+            .as_u64()
+            .ok_or_else(|| LearnerError::Config(format!("{}: no env_steps", path.display())))
+    }
+
     pub fn checkpoint(&self) -> PathBuf {
         self.root.join(Self::CHECKPOINT)
     }
