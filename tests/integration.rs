@@ -624,15 +624,21 @@ fn chooses_a_policy_on_validation_episodes(out: &Path) {
     ));
     assert_eq!(validation["seed_range"], "5000000 onwards (--first-seed)");
     assert_eq!(validation["action_noise"], 1e-4);
+    // The choice's weights are the run's `selected/`, which names the checkpoint.
+    let kept: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("selected/selected.json")).unwrap())
+            .unwrap();
+    assert_eq!(kept["source"], chosen["policy"], "{kept}");
+    assert_eq!(kept["env_steps"], selection["chosen_env_steps"], "{kept}");
     // The choice alone is scored on the held-out stream: one deterministic episode (a
-    // batch of K = 4) and the noisy ones, filed as `selected`, each naming the weights.
+    // batch of K = 4) and the noisy ones, filed as `selected`, played from `selected/`.
     for (scored, noise) in [("selected", 0.0), ("selected-noise1e-4", 1e-4)] {
         let result = read(scored);
         assert!(result["seed_range"]
             .as_str()
             .unwrap()
             .starts_with("held-out"));
-        assert_eq!(result["policy"], chosen["policy"], "{result}");
+        assert_eq!(result["policy"], "selected", "{result}");
         assert_eq!(result["action_noise"], noise, "{result}");
         assert_eq!(result["scenarios"]["base"]["episodes"], 4);
     }
@@ -1206,8 +1212,22 @@ fn reproduce_trains_evaluates_and_tabulates_then_skips_what_is_done() {
     );
     assert!(table.join("table1.csv").exists() && table.join("table1.png").exists());
     assert!(table.join("curves.png").exists() && table.join("curves.csv").exists());
+    // Scored: the policy `vacm select` chose in every run, on every scenario.
+    assert!(markdown.contains("selected/ of each run"), "{markdown}");
     for run in ["sac-seed0", "sac-seed1", "vacm-seed0", "vacm-seed1"] {
         assert!(runs.join(run).join("eval/best.json").exists(), "{run}");
+        for file in ["selected/model.safetensors", "eval/selection.json"] {
+            assert!(kept.join(run).join(file).is_file(), "{run}: {file}");
+        }
+        let selected: Value = serde_json::from_str(
+            &std::fs::read_to_string(kept.join(run).join("eval/selected.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(selected["policy"].as_str(), Some("selected"), "{run}");
+        assert!(
+            selected["scenarios"]["object_change"]["episodes"].as_u64() == Some(4),
+            "{run}: {selected}"
+        );
         // Kept: the small outputs, the policy's weights, not the checkpoint.
         assert!(kept.join(run).join("eval/best.json").exists(), "{run}");
         let noisy: Value = serde_json::from_str(

@@ -146,3 +146,14 @@ def test_a_run_comes_back_from_its_figures_csv(tmp_path):
     assert after == before and len(before) == 30 + 1 + 1
     with pytest.raises(SystemExit):
         cli.main(["curves", f"{first.with_suffix('.csv')}:nobody", "--out", str(second)])
+
+
+def test_curves_refuse_to_redraw_a_figure_over_the_csv_it_reads(tmp_path):
+    run = fake_run(tmp_path / "a", [0.4 + i / 100 for i in range(30)])
+    figure = tmp_path / "kept.png"
+    plots.curves([run], figure, window=5)
+    kept = figure.with_suffix(".csv").read_text()
+    new = fake_run(tmp_path / "b", [0.5] * 10)
+    with pytest.raises(SystemExit):
+        cli.main(["curves", f"{figure.with_suffix('.csv')}:a", str(new), "--out", str(figure)])
+    assert figure.with_suffix(".csv").read_text() == kept

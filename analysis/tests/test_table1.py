@@ -238,3 +238,24 @@ def test_base_is_the_noisy_mean_only_where_every_run_has_it(runs, tmp_path):
     assert (
         "one deterministic episode (n = 1 per run)" in (tmp_path / "some" / "table1.md").read_text()
     )
+
+
+def test_the_chosen_policies_are_scored_and_said_so(runs, tmp_path):
+    for run in runs:
+        (run / "eval" / "best.json").rename(run / "eval" / "selected.json")
+    cli.main(
+        [
+            "table1",
+            *map(str, runs),
+            "--policy",
+            "selected",
+            "--out",
+            str(tmp_path / "out"),
+            "--reps",
+            str(REPS),
+        ]
+    )
+    markdown = (tmp_path / "out" / "table1.md").read_text()
+    assert "selected/ of each run" in markdown and "every column is held out" in markdown
+    with pytest.raises(SystemExit):
+        cli.main(["table1", str(runs[0]), "--policy", "chosen", "--out", str(tmp_path / "x")])

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vacm_analysis.tables import write_csv
+from vacm_analysis.tables import refuse_overwriting, write_csv
 
 
 def policy_episodes(metrics: dict[str, list[dict]]) -> list[dict]:
@@ -342,6 +342,11 @@ def add_parser(commands) -> None:
     curve.add_argument("--window", type=int, default=20)
 
     def handle(args) -> None:
+        for source in args.runs:
+            path, sep, _ = str(source).rpartition(":")
+            if sep and path.endswith(".csv"):
+                # An earlier figure's CSV may hold runs whose folders are gone.
+                refuse_overwriting(Path(path), args.out)
         curves([read_curve(run) for run in args.runs], args.out, args.window)
 
     curve.set_defaults(handler=handle)

@@ -354,6 +354,9 @@ POLICY_NOTES = {
     " chosen on (selected, not held out); the changed scenarios are held out.",
     "last": "Scored weights: last/ of each run, the weights it ended its budget with (chosen"
     " on nothing).",
+    "selected": "Scored weights: selected/ of each run, chosen by `vacm select` among its"
+    " last checkpoints on validation episodes that no score reads (docs/decisions.md,"
+    " `annealsel`); every column is held out.",
 }
 
 
@@ -592,6 +595,6 @@ def add_parser(commands) -> None:
     parser = commands.add_parser("table1", help="Table I from evaluated runs")
     parser.add_argument("runs", nargs="+", type=Path)
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--policy", default="best", choices=("best", "last"))
+    parser.add_argument("--policy", default="best", choices=tuple(POLICY_NOTES))
     parser.add_argument("--reps", type=int, default=BOOTSTRAP_REPS, help="bootstrap resamples")
     parser.set_defaults(handler=lambda args: table1(args.runs, args.out, args.policy, args.reps))

@@ -19,6 +19,12 @@
 //! So every run's final policy is also scored on `NOISY_BASE_EPISODES` base episodes under
 //! `--action-noise BASE_ACTION_NOISE` (`eval/last-noise1e-4.*`), Table I's base column; a
 //! kept run without that evaluation gets it in its kept copy.
+//!
+//! Each trained run's policy is then chosen among its last checkpoints by `vacm select`
+//! (validation episodes that no score reads; docs/decisions.md, `annealsel`) and scored as
+//! the final policy is (`eval/selected.*`, `eval/selected-noise1e-4.*`); its weights are
+//! kept (`selected/`). Table I scores the chosen policies where every kept run has one,
+//! else every run's final policy (`table_weights`).
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -96,7 +102,9 @@ pub fn keep_run(run: &Path, kept: &Path) -> Result<()> {
     for file in RunDir::KEPT_IF_PRESENT {
         let from = run.join(file);
         if from.is_file() {
-            std::fs::copy(from, staging.join(file))?;
+            let to = staging.join(file);
+            std::fs::create_dir_all(to.parent().expect("a file in a folder"))?;
+            std::fs::copy(from, to)?;
         }
     }
     let _ = std::fs::remove_dir_all(kept);
@@ -117,14 +125,14 @@ pub fn needs_noisy_base(kept: &Path) -> bool {
     kept.has_eval(Weights::Last.name()) && !kept.has_eval(NOISY_BASE_LABEL)
 }
 
-/// `vacm eval`'s arguments for the noisy base score of a run's last weights.
-fn noisy_base_args(run: &Path) -> Vec<String> {
+/// `vacm eval`'s arguments for the noisy base score of a run's `weights`.
+fn noisy_base_args(run: &Path, weights: Weights) -> Vec<String> {
     [
         "eval",
         "--run",
         &run.display().to_string(),
         "--policy",
-        Weights::Last.name(),
+        weights.name(),
         "--scenarios",
         "base",
         "--episodes",
@@ -134,6 +142,20 @@ fn noisy_base_args(run: &Path) -> Vec<String> {
     ]
     .map(String::from)
     .to_vec()
+}
+
+/// `vacm eval`'s arguments for a run's `weights` on every scenario, `episodes` each (one
+/// on base, which is deterministic).
+fn scenarios_args(run: &Path, weights: Weights, episodes: usize) -> Vec<String> {
+    vec![
+        "eval".into(),
+        "--run".into(),
+        run.display().to_string(),
+        "--policy".into(),
+        weights.name().into(),
+        "--episodes".into(),
+        episodes.to_string(),
+    ]
 }
 
 /// Parses `0-9` or `0,3,5`.
@@ -294,19 +316,55 @@ async fn train_evaluate_keep(
     // Both: the weights the run ended with (what a table should score) and best/ (selected
     // on the in-run evaluations, whose base episode is the held-out base episode).
     for weights in [Weights::Last, Weights::Best] {
-        let command: Vec<String> = vec![
-            "eval".into(),
-            "--run".into(),
-            run.display().to_string(),
-            "--policy".into(),
-            weights.name().into(),
-            "--episodes".into(),
-            args.episodes.to_string(),
-        ];
-        vacm(&command, &log_of(weights)).await?;
+        vacm(
+            &scenarios_args(run, weights, args.episodes),
+            &log_of(weights),
+        )
+        .await?;
     }
-    vacm(&noisy_base_args(run), &log.with_extension("noisy-base.log")).await?;
+    let noisy_base = noisy_base_args(run, Weights::Last);
+    vacm(&noisy_base, &log.with_extension("noisy-base.log")).await?;
+    // The policy chosen among the last checkpoints on validation episodes, scored as the
+    // others (docs/decisions.md, `annealsel`): Table I's weights where every run has them.
+    let budget = configured_steps(run).ok_or_else(|| {
+        LearnerError::Reproduce(format!("{} has no run.steps in its config", run.display()))
+    })?;
+    vacm(&select_args(run, budget), &log.with_extension("select.log")).await?;
+    let selected = Weights::Selected;
+    vacm(
+        &scenarios_args(run, selected, args.episodes),
+        &log_of(selected),
+    )
+    .await?;
+    let noisy_selected = noisy_base_args(run, selected);
+    vacm(&noisy_selected, &log.with_extension("noisy-selected.log")).await?;
     keep_run(run, kept)
+}
+
+/// `vacm select`'s arguments for a run of `budget` env steps: the candidates a quarter, a
+/// sixth and a twelfth of the budget before its end (90k, 100k and 110k of 120k, as the
+/// screen registered them), and the final policy; choose only (the scores follow).
+fn select_args(run: &Path, budget: u64) -> Vec<String> {
+    let before = [budget / 4, budget / 6, budget / 12].map(|b| b.to_string());
+    vec![
+        "select".into(),
+        "--run".into(),
+        run.display().to_string(),
+        "--before".into(),
+        before.join(","),
+        "--no-score".into(),
+    ]
+}
+
+/// The weights Table I scores, the same for every run (a table never mixes two kinds):
+/// the policy `vacm select` chose where every kept run has it, else the weights each run
+/// ended with, else (runs kept before `last/` existed) `best/`, selected on the in-run
+/// evaluations' base episode.
+pub fn table_weights(kept: &[RunDir]) -> Weights {
+    [Weights::Selected, Weights::Last]
+        .into_iter()
+        .find(|weights| kept.iter().all(|run| run.has_eval(weights.name())))
+        .unwrap_or(Weights::Best)
 }
 
 /// What a reproduction does for one (model, seed).
@@ -418,7 +476,7 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
                             model = model.name(),
                             seed, "scoring the kept copy on noisy base"
                         );
-                        vacm(&noisy_base_args(&kept), &log).await
+                        vacm(&noisy_base_args(&kept, Weights::Last), &log).await
                     }
                 };
                 (model, seed, job, kept, outcome)
@@ -467,18 +525,18 @@ pub async fn run(args: ReproduceArgs) -> Result<()> {
             failures.join("; ")
         )));
     }
-    // The weights each run ended with where every run kept them; runs kept before last/
-    // existed have only best/ (selected), and a table never mixes the two.
-    let all_last = jobs
+    let kept: Vec<RunDir> = jobs
         .iter()
-        .all(|(m, s, _)| RunDir::new(kept_dir(*m, *s)).has_eval(Weights::Last.name()));
-    let weights = if all_last {
-        Weights::Last
-    } else {
-        Weights::Best
-    };
-    if !all_last {
-        tracing::warn!("some kept runs have no last weights: Table I scores best/ (selected)");
+        .map(|(m, s, _)| RunDir::new(kept_dir(*m, *s)))
+        .collect();
+    let weights = table_weights(&kept);
+    if weights != Weights::Selected {
+        tracing::warn!(
+            weights = weights.name(),
+            "some kept runs have no selected policy (kept before `vacm reproduce` chose one): \
+             Table I scores every run's {}",
+            weights.name()
+        );
     }
     let status = Command::new(crate::runtime::local_worker::python())
         .args(["-m", "vacm_analysis", "table1"])
@@ -534,12 +592,23 @@ mod tests {
         assert!(is_kept(&kept));
         // Without its noisy base score, a kept run is due for one, and gets it kept.
         assert!(needs_noisy_base(&kept));
+        assert_eq!(table_weights(&[RunDir::new(&kept)]), Weights::Last);
         for file in RunDir::KEPT_IF_PRESENT {
-            std::fs::write(run.join(file), file).unwrap();
+            let path = run.join(file);
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(path, file).unwrap();
         }
         keep_run(&run, &kept).unwrap();
         assert!(!needs_noisy_base(&kept));
         assert!(kept.join(format!("eval/{NOISY_BASE_LABEL}.csv")).is_file());
+        // The chosen policy's weights and scores are kept too, and Table I scores them.
+        assert!(kept.join("selected/model.safetensors").is_file());
+        assert_eq!(table_weights(&[RunDir::new(&kept)]), Weights::Selected);
+        // Beside a run kept with neither, the table falls back to best/ for all.
+        assert_eq!(
+            table_weights(&[RunDir::new(&kept), RunDir::new(root.join("kept/sac-seed0"))]),
+            Weights::Best
+        );
         assert_eq!(
             std::fs::read_to_string(kept.join("eval/best.csv")).unwrap(),
             "eval/best.csv"

@@ -12,8 +12,9 @@
 //!
 //! Writes `RUN/eval/validation-snapshot-STEPS.*` and `validation-last.*` (each candidate's
 //! episodes), `RUN/eval/selection.json` (every candidate's mean and the choice) and the
-//! choice's held-out results (`RUN/eval/selected.*` and `selected-noise1e-4.*`, whose
-//! `policy` names the weights); prints the choice. The run must have reached its budget
+//! choice's weights (`RUN/selected/`, `vacm eval --policy selected`; `selected.json` names
+//! the checkpoint) and their held-out results (`RUN/eval/selected.*` and
+//! `selected-noise1e-4.*`); prints the choice. The run must have reached its budget
 //! and kept the candidates' checkpoints (by default it keeps its last quarter's,
 //! `run.keep_checkpoints_from`).
 
@@ -26,12 +27,8 @@ use tracing::info;
 use crate::cmd::eval::{self, EvalArgs};
 use crate::cmd::Policy;
 use crate::error::{LearnerError, Result};
-use crate::runtime::checkpoint::{kept_copies, Weights};
+use crate::runtime::checkpoint::{self, kept_copies, SelectedWeights, Weights};
 use crate::runtime::run_dir::RunDir;
-
-/// The name the choice's held-out results are filed under (`RUN/eval/selected.json`, and
-/// `selected-noise1e-4.json` for the noisy episodes; their `policy` names the weights).
-pub const SELECTED: &str = "selected";
 
 /// The validation stream's first reset seed: far from the seeds that score (the held-out
 /// stream starts at 2^62), and from `scripts/sb3_reference.py`'s (1,000,000 on).
@@ -226,20 +223,31 @@ pub async fn run(args: SelectArgs) -> Result<Candidate> {
         chosen.validation_success,
         selection.display()
     );
+    // The choice's weights as the run's `selected/`, so that `vacm eval`, `saliency` and a
+    // kept copy (which has no snapshots) load it by name.
+    let snapshot = match chosen.policy {
+        Policy::Snapshot(steps) => Some(steps),
+        _ => None,
+    };
+    checkpoint::save_selected(
+        &run,
+        snapshot,
+        &SelectedWeights {
+            env_steps: chosen.env_steps,
+            source: chosen.policy.label(),
+            validation_success: chosen.validation_success,
+            code_version: crate::CODE_VERSION.to_string(),
+        },
+    )?;
     if !args.no_score {
-        // The held-out scores under their own names, so that no earlier evaluation of the
-        // same weights (a Table I run's `last.json`, every scenario) is overwritten.
-        let mut deterministic = eval_args(&args, chosen.policy, Some(run.eval(SELECTED)));
+        // Filed as `selected`, so that no earlier evaluation of the same weights (a Table I
+        // run's `last.json`, every scenario) is overwritten.
+        let selected = Policy::Kept(Weights::Selected);
+        let mut deterministic = eval_args(&args, selected, None);
         deterministic.episodes = 1;
         deterministic.action_noise = 0.0;
         eval::run(deterministic).await?;
-        let noisy = eval_args(&args, chosen.policy, None);
-        let name = noisy.label().replacen(&chosen.policy.label(), SELECTED, 1);
-        eval::run(EvalArgs {
-            out: Some(run.eval(&name)),
-            ..noisy
-        })
-        .await?;
+        eval::run(eval_args(&args, selected, None)).await?;
     }
     Ok(chosen)
 }
@@ -305,5 +313,7 @@ mod tests {
         assert_eq!(deterministic.label(), "snapshot-110004");
         let noisy = eval_args(&args, Policy::Kept(Weights::Last), None);
         assert_eq!(noisy.label(), "last-noise1e-4");
+        let selected = eval_args(&args, Policy::Kept(Weights::Selected), None);
+        assert_eq!(selected.label(), "selected-noise1e-4");
     }
 }

@@ -141,6 +141,7 @@ const STATE: &str = "state.json";
 const TENSORS: &str = "model.safetensors";
 const BEST: &str = "best.json";
 const LAST: &str = "last.json";
+const SELECTED: &str = "selected.json";
 
 /// Whether `run` holds a checkpoint to resume (one that a kill left moved aside counts:
 /// it is put back first).
@@ -162,6 +163,9 @@ pub enum Weights {
     /// The weights the run ended with: `last/`, or its last checkpoint's where a run has
     /// no `last/` (one still training, or one kept before `last/` existed).
     Last,
+    /// `selected/`: the weights `vacm select` chose among the run's last checkpoints on
+    /// validation episodes (episodes no score reads).
+    Selected,
 }
 
 impl Weights {
@@ -169,6 +173,7 @@ impl Weights {
         match self {
             Weights::Best => "best",
             Weights::Last => "last",
+            Weights::Selected => "selected",
         }
     }
 }
@@ -190,6 +195,16 @@ pub fn load_weights(
                 env_steps = best.env_steps,
                 success = best.success,
                 "loaded best/"
+            );
+            Ok(nets)
+        }
+        Weights::Selected => {
+            let mut nets = Networks::new(config, dims, tch::Device::Cpu);
+            let selected = load_selected(run, &mut nets)?;
+            info!(
+                env_steps = selected.env_steps,
+                source = %selected.source,
+                "loaded selected/"
             );
             Ok(nets)
         }
@@ -424,6 +439,73 @@ fn load_last(run: &RunDir, nets: &mut Networks) -> Result<LastWeights> {
     Ok(last)
 }
 
+/// What `vacm select` chose: `selected/selected.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SelectedWeights {
+    /// The env steps of the chosen checkpoint (the final policy's, where it won).
+    pub env_steps: u64,
+    /// The candidate's name as `vacm eval` files it: `snapshot-STEPS` or `last`.
+    pub source: String,
+    /// Its mean success on the validation episodes.
+    pub validation_success: f64,
+    pub code_version: String,
+}
+
+/// The online networks' tensors of a checkpoint folder, under the names `last/` and
+/// `best/` give them (no optimiser, no targets).
+fn online_tensors(target: &Path) -> Result<Vec<(String, Tensor)>> {
+    let tensors = Tensor::read_safetensors(target.join(TENSORS)).map_err(|e| error(target, e))?;
+    Ok(tensors
+        .into_iter()
+        .filter_map(|(name, t)| Some((name.strip_prefix("online.")?.to_string(), t)))
+        .collect())
+}
+
+/// Keeps as the run's `selected/` the networks of its checkpoint copy at `snapshot` env
+/// steps, or of its final policy (`None`: `last/`, or the last checkpoint's), without
+/// building them: the copy's online networks are what `last/` holds of a checkpoint.
+pub fn save_selected(
+    run: &RunDir,
+    snapshot: Option<u64>,
+    selected: &SelectedWeights,
+) -> Result<()> {
+    let tensors = match snapshot {
+        Some(steps) => online_tensors(&snapshot_path(run, steps)?)?,
+        None if run.last().join(TENSORS).is_file() => {
+            let path = run.last().join(TENSORS);
+            Tensor::read_safetensors(&path).map_err(|e| error(&run.last(), e))?
+        }
+        None => {
+            recover(&run.checkpoint())?;
+            online_tensors(&run.checkpoint())?
+        }
+    };
+    if tensors.is_empty() {
+        return Err(error(
+            &run.selected(),
+            "the chosen checkpoint holds no networks",
+        ));
+    }
+    let json = serde_json::to_string_pretty(selected).map_err(|e| error(&run.selected(), e))?;
+    publish(&run.selected(), &tensors, SELECTED, json)
+}
+
+/// Loads a run's `selected/` into `nets` (built with the run's config).
+fn load_selected(run: &RunDir, nets: &mut Networks) -> Result<SelectedWeights> {
+    let target = run.selected();
+    recover(&target)?;
+    let text = std::fs::read_to_string(target.join(SELECTED)).map_err(|_| {
+        error(
+            &target,
+            "no selected policy here (`vacm select --run RUN` chooses one)",
+        )
+    })?;
+    let selected: SelectedWeights =
+        serde_json::from_str(&text).map_err(|e| error(&target, format!("{SELECTED}: {e}")))?;
+    load_networks(&target, nets)?;
+    Ok(selected)
+}
+
 /// Copies the weights file of a published folder (`best/`, `last/`) into `nets`.
 fn load_networks(target: &Path, nets: &mut Networks) -> Result<()> {
     let saved = Tensor::read_safetensors(target.join(TENSORS))
@@ -644,6 +726,56 @@ mod tests {
         assert_eq!(gap, 0.0, "the 5000-step copy, not the last checkpoint");
         let missing = error_of(7000);
         assert!(missing.contains("kept: 5000, 10000"), "{missing}");
+        std::fs::remove_dir_all(root).unwrap();
+    }
+
+    #[test]
+    fn the_selected_policy_is_the_chosen_copys_networks_and_loads_as_they_do() {
+        let config = Config::default();
+        let dims = VALVE;
+        let root = std::env::temp_dir().join(format!("vacm-selected-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let run = RunDir::new(&root);
+        let fresh = || crate::rng::stream(5, crate::rng::Purpose::Learner, 0);
+        let load = |weights| load_weights(&run, weights, &config, &[0.0; 6], &[1.0; 6], &dims);
+        let missing = load(Weights::Selected).err().expect("nothing selected yet");
+        assert!(missing.to_string().contains("vacm select"), "{missing}");
+        let mut nets = vec![];
+        for (seed, steps) in [(1, 5000), (2, 10000)] {
+            tch::manual_seed(seed);
+            let sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
+            save(&run, &sac, &State::fresh(fresh(), 1)).unwrap();
+            keep_copy(&run, steps).unwrap();
+            nets.push(sac);
+        }
+        let vector = Tensor::randn([2, 9], (Kind::Float, Device::Cpu));
+        let images = Tensor::randint(255, [2, 32, 32, 3], (Kind::Uint8, Device::Cpu));
+        let features =
+            |nets: &Networks| tch::no_grad(|| nets.observation_features(Some(&images), &vector).0);
+        let gap =
+            |a: &Networks, b: &Networks| (features(a) - features(b)).abs().max().double_value(&[]);
+        let chosen = SelectedWeights {
+            env_steps: 5000,
+            source: "snapshot-5000".into(),
+            validation_success: 0.97,
+            code_version: "test".into(),
+        };
+        save_selected(&run, Some(5000), &chosen).unwrap();
+        assert_eq!(gap(&nets[0].nets, &load(Weights::Selected).unwrap()), 0.0);
+        // The final policy chosen: the last checkpoint's networks (no last/ here).
+        let last = SelectedWeights {
+            env_steps: 10000,
+            source: "last".into(),
+            ..chosen
+        };
+        save_selected(&run, None, &last).unwrap();
+        assert_eq!(gap(&nets[1].nets, &load(Weights::Selected).unwrap()), 0.0);
+        let text = std::fs::read_to_string(run.selected().join(SELECTED)).unwrap();
+        assert_eq!(
+            serde_json::from_str::<SelectedWeights>(&text).unwrap(),
+            last
+        );
         std::fs::remove_dir_all(root).unwrap();
     }
 

@@ -9,9 +9,11 @@
 //! RUN/replay/            the replay's episodes, in compressed segments (`replay_store`)
 //! RUN/best/              the weights of the best in-run evaluation (selected on it)
 //! RUN/last/              the weights the run ended with (its last checkpoint's networks)
+//! RUN/selected/          the weights `vacm select` chose among the last checkpoints
 //! RUN/snapshots/STEPS/   checkpoint copies: the last quarter's (`run.keep_checkpoints_from`), or all
-//! RUN/eval/NAME.json     `vacm eval`'s results (and .csv): NAME = best | last |
-//!                        snapshot-STEPS | averaged, then -noiseSIGMA under action noise
+//! RUN/eval/NAME.json     `vacm eval`'s results (and .csv): NAME = best | last | selected |
+//!                        snapshot-STEPS | averaged, then -noiseSIGMA under action noise;
+//!                        `vacm select`'s selection.json and validation-*.json
 //! RUN/saliency/          `vacm saliency --run`'s strip, GIF and maps
 //! RUN/workers/, RUN/eval/workers/, RUN/saliency-workers/   local workers' logs
 //! ```
@@ -44,6 +46,7 @@ impl RunDir {
     pub const CHECKPOINT: &'static str = "checkpoint";
     pub const BEST: &'static str = "best";
     pub const LAST: &'static str = "last";
+    pub const SELECTED: &'static str = "selected";
     pub const SNAPSHOTS: &'static str = "snapshots";
     pub const REPLAY: &'static str = "replay";
     pub const EVAL: &'static str = "eval";
@@ -67,8 +70,19 @@ impl RunDir {
     /// Kept beside `KEPT` where a run has them: the final policy's base score as the mean of
     /// several base episodes under a tiny action noise (`vacm reproduce` writes it; runs kept
     /// before it existed lack it until a reproduction evaluates their kept copy).
-    pub const KEPT_IF_PRESENT: [&'static str; 2] =
-        ["eval/last-noise1e-4.json", "eval/last-noise1e-4.csv"];
+    /// The same goes for the policy `vacm select` chose (`vacm reproduce` chooses one in
+    /// every run it trains): its weights, the choice and its scores.
+    pub const KEPT_IF_PRESENT: [&'static str; 9] = [
+        "eval/last-noise1e-4.json",
+        "eval/last-noise1e-4.csv",
+        "selected/selected.json",
+        "selected/model.safetensors",
+        "eval/selection.json",
+        "eval/selected.json",
+        "eval/selected.csv",
+        "eval/selected-noise1e-4.json",
+        "eval/selected-noise1e-4.csv",
+    ];
 
     pub fn new(root: impl Into<PathBuf>) -> Self {
         Self { root: root.into() }
@@ -140,6 +154,10 @@ impl RunDir {
 
     pub fn last(&self) -> PathBuf {
         self.root.join(Self::LAST)
+    }
+
+    pub fn selected(&self) -> PathBuf {
+        self.root.join(Self::SELECTED)
     }
 
     pub fn snapshots(&self) -> PathBuf {
