@@ -150,13 +150,17 @@ def csv_curve(path: Path, name: str) -> Curve:
     return curve
 
 
+def figure_source(source: str | Path) -> tuple[Path, str] | None:
+    """``FIGURE.csv:RUN`` as (the CSV, RUN); None for a run folder."""
+    path, sep, name = str(source).rpartition(":")
+    return (Path(path), name) if sep and path.endswith(".csv") else None
+
+
 def read_curve(source: str | Path) -> Curve:
     """A run folder, or ``FIGURE.csv:RUN`` for run RUN of an earlier figure's data."""
-    text = str(source)
-    path, sep, name = text.rpartition(":")
-    if sep and path.endswith(".csv"):
-        return csv_curve(Path(path), name)
-    run = Path(text)
+    if figure := figure_source(source):
+        return csv_curve(*figure)
+    run = Path(source)
     if not (run / "metrics.jsonl").is_file():
         raise ValueError(f"{run} has no metrics.jsonl (nor is it FIGURE.csv:RUN)")
     return run_curve(run)
@@ -343,10 +347,9 @@ def add_parser(commands) -> None:
 
     def handle(args) -> None:
         for source in args.runs:
-            path, sep, _ = str(source).rpartition(":")
-            if sep and path.endswith(".csv"):
+            if figure := figure_source(source):
                 # An earlier figure's CSV may hold runs whose folders are gone.
-                refuse_overwriting(Path(path), args.out)
+                refuse_overwriting(figure[0], args.out)
         curves([read_curve(run) for run in args.runs], args.out, args.window)
 
     curve.set_defaults(handler=handle)

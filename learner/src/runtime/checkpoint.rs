@@ -688,15 +688,43 @@ mod tests {
         std::fs::remove_dir_all(root).unwrap();
     }
 
+    /// An empty run folder of its own in the temp dir: (its path, the run).
+    fn scratch_run(name: &str) -> (PathBuf, RunDir) {
+        let root = std::env::temp_dir().join(format!("vacm-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let run = RunDir::new(&root);
+        (root, run)
+    }
+
+    /// Two checkpoints of different weights (torch seeds 1 and 2), kept as copies at 5000
+    /// and 10000 env steps; the second is also the run's last checkpoint.
+    fn keep_two_copies(run: &RunDir, config: &Config) -> [Sac; 2] {
+        [(1, 5000), (2, 10000)].map(|(seed, steps)| {
+            tch::manual_seed(seed);
+            let sac = Sac::new(config, &VALVE, &[0.0; 6], &[1.0; 6], Device::Cpu);
+            let fresh = crate::rng::stream(5, crate::rng::Purpose::Learner, 0);
+            save(run, &sac, &State::fresh(fresh, 1)).unwrap();
+            keep_copy(run, steps).unwrap();
+            sac
+        })
+    }
+
+    /// The largest difference between two networks' observation features on one random
+    /// batch of frames and vectors.
+    fn feature_gap(a: &Networks, b: &Networks) -> f64 {
+        let vector = Tensor::randn([2, 9], (Kind::Float, Device::Cpu));
+        let images = Tensor::randint(255, [2, 32, 32, 3], (Kind::Uint8, Device::Cpu));
+        let features =
+            |nets: &Networks| tch::no_grad(|| nets.observation_features(Some(&images), &vector).0);
+        (features(a) - features(b)).abs().max().double_value(&[])
+    }
+
     #[test]
     fn a_kept_copy_loads_by_its_env_steps_and_a_missing_one_names_those_kept() {
         let config = Config::default();
         let dims = VALVE;
-        let root = std::env::temp_dir().join(format!("vacm-snapshot-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&root);
-        std::fs::create_dir_all(&root).unwrap();
-        let run = RunDir::new(&root);
-        let fresh = || crate::rng::stream(5, crate::rng::Purpose::Learner, 0);
+        let (root, run) = scratch_run("snapshot");
         let error_of =
             |steps| match load_snapshot(&run, steps, &config, &[0.0; 6], &[1.0; 6], &dims) {
                 Ok(_) => panic!("a snapshot at {steps} env steps loaded"),
@@ -705,24 +733,9 @@ mod tests {
         let missing = error_of(5000);
         assert!(missing.contains("run.keep_checkpoints"), "{missing}");
         // Two checkpoints kept aside, with different weights: the one asked for loads.
-        let mut first = None;
-        for (seed, steps) in [(1, 5000), (2, 10000)] {
-            tch::manual_seed(seed);
-            let sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
-            save(&run, &sac, &State::fresh(fresh(), 1)).unwrap();
-            keep_copy(&run, steps).unwrap();
-            first.get_or_insert(sac);
-        }
-        let first = first.unwrap();
+        let [first, _] = keep_two_copies(&run, &config);
         let loaded = load_snapshot(&run, 5000, &config, &[0.0; 6], &[1.0; 6], &dims).unwrap();
-        let vector = Tensor::randn([2, 9], (Kind::Float, Device::Cpu));
-        let images = Tensor::randint(255, [2, 32, 32, 3], (Kind::Uint8, Device::Cpu));
-        let features =
-            |nets: &Networks| tch::no_grad(|| nets.observation_features(Some(&images), &vector).0);
-        let gap = (features(&first.nets) - features(&loaded))
-            .abs()
-            .max()
-            .double_value(&[]);
+        let gap = feature_gap(&first.nets, &loaded);
         assert_eq!(gap, 0.0, "the 5000-step copy, not the last checkpoint");
         let missing = error_of(7000);
         assert!(missing.contains("kept: 5000, 10000"), "{missing}");
@@ -733,28 +746,11 @@ mod tests {
     fn the_selected_policy_is_the_chosen_copys_networks_and_loads_as_they_do() {
         let config = Config::default();
         let dims = VALVE;
-        let root = std::env::temp_dir().join(format!("vacm-selected-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&root);
-        std::fs::create_dir_all(&root).unwrap();
-        let run = RunDir::new(&root);
-        let fresh = || crate::rng::stream(5, crate::rng::Purpose::Learner, 0);
+        let (root, run) = scratch_run("selected");
         let load = |weights| load_weights(&run, weights, &config, &[0.0; 6], &[1.0; 6], &dims);
         let missing = load(Weights::Selected).err().expect("nothing selected yet");
         assert!(missing.to_string().contains("vacm select"), "{missing}");
-        let mut nets = vec![];
-        for (seed, steps) in [(1, 5000), (2, 10000)] {
-            tch::manual_seed(seed);
-            let sac = Sac::new(&config, &dims, &[0.0; 6], &[1.0; 6], Device::Cpu);
-            save(&run, &sac, &State::fresh(fresh(), 1)).unwrap();
-            keep_copy(&run, steps).unwrap();
-            nets.push(sac);
-        }
-        let vector = Tensor::randn([2, 9], (Kind::Float, Device::Cpu));
-        let images = Tensor::randint(255, [2, 32, 32, 3], (Kind::Uint8, Device::Cpu));
-        let features =
-            |nets: &Networks| tch::no_grad(|| nets.observation_features(Some(&images), &vector).0);
-        let gap =
-            |a: &Networks, b: &Networks| (features(a) - features(b)).abs().max().double_value(&[]);
+        let [at_5000, at_10000] = keep_two_copies(&run, &config);
         let chosen = SelectedWeights {
             env_steps: 5000,
             source: "snapshot-5000".into(),
@@ -762,7 +758,10 @@ mod tests {
             code_version: "test".into(),
         };
         save_selected(&run, Some(5000), &chosen).unwrap();
-        assert_eq!(gap(&nets[0].nets, &load(Weights::Selected).unwrap()), 0.0);
+        assert_eq!(
+            feature_gap(&at_5000.nets, &load(Weights::Selected).unwrap()),
+            0.0
+        );
         // The final policy chosen: the last checkpoint's networks (no last/ here).
         let last = SelectedWeights {
             env_steps: 10000,
@@ -770,7 +769,10 @@ mod tests {
             ..chosen
         };
         save_selected(&run, None, &last).unwrap();
-        assert_eq!(gap(&nets[1].nets, &load(Weights::Selected).unwrap()), 0.0);
+        assert_eq!(
+            feature_gap(&at_10000.nets, &load(Weights::Selected).unwrap()),
+            0.0
+        );
         let text = std::fs::read_to_string(run.selected().join(SELECTED)).unwrap();
         assert_eq!(
             serde_json::from_str::<SelectedWeights>(&text).unwrap(),
